@@ -1,0 +1,243 @@
+"""The planner as a library call: validated input in, a plain typed plan out.
+
+`Planner` binds a configuration and an effect table, checks both eagerly and
+compiles the vectorised search once per batch shape.  `plan` is a shortcut that
+keeps one `Planner` per configuration.  For your own `jit`/`vmap`, use
+`nao_plan.search.search` directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nao_plan import schema as schema_lib
+from nao_plan import search as search_lib
+from nao_plan.effects import PRIMITIVES, EffectModel, action_set, analytic_effects
+from nao_plan.propositions import NAMES as PROPOSITIONS
+from nao_plan.propositions import Tolerances
+from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
+
+MAX_CAPACITY = 1 << 16
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
+    capacity: int = 256  # nodes kept per layer; see `nao_plan.search`
+    actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
+    schema: str | schema_lib.Schema = "relaxed"
+    tolerances: Tolerances = Tolerances()
+    field: Field = Field()
+    time_bound: bool = True
+    graphplan_bound: bool = True
+    dedup_cell: tuple[float, float] | None = (1e-3, 1e-3)
+    chunk: int = 1024  # scenarios per compiled call when planning a batch
+
+    def __post_init__(self):
+        def integer(name, lo, hi):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
+                raise ValueError(f"{name}: must be an integer in [{lo}, {hi}] (got {v!r})")
+
+        integer("depth", 1, search_lib.MAX_DEPTH)
+        integer("capacity", 1, MAX_CAPACITY)
+        integer("chunk", 1, 1 << 20)
+        if self.dedup_cell is not None:
+            cell = tuple(self.dedup_cell)
+            if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
+                raise ValueError(f"dedup_cell: must be None or (metres > 0, radians > 0) (got {self.dedup_cell!r})")
+            object.__setattr__(self, "dedup_cell", (float(cell[0]), float(cell[1])))
+        if self.actions is not None and not isinstance(self.actions, str):
+            object.__setattr__(self, "actions", action_set(self.actions))
+        schema_lib.get(self.schema)
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    action: str
+    duration: float  # s
+    pose: tuple[float, float, float]  # predicted pose after the action
+    ball: tuple[float, float]  # predicted ball after the action
+    propositions: dict  # HaBall, BallDir, BallTarg after the action
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """The plan of one scenario."""
+
+    status: str  # 'planned', 'no_plan' or 'truncated' (capacity dropped nodes that might have mattered)
+    found: bool  # a plan is given (a truncated search may still have found one, maybe not the best)
+    actions: tuple[str, ...]
+    durations: tuple[float, ...]
+    steps: tuple[Step, ...]
+    start: tuple[float, float, float]
+    depth: int  # actions in the plan; for no plan, the deepest layer searched
+    duration: float  # s; inf for no plan
+    success_probability: float  # product of (1 - fall rate) over the plan's primitives
+    nodes_expanded: int
+    nodes_generated: int
+
+    def table(self) -> str:
+        """The plan as the paper's Table II: the position before each action, and the action."""
+        lines = ["| # | action | x (m) | y (m) | theta (rad) | t (s) | HaBall | BallDir | BallTarg |",
+                 "|---|---|---|---|---|---|---|---|---|"]
+        x, y, th = self.start
+        elapsed = 0.0
+        for i, step in enumerate(self.steps, 1):
+            p = step.propositions
+            lines.append(f"| {i} | {step.action} | {x:.3f} | {y:.3f} | {th:.3f} | {elapsed:.2f} | "
+                         f"{p['HaBall']:d} | {p['BallDir']:d} | {p['BallTarg']:d} |")
+            (x, y, th), elapsed = step.pose, elapsed + step.duration
+        lines.append(f"| end | | {x:.3f} | {y:.3f} | {th:.3f} | {elapsed:.2f} | | | |")
+        return "\n".join(lines)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlanBatch:
+    """Plans of B scenarios as arrays with a leading batch axis (numpy, on the host)."""
+
+    PLANNED, NO_PLAN, TRUNCATED = 0, 1, 2
+    STATUS_NAMES = ("planned", "no_plan", "truncated")
+
+    action_names: tuple[str, ...]
+    start: np.ndarray  # [B, 3]
+    status: np.ndarray  # [B] int8, one of PLANNED, NO_PLAN, TRUNCATED
+    found: np.ndarray  # [B] bool: a plan is returned (truncated ones may have one)
+    depth: np.ndarray  # [B] int32
+    duration: np.ndarray  # [B] s, inf without a plan
+    actions: np.ndarray  # [B, D] int32, -1 past the plan
+    poses: np.ndarray  # [B, D+1, 3]; index 0 is the start
+    ball: np.ndarray  # [B, D+1, 2]
+    props: np.ndarray  # [B, D+1, P] bool
+    elapsed: np.ndarray  # [B, D+1]
+    success_probability: np.ndarray  # [B]
+    nodes_expanded: np.ndarray  # [B]
+    nodes_generated: np.ndarray  # [B]
+
+    @property
+    def solved(self) -> np.ndarray:
+        return self.found
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def __getitem__(self, i: int) -> Plan:
+        n = int(self.depth[i]) if self.found[i] else 0
+        acts = tuple(self.action_names[a] for a in self.actions[i, :n])
+        durations = tuple(float(self.elapsed[i, k + 1] - self.elapsed[i, k]) for k in range(n))
+        steps = tuple(
+            Step(acts[k], durations[k], tuple(float(v) for v in self.poses[i, k + 1]),
+                 tuple(float(v) for v in self.ball[i, k + 1]),
+                 {p: bool(self.props[i, k + 1, j]) for j, p in enumerate(PROPOSITIONS)})
+            for k in range(n))
+        return Plan(status=self.STATUS_NAMES[self.status[i]], found=bool(self.found[i]), actions=acts, durations=durations, steps=steps,
+                    start=tuple(float(v) for v in self.start[i]), depth=int(self.depth[i]),
+                    duration=float(self.duration[i]), success_probability=float(self.success_probability[i]),
+                    nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]))
+
+    @staticmethod
+    def concatenate(parts: list["PlanBatch"]) -> "PlanBatch":
+        fields = [f.name for f in dataclasses.fields(PlanBatch) if f.name != "action_names"]
+        return PlanBatch(parts[0].action_names, **{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
+
+
+class Planner:
+    """A configuration and an effect table, checked once; compiled searches cached per batch size."""
+
+    def __init__(self, effects: EffectModel | None = None, config: PlannerConfig = PlannerConfig()):
+        library = effects if effects is not None else default_effects()
+        self.effects = library if config.actions is None else library.select(action_set(config.actions))
+        self.config = config
+        self.schema = schema_lib.get(config.schema)
+        self.options = search_lib.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
+                                                graphplan_bound=config.graphplan_bound,
+                                                dedup_cell=config.dedup_cell)
+        self.model = search_lib.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
+        self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
+        self._batched = jax.jit(self._search_batch)
+        self._tree = jax.jit(functools.partial(search_lib.search, depth=config.depth, capacity=config.capacity,
+                                               options=self.options))
+
+    def _search_batch(self, model, problems):
+        cfg = self.config
+        run = functools.partial(search_lib.search, depth=cfg.depth, capacity=cfg.capacity, options=self.options)
+        result = run(model, problems)
+        survival = jnp.where(result.actions >= 0, self._log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
+        status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
+                           PlanBatch.TRUNCATED).astype(jnp.int8)
+        duration = jnp.where(result.found, jnp.take_along_axis(result.elapsed, result.depth[:, None], 1)[:, 0],
+                             jnp.inf)
+        # The tree stays on the device; a batch returns only the plans.
+        return dict(status=status, found=result.found, depth=result.depth, duration=duration,
+                    actions=result.actions, poses=result.poses, ball=result.ball, props=result.props,
+                    elapsed=result.elapsed, success_probability=jnp.exp(survival),
+                    nodes_expanded=result.nodes_expanded, nodes_generated=result.nodes_generated)
+
+    def check(self, scenarios) -> ScenarioBatch:
+        batch = as_batch(scenarios)
+        tol = self.config.tolerances
+        validate(batch, self.config.field, tol.target_radius, tol.robot_radius)
+        return batch
+
+    @staticmethod
+    def problems(batch: ScenarioBatch) -> search_lib.Problem:
+        return search_lib.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
+                                  target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
+
+    def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
+        """Plan every scenario; `progress(n)` is called after each chunk of n scenarios."""
+        batch = self.check(scenarios)
+        chunk = min(self.config.chunk, len(batch))
+        parts = []
+        for start in range(0, len(batch), chunk):
+            part = batch.slice(start, start + chunk)
+            out = jax.device_get(self._batched(self.model, self.problems(part.pad_to(chunk))))
+            parts.append(PlanBatch(self.effects.names, start=part.robot,
+                                   **{k: np.asarray(v)[:len(part)] for k, v in out.items()}))
+            if progress is not None:
+                progress(len(part))
+        return PlanBatch.concatenate(parts)
+
+    def plan(self, scenario):
+        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them."""
+        if isinstance(scenario, Scenario):
+            return self.plan_batch(scenario)[0]
+        return self.plan_batch(scenario)
+
+    def explore(self, scenario: Scenario) -> search_lib.SearchResult:
+        """The whole search of one scenario, explored tree included (for plots and inspection)."""
+        batch = self.check(scenario)
+        return jax.tree.map(lambda x: x[0], jax.device_get(self._tree(self.model, self.problems(batch))))
+
+
+def default_effects() -> EffectModel:
+    """The effect table `plan` uses unless given one: for now the analytic table of every primitive."""
+    return _analytic_library()
+
+
+@functools.lru_cache(maxsize=1)
+def _analytic_library() -> EffectModel:
+    return analytic_effects(tuple(PRIMITIVES))
+
+
+@functools.lru_cache(maxsize=16)
+def _cached_planner(config: PlannerConfig) -> Planner:
+    return Planner(None, config)
+
+
+def plan(scenarios, effects: EffectModel | None = None, config: PlannerConfig | None = None, **overrides):
+    """Plan a `Scenario` (returns a `Plan`) or a batch (returns a `PlanBatch`).
+
+    `overrides` replace fields of `config` (default `PlannerConfig()`), e.g. ``plan(s, depth=8)``.
+    Without `effects`, the default table is used and the compiled planner is cached per configuration.
+    """
+    config = dataclasses.replace(config or PlannerConfig(), **overrides)
+    planner = _cached_planner(config) if effects is None else Planner(effects, config)
+    return planner.plan(scenarios)

@@ -1,0 +1,153 @@
+"""The paper's algorithm as it stands in its Fig. 2: recursive depth-limited search, deepened one level at a time.
+
+Plain Python in float64 on the same model (effect table, schema, tolerances),
+written apart from the vectorised search on purpose: it is the oracle of the
+tests and the baseline of the benchmark.  No pruning but the model's own
+(preconditions, effects, obstacles), so it visits every node of the tree up to
+the optimal depth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from nao_plan.effects import EffectModel, displacement_twist, twist_displacement
+from nao_plan.propositions import Tolerances
+from nao_plan.scenario import Scenario
+from nao_plan.schema import ANY, Schema
+
+PROPS = ("HaBall", "BallDir", "BallTarg")
+_PATH_SAMPLES = 4  # as the vectorised search
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclasses.dataclass(frozen=True)
+class State:
+    pose: tuple[float, float, float]
+    ball: tuple[float, float]
+    props: dict  # proposition name -> bool
+    elapsed: float
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferencePlan:
+    found: bool
+    depth: int  # actions in the plan; the depth limit if none
+    duration: float
+    miss: float  # distance of the predicted ball from the target
+    actions: tuple[str, ...]
+    nodes: int  # nodes visited, over all the deepening iterations
+
+
+class Reference:
+    def __init__(self, effects: EffectModel, schema: Schema, tol: Tolerances = Tolerances()):
+        self.effects, self.schema, self.tol = effects, schema, tol
+        self.rows = [schema.row(k) for k in effects.kinds]
+        fractions = [(i + 1) / _PATH_SAMPLES for i in range(_PATH_SAMPLES)]
+        self.paths = [[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in effects.mean]
+
+    def propositions(self, pose, ball, target) -> dict:
+        t = self.tol
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dx, dy = ball[0] - pose[0], ball[1] - pose[1]
+        ahead, left = c * dx + s * dy, -s * dx + c * dy
+        in_target = math.hypot(target[0] - ball[0], target[1] - ball[1]) <= t.target_radius
+        aligned = abs(_wrap(pose[2] - math.atan2(target[1] - ball[1], target[0] - ball[0]))) <= t.heading
+        return {"HaBall": t.kick_near <= ahead <= t.kick_far and abs(left) <= t.kick_half_width,
+                "BallDir": in_target or aligned, "BallTarg": in_target}
+
+    def successor(self, scenario: Scenario, state: State, a: int) -> State | None:
+        """The state after action `a`, or None where the model forbids it."""
+        row = self.rows[a]
+        if any(state.props[p] != v for p, v in row.pre):
+            return None
+        x, y, th = state.pose
+        c, s = math.cos(th), math.sin(th)
+
+        def moved(d):
+            return (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1], _wrap(th + d[2]))
+
+        for point in self.paths[a]:
+            px, py, _ = moved(point)
+            if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
+                   for ox, oy, r in scenario.obstacles):
+                return None
+        pose = moved(self.effects.mean[a])
+        ball = state.ball
+        if self.effects.kinds[a] == "kick":
+            ball = self._kick(state.ball, th + self.effects.kick[a, 1], self.effects.kick[a, 0], scenario.target)
+            if any(r > 0 and _segment_distance(state.ball, ball, (ox, oy)) <= r + self.tol.ball_radius
+                   for ox, oy, r in scenario.obstacles):
+                return None
+        props = self.propositions(pose, ball, scenario.target)
+        for p in PROPS:
+            declared = dict(row.eff).get(p, state.props[p])  # absent: kept
+            if declared is not ANY and props[p] != declared:
+                return None
+        return State(pose, ball, props, state.elapsed + float(self.effects.duration[a]))
+
+    def _kick(self, ball, direction, distance, target):
+        ux, uy = math.cos(direction), math.sin(direction)
+        along = min(max((target[0] - ball[0]) * ux + (target[1] - ball[1]) * uy, 0.0), distance)
+        closest = (ball[0] + along * ux, ball[1] + along * uy)
+        if math.hypot(closest[0] - target[0], closest[1] - target[1]) <= self.tol.target_radius:
+            return closest
+        return (ball[0] + distance * ux, ball[1] + distance * uy)
+
+    def root(self, scenario: Scenario) -> State:
+        pose = (scenario.robot[0], scenario.robot[1], _wrap(scenario.robot[2]))
+        return State(pose, scenario.ball, self.propositions(pose, scenario.ball, scenario.target), 0.0)
+
+    def replay(self, scenario: Scenario, actions) -> list[State] | None:
+        """The states along a plan given by action names, or None if the model forbids a step."""
+        states = [self.root(scenario)]
+        for name in actions:
+            nxt = self.successor(scenario, states[-1], self.effects.index(name))
+            if nxt is None:
+                return None
+            states.append(nxt)
+        return states
+
+    def plan(self, scenario: Scenario, max_depth: int) -> ReferencePlan:
+        """ITERATIVE-DEEPENING-SEARCH: depth-limited search for limits 0, 1, ..., max_depth."""
+        nodes = 0
+        root = self.root(scenario)
+        target = scenario.target
+
+        def miss(state):
+            return math.hypot(state.ball[0] - target[0], state.ball[1] - target[1])
+
+        def depth_limited(state, limit, path):
+            """The best goal at exactly `limit` actions below `state`: (elapsed, miss, actions) or None."""
+            nonlocal nodes
+            nodes += 1
+            if state.props["BallTarg"]:
+                return (state.elapsed, miss(state), tuple(path))
+            if limit == 0:
+                return None
+            best = None
+            for a in range(self.effects.num_actions):
+                nxt = self.successor(scenario, state, a)
+                if nxt is None:
+                    continue
+                found = depth_limited(nxt, limit - 1, path + [self.effects.names[a]])
+                if found is not None and (best is None or found[:2] < best[:2]):
+                    best = found
+            return best
+
+        for limit in range(max_depth + 1):
+            best = depth_limited(root, limit, [])
+            if best is not None:
+                return ReferencePlan(True, len(best[2]), best[0], best[1], best[2], nodes)
+        return ReferencePlan(False, max_depth, math.inf, math.inf, (), nodes)
+
+
+def _segment_distance(start, end, point) -> float:
+    dx, dy = end[0] - start[0], end[1] - start[1]
+    t = ((point[0] - start[0]) * dx + (point[1] - start[1]) * dy) / max(dx * dx + dy * dy, 1e-12)
+    t = min(max(t, 0.0), 1.0)
+    return math.hypot(start[0] + t * dx - point[0], start[1] + t * dy - point[1])

@@ -1,0 +1,214 @@
+"""Scenarios: where the robot stands, where the ball lies, where it must go.
+
+Field frame: origin at the field centre, x towards the opponent goal, metres
+and radians.  A `Scenario` is one placement, a `ScenarioBatch` many, with a
+leading batch axis.  Obstacles are discs (other robots); a batch pads them to a
+common count with radius 0, which means "no obstacle".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """The RoboCup 3D league's field of 2011; points may lie up to `border` beyond its lines."""
+
+    length: float = 21.0  # m, along x
+    width: float = 14.0  # m, along y
+    border: float = 0.0  # m
+
+    def __post_init__(self):
+        for name in ("length", "width"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"field.{name}: must be a finite number > 0 (got {v!r})")
+        if not (math.isfinite(self.border) and self.border >= 0):
+            raise ValueError(f"field.border: must be a finite number >= 0 (got {self.border!r})")
+
+    @property
+    def half_extent(self) -> tuple[float, float]:
+        return self.length / 2 + self.border, self.width / 2 + self.border
+
+
+def _floats(name: str, value, n: int) -> tuple[float, ...]:
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: must be {n} numbers (got {value!r})") from None
+    if len(out) != n:
+        raise ValueError(f"{name}: must be {n} numbers (got {len(out)})")
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    robot: tuple[float, float, float]  # x, y (m), heading (rad, taken modulo 2 pi)
+    ball: tuple[float, float]
+    target: tuple[float, float]
+    obstacles: tuple[tuple[float, float, float], ...] = ()  # x, y, radius (m)
+
+    def __post_init__(self):
+        object.__setattr__(self, "robot", _floats("robot", self.robot, 3))
+        object.__setattr__(self, "ball", _floats("ball", self.ball, 2))
+        object.__setattr__(self, "target", _floats("target", self.target, 2))
+        obstacles = tuple(_floats(f"obstacles[{i}]", o, 3) for i, o in enumerate(self.obstacles))
+        object.__setattr__(self, "obstacles", obstacles)
+
+    def batch(self) -> "ScenarioBatch":
+        obstacles = np.array(self.obstacles, np.float32).reshape(1, len(self.obstacles), 3)
+        return ScenarioBatch(np.array([self.robot], np.float32), np.array([self.ball], np.float32),
+                             np.array([self.target], np.float32), obstacles)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ScenarioBatch:
+    robot: np.ndarray  # [B, 3]
+    ball: np.ndarray  # [B, 2]
+    target: np.ndarray  # [B, 2]
+    obstacles: np.ndarray  # [B, K, 3]; radius 0 pads
+
+    def __post_init__(self):
+        for name, width in (("robot", 3), ("ball", 2), ("target", 2)):
+            v = np.asarray(getattr(self, name), np.float32)
+            if v.ndim != 2 or v.shape[1] != width:
+                raise ValueError(f"{name}: must have shape [B, {width}] (got {v.shape})")
+            object.__setattr__(self, name, v)
+        obstacles = np.asarray(self.obstacles, np.float32)
+        if obstacles.ndim == 2 and obstacles.shape[1] == 0:
+            obstacles = obstacles.reshape(len(obstacles), 0, 3)
+        if obstacles.ndim != 3 or obstacles.shape[2] != 3:
+            raise ValueError(f"obstacles: must have shape [B, K, 3] (got {obstacles.shape})")
+        object.__setattr__(self, "obstacles", obstacles)
+        sizes = {len(self.robot), len(self.ball), len(self.target), len(self.obstacles)}
+        if len(sizes) != 1:
+            raise ValueError(f"scenarios: robot, ball, target and obstacles must share the batch size (got {sizes})")
+
+    def __len__(self) -> int:
+        return len(self.robot)
+
+    def __getitem__(self, i: int) -> Scenario:
+        obstacles = tuple(tuple(float(v) for v in o) for o in self.obstacles[i] if o[2] > 0)
+        return Scenario(tuple(self.robot[i].tolist()), tuple(self.ball[i].tolist()),
+                        tuple(self.target[i].tolist()), obstacles)
+
+    def slice(self, start: int, stop: int) -> "ScenarioBatch":
+        return ScenarioBatch(self.robot[start:stop], self.ball[start:stop], self.target[start:stop],
+                             self.obstacles[start:stop])
+
+    def pad_to(self, size: int) -> "ScenarioBatch":
+        """The batch padded to `size` by repeating its last scenario (for a fixed compiled shape)."""
+        extra = size - len(self)
+        if extra <= 0:
+            return self
+        rep = lambda a: np.concatenate([a, np.repeat(a[-1:], extra, axis=0)])
+        return ScenarioBatch(rep(self.robot), rep(self.ball), rep(self.target), rep(self.obstacles))
+
+
+def as_batch(scenarios) -> ScenarioBatch:
+    if isinstance(scenarios, ScenarioBatch):
+        return scenarios
+    if isinstance(scenarios, Scenario):
+        return scenarios.batch()
+    items = list(scenarios)
+    if not items or not all(isinstance(s, Scenario) for s in items):
+        raise ValueError("scenarios: must be a Scenario, a ScenarioBatch or a non-empty list of Scenarios")
+    k = max(len(s.obstacles) for s in items)
+    obstacles = np.zeros((len(items), k, 3), np.float32)
+    for i, s in enumerate(items):
+        if s.obstacles:
+            obstacles[i, :len(s.obstacles)] = s.obstacles
+    return ScenarioBatch(np.array([s.robot for s in items]), np.array([s.ball for s in items]),
+                         np.array([s.target for s in items]), obstacles)
+
+
+def _first_bad(mask: np.ndarray) -> int:
+    return int(np.flatnonzero(mask)[0])
+
+
+def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_radius: float) -> None:
+    """Raise ValueError, naming the field and the allowed range, on the first bad scenario."""
+    if len(batch) == 0:
+        raise ValueError("scenarios: the batch is empty; give at least one scenario")
+    where = (lambda i: f"scenario {i}: ") if len(batch) > 1 else (lambda i: "")
+    hx, hy = field.half_extent
+    for name in ("robot", "ball", "target"):
+        v = getattr(batch, name)
+        bad = ~np.all(np.isfinite(v), axis=1)
+        if bad.any():
+            i = _first_bad(bad)
+            raise ValueError(f"{where(i)}{name}: must be finite numbers (got {v[i].tolist()})")
+        off = (np.abs(v[:, 0]) > hx) | (np.abs(v[:, 1]) > hy)
+        if off.any():
+            i = _first_bad(off)
+            raise ValueError(f"{where(i)}{name}: must lie on the field, |x| <= {hx:g} m and |y| <= {hy:g} m "
+                             f"(got x={v[i, 0]:g}, y={v[i, 1]:g})")
+    gap = np.hypot(*(batch.target - batch.ball).T)
+    near = gap <= target_radius
+    if near.any():
+        i = _first_bad(near)
+        raise ValueError(f"{where(i)}target: must be more than target_radius={target_radius:g} m from the ball "
+                         f"(got {gap[i]:.3g} m; the ball already lies in the target)")
+    obs = batch.obstacles
+    if obs.shape[1]:
+        bad = ~np.all(np.isfinite(obs), axis=2) | (obs[..., 2] < 0) | (obs[..., 2] > 5)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise ValueError(f"{where(i)}obstacles[{j}]: must be finite x, y and a radius in (0, 5] m "
+                             f"(got {obs[i, j].tolist()})")
+        inside = (np.hypot(obs[..., 0] - batch.robot[:, None, 0], obs[..., 1] - batch.robot[:, None, 1])
+                  < obs[..., 2] + robot_radius) & (obs[..., 2] > 0)
+        if inside.any():
+            i, j = np.argwhere(inside)[0]
+            raise ValueError(f"{where(i)}obstacles[{j}]: the robot's start must be more than radius + "
+                             f"robot_radius={robot_radius:g} m from its centre (got {obs[i, j].tolist()})")
+
+
+def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5.0),
+                     target_distance=(1.0, 7.0), ball_margin: float = 0.5) -> ScenarioBatch:
+    """`n` random placements, reproducible from `key`.
+
+    The ball is uniform on the field `ball_margin` inside its lines; the robot is
+    uniform in the annulus `robot_distance` around the ball with a uniform
+    heading; the target is at a distance uniform in `target_distance` from the
+    ball in a uniform direction.  Robot and target are drawn 32 times and the
+    first draw on the field is kept (one in all 32 is off the field only when
+    the annulus hardly touches it; that scenario keeps its first draw, clipped
+    onto the field).
+    """
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"n: must be an integer >= 1 (got {n!r})")
+    for name, (lo, hi) in (("robot_distance", robot_distance), ("target_distance", target_distance)):
+        if not (0 <= lo <= hi):
+            raise ValueError(f"{name}: must be (low, high) with 0 <= low <= high (got {(lo, hi)})")
+    hx, hy = field.length / 2, field.width / 2
+    if not 0 <= ball_margin < min(hx, hy):
+        raise ValueError(f"ball_margin: must be in [0, {min(hx, hy):g}) m (got {ball_margin})")
+    draws = 32
+    k_ball, k_robot, k_target = jax.random.split(key, 3)
+    ball = jax.random.uniform(k_ball, (n, 2), minval=jnp.array([-hx, -hy]) + ball_margin,
+                              maxval=jnp.array([hx, hy]) - ball_margin)
+
+    def around(k, lo, hi):
+        k_r, k_a = jax.random.split(k)
+        # Uniform in the annulus: the squared radius is uniform.
+        r = jnp.sqrt(jax.random.uniform(k_r, (n, draws), minval=lo ** 2, maxval=hi ** 2))
+        a = jax.random.uniform(k_a, (n, draws), minval=-jnp.pi, maxval=jnp.pi)
+        p = ball[:, None, :] + r[..., None] * jnp.stack([jnp.cos(a), jnp.sin(a)], -1)
+        on = (jnp.abs(p[..., 0]) <= hx) & (jnp.abs(p[..., 1]) <= hy)
+        first = jnp.argmax(on, axis=1)
+        chosen = jnp.take_along_axis(p, first[:, None, None], axis=1)[:, 0]
+        return jnp.clip(chosen, jnp.array([-hx, -hy]), jnp.array([hx, hy]))
+
+    k_robot, k_heading = jax.random.split(k_robot)
+    robot_xy = around(k_robot, *robot_distance)
+    heading = jax.random.uniform(k_heading, (n, 1), minval=-jnp.pi, maxval=jnp.pi)
+    target = around(k_target, *target_distance)
+    return ScenarioBatch(np.asarray(jnp.concatenate([robot_xy, heading], 1)), np.asarray(ball),
+                         np.asarray(target), np.zeros((n, 0, 3), np.float32))
