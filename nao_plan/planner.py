@@ -54,8 +54,10 @@ class PlannerConfig:
             if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
                 raise ValueError(f"dedup_cell: must be None or (metres > 0, radians > 0) (got {self.dedup_cell!r})")
             object.__setattr__(self, "dedup_cell", (float(cell[0]), float(cell[1])))
-        if self.actions is not None and not isinstance(self.actions, str):
-            object.__setattr__(self, "actions", action_set(self.actions))
+        if self.actions is not None:
+            names = action_set(self.actions)  # raises on an unknown action set
+            if not isinstance(self.actions, str):
+                object.__setattr__(self, "actions", names)
         schema_lib.get(self.schema)
 
 

@@ -1,0 +1,89 @@
+import json
+import math
+
+import numpy as np
+import pytest
+
+import nao_plan
+from nao_plan.effects import PRIMITIVES, EffectModel, analytic_effects, displacement_twist, twist_displacement
+
+
+def test_paper_action_set_has_branching_six():
+    effects = analytic_effects("paper")
+    assert effects.num_actions == 6
+    assert effects.kinds.count("curve") == 3 and effects.kinds.count("kick") == 1
+
+
+def test_straight_walk_is_the_papers_0_6_m_per_second():
+    e = analytic_effects(["straight", "kick"])
+    np.testing.assert_allclose(e.mean[0], [0.6, 0.0, 0.0])
+    assert e.duration[0] == 1.0
+
+
+@pytest.mark.parametrize("name,radius", [("curve_left_0.5", 0.5), ("curve_left_1.0", 1.0), ("curve_right_1.5", 1.5)])
+def test_curves_follow_their_radius(name, radius):
+    e = analytic_effects([name, "kick"])
+    dx, dy, dth = e.mean[0]
+    # On a circle of radius r: dx = r sin(dth), |dy| = r (1 - cos(dth)).
+    assert math.isclose(dx, radius * math.sin(abs(dth)), rel_tol=1e-9)
+    assert math.isclose(abs(dy), radius * (1 - math.cos(dth)), rel_tol=1e-9)
+    assert math.copysign(1, dy) == math.copysign(1, dth)
+
+
+def test_twist_log_inverts_exp():
+    for delta in ([0.3, 0.1, 0.7], [0.5, 0.0, 0.0], [0.0, 0.0, -1.0], [0.2, -0.3, -0.4]):
+        np.testing.assert_allclose(twist_displacement(*displacement_twist(np.array(delta)), 1.0), delta, atol=1e-12)
+
+
+def test_save_load_roundtrip(tmp_path):
+    e = analytic_effects("full")
+    e.save(tmp_path / "effects.json")
+    back = EffectModel.load(tmp_path / "effects.json")
+    assert back.names == e.names and back.kinds == e.kinds and back.provenance == e.provenance
+    for field in ("duration", "mean", "cov", "fall_rate", "kick", "kick_cov"):
+        np.testing.assert_array_equal(getattr(back, field), getattr(e, field))
+
+
+def _table(**change):
+    data = analytic_effects("paper").to_json()
+    for i, p in enumerate(data["primitives"]):
+        p.update({k: v[i] if isinstance(v, list) and len(v) == 6 else v for k, v in change.items()})
+    return data
+
+
+@pytest.mark.parametrize("change,field", [
+    (dict(mean=[[0.1, 0.0]] * 6), "effects.mean"),
+    (dict(duration=[1.0, 1.0, -1.0, 1.0, 1.0, 1.0]), "effects.duration"),
+    (dict(fall_rate=[0.0, 0.0, 1.5, 0.0, 0.0, 0.0]), "effects.fall_rate"),
+    (dict(mean=[[float("nan"), 0.0, 0.0]] * 6), "effects.mean"),
+    (dict(cov=[[[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]] * 6), "effects.cov"),
+    (dict(kind="hop"), "effects.kinds"),
+])
+def test_malformed_table_names_the_field(change, field):
+    with pytest.raises(ValueError, match=field.replace(".", r"\.").replace("[", r"\[")):
+        EffectModel.from_json(_table(**change))
+
+
+def test_table_without_kick_is_refused():
+    with pytest.raises(ValueError, match="kick"):
+        analytic_effects(["straight", "turn_left"])
+
+
+def test_wrong_format_is_refused():
+    with pytest.raises(ValueError, match="effects.format"):
+        EffectModel.from_json({"format": "something/2", "primitives": []})
+
+
+def test_unknown_action_names_are_refused():
+    with pytest.raises(ValueError, match="actions"):
+        analytic_effects(["straight", "moonwalk", "kick"])
+    with pytest.raises(ValueError, match="action"):
+        nao_plan.Planner(config=nao_plan.PlannerConfig(actions=("straight", "moonwalk", "kick")))
+    with pytest.raises(ValueError, match="actions"):
+        nao_plan.PlannerConfig(actions="everything")
+
+
+def test_every_primitive_has_a_kind_the_relaxed_schema_covers():
+    kinds = {s.kind for s in PRIMITIVES.values()}
+    for k in kinds:
+        nao_plan.RELAXED.row(k)

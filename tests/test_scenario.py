@@ -1,0 +1,72 @@
+import math
+
+import jax
+import numpy as np
+import pytest
+
+import nao_plan
+from nao_plan import Scenario
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return nao_plan.Planner(config=nao_plan.PlannerConfig(depth=2, capacity=8))
+
+
+BASE = dict(robot=(-1.0, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
+
+
+@pytest.mark.parametrize("change,match", [
+    (dict(robot=(math.nan, 0.0, 0.0)), r"robot: must be finite"),
+    (dict(ball=(0.0, math.inf)), r"ball: must be finite"),
+    (dict(robot=(11.0, 0.0, 0.0)), r"robot: must lie on the field, \|x\| <= 10.5 m"),
+    (dict(target=(0.0, 7.5)), r"target: must lie on the field"),
+    (dict(target=(0.5, 0.0)), r"target: must be more than target_radius=1 m from the ball"),
+    (dict(obstacles=((-1.0, 0.05, 0.2),)), r"obstacles\[0\]: the robot's start"),
+    (dict(obstacles=((2.0, 0.0, -0.2),)), r"obstacles\[0\]: must be finite x, y and a radius in \(0, 5\]"),
+])
+def test_bad_scenarios_are_refused_naming_the_field(planner, change, match):
+    with pytest.raises(ValueError, match=match):
+        planner.plan(Scenario(**{**BASE, **change}))
+
+
+def test_wrong_arity_is_refused():
+    with pytest.raises(ValueError, match="robot: must be 3 numbers"):
+        Scenario(robot=(0.0, 0.0), ball=(1.0, 0.0), target=(3.0, 0.0))
+
+
+def test_empty_batch_is_refused(planner):
+    with pytest.raises(ValueError, match="empty"):
+        planner.plan(nao_plan.ScenarioBatch(np.zeros((0, 3)), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 0, 3))))
+    with pytest.raises(ValueError, match="non-empty list"):
+        planner.plan([])
+
+
+def test_batch_error_names_the_scenario(planner):
+    batch = nao_plan.ScenarioBatch(np.zeros((3, 3)), np.array([[1, 0], [1, 0], [1, 0]]),
+                                   np.array([[5, 0], [5, 0], [1.2, 0]]), np.zeros((3, 0, 3)))
+    with pytest.raises(ValueError, match="scenario 2: target"):
+        planner.plan(batch)
+
+
+def test_field_is_configurable():
+    wide = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=2, capacity=8, field=nao_plan.Field(30.0, 20.0)))
+    assert wide.plan(Scenario(robot=(14.0, 0.0, 0.0), ball=(13.0, 0.0), target=(9.0, 0.0))).status in (
+        "planned", "no_plan", "truncated")
+
+
+@pytest.mark.parametrize("value,field", [(0, "depth"), (25, "depth"), (0, "capacity"), (2.5, "depth")])
+def test_bad_config_is_refused(value, field):
+    with pytest.raises(ValueError, match=field):
+        nao_plan.PlannerConfig(**{field: value})
+
+
+def test_random_scenarios_are_reproducible_and_valid():
+    a = nao_plan.random_scenarios(jax.random.key(3), 500)
+    b = nao_plan.random_scenarios(jax.random.key(3), 500)
+    c = nao_plan.random_scenarios(jax.random.key(4), 500)
+    np.testing.assert_array_equal(a.robot, b.robot)
+    assert not np.array_equal(a.robot, c.robot)
+    nao_plan.scenario.validate(a, nao_plan.Field(), 1.0, 0.15)
+    gap = np.hypot(*(a.robot[:, :2] - a.ball).T)
+    assert gap.min() >= 0.5 - 1e-5 and gap.max() <= 5.0 + 1e-5

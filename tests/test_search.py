@@ -1,0 +1,145 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nao_plan
+from nao_plan import PlannerConfig, Reference, Scenario
+from nao_plan.search import Problem, SearchOptions, make_model, search
+from conftest import kick_ready, near_ball_scenarios
+
+ORACLE_DEPTH = 6
+
+
+def _planner(schema="relaxed", actions="paper", **kw):
+    return nao_plan.Planner(config=PlannerConfig(schema=schema, actions=actions, depth=kw.pop("depth", ORACLE_DEPTH),
+                                                 capacity=kw.pop("capacity", 4096), **kw))
+
+
+def behind_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
+    """Robots roughly behind the ball on the kick line: Table I taken literally plans only such scenarios."""
+    rng = np.random.default_rng(seed)
+    ball = rng.uniform([-2, -0.5], [2, 0.5], (n, 2))
+    direction = rng.uniform(-np.pi, np.pi, n)
+    target = ball + rng.uniform(2, 6, (n, 1)) * np.stack([np.cos(direction), np.sin(direction)], 1)
+    back = rng.uniform(0.1, 2.5, (n, 1)) * np.stack([np.cos(direction), np.sin(direction)], 1)
+    robot_xy = ball - back + rng.normal(0, 0.25, (n, 2))
+    heading = direction + rng.normal(0, 0.6, n)
+    return nao_plan.ScenarioBatch(np.column_stack([robot_xy, heading]), ball, target, np.zeros((n, 0, 3)))
+
+
+@pytest.mark.parametrize("schema,scenarios", [("relaxed", near_ball_scenarios(11, 110)),
+                                              ("paper", behind_ball_scenarios(12, 110))])
+def test_vectorised_search_agrees_with_the_recursive_reference(schema, scenarios):
+    """Same optimal depth and same best duration as the paper's Fig. 2 search, on random scenarios."""
+    planner = _planner(schema)
+    plans = planner.plan(scenarios)
+    reference = Reference(planner.effects, planner.schema, planner.config.tolerances)
+    outcomes = {"planned": 0, "no_plan": 0}
+    for i in range(len(scenarios)):
+        got, want = plans[i], reference.plan(scenarios[i], ORACLE_DEPTH)
+        assert got.status != "truncated", i  # the capacity holds every node here: the comparison is exact
+        assert got.found == want.found, (i, got, want)
+        outcomes[got.status] += 1
+        if want.found:
+            assert got.depth == want.depth, (i, got.actions, want.actions)
+            assert math.isclose(got.duration, want.duration, abs_tol=1e-4), i
+            # The vectorised plan is a plan of the reference model: replaying it in float64 scores.
+            states = reference.replay(scenarios[i], got.actions)
+            assert states is not None and states[-1].props["BallTarg"], (i, got.actions)
+    # Both outcomes occur, so the agreement is not vacuous.
+    assert outcomes["planned"] >= 10 and outcomes["no_plan"] >= 10, outcomes
+
+
+def test_pruning_keeps_the_optimum():
+    scenarios = near_ball_scenarios(21, 64)
+    full = _planner().plan(scenarios)
+    for off in (dict(time_bound=False), dict(graphplan_bound=False), dict(dedup_cell=None)):
+        other = _planner(**off).plan(scenarios)
+        np.testing.assert_array_equal(other.found, full.found)
+        np.testing.assert_array_equal(np.where(full.found, other.depth, 0), np.where(full.found, full.depth, 0))
+        np.testing.assert_allclose(np.where(full.found, other.duration, 0), np.where(full.found, full.duration, 0))
+    bounded = _planner().plan(scenarios)
+    unbounded = _planner(time_bound=False, graphplan_bound=False, dedup_cell=None).plan(scenarios)
+    assert bounded.nodes_generated.sum() < unbounded.nodes_generated.sum()
+
+
+def test_kick_ready_start_plans_one_kick():
+    plan = _planner().plan(kick_ready())
+    assert plan.status == "planned" and plan.actions == ("kick",) and plan.duration == 1.0
+    assert plan.steps[-1].propositions["BallTarg"]
+
+
+def test_start_is_goal_plans_nothing(paper_effects):
+    """The search itself: a ball already in the target is a plan of zero actions (the API refuses such input)."""
+    model = make_model(paper_effects, nao_plan.RELAXED)
+    problem = Problem(robot=jnp.zeros((1, 3)), ball=jnp.array([[1.0, 0.0]]), target=jnp.array([[1.2, 0.0]]),
+                      obstacles=jnp.zeros((1, 0, 3)))
+    result = search(model, problem, depth=3, capacity=8)
+    assert bool(result.found[0]) and int(result.depth[0]) == 0 and bool(result.exact[0])
+    assert (np.asarray(result.actions[0]) == -1).all()
+
+
+def test_unsolvable_within_depth_is_a_result():
+    far = Scenario(robot=(-9.0, -6.0, 0.0), ball=(8.0, 5.0), target=(10.0, 5.0))
+    plan = _planner().plan(far)
+    assert plan.status == "no_plan" and not plan.found and plan.actions == () and plan.duration == math.inf
+
+
+def test_depth_cap():
+    scenario = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
+    assert _planner(depth=4).plan(scenario).depth == 4  # straight x3 + kick
+    assert _planner(depth=3).plan(scenario).status == "no_plan"
+    with pytest.raises(ValueError, match=r"depth: must be an integer in \[1, 24\]"):
+        PlannerConfig(depth=0)
+
+
+def test_capacity_overflow_is_reported_not_silent():
+    scenarios = near_ball_scenarios(31, 64)
+    small = _planner(capacity=2).plan(scenarios)
+    large = _planner().plan(scenarios)
+    assert (small.status == small.TRUNCATED).any()
+    exact = small.status != small.TRUNCATED
+    # Where the small search still proves its answer, it is the large search's answer.
+    np.testing.assert_array_equal(small.found[exact], large.found[exact])
+    np.testing.assert_array_equal(small.depth[exact & large.found], large.depth[exact & large.found])
+
+
+def test_obstacles_are_avoided_and_checked_against_the_reference():
+    clear = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
+    blocked = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0), obstacles=((-0.9, 0.1, 0.1),))
+    planner = _planner(actions="full", depth=7)
+    free, around = planner.plan(clear), planner.plan(blocked)
+    assert free.actions == ("straight", "straight", "straight", "kick")
+    assert around.status == "planned" and around.depth > free.depth
+    reference = Reference(planner.effects, planner.schema)
+    assert reference.replay(blocked, free.actions) is None  # the straight line is blocked
+    assert reference.replay(blocked, around.actions)[-1].props["BallTarg"]
+    # An obstacle in the ball's path: no kick may pass through it.
+    wall = Scenario(robot=(-0.25, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0), obstacles=((2.5, 0.0, 0.3),))
+    plan = planner.plan(wall)
+    assert plan.actions != ("kick",)
+
+
+def test_same_seed_same_plans():
+    scenarios = near_ball_scenarios(41, 32)
+    a, b = _planner().plan(scenarios), _planner().plan(scenarios)
+    for field in ("status", "depth", "actions", "poses", "duration"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+
+
+def test_batch_chunks_give_the_same_plans():
+    scenarios = near_ball_scenarios(51, 40)
+    whole = _planner().plan(scenarios)
+    chunked = _planner(chunk=16).plan(scenarios)
+    np.testing.assert_array_equal(whole.actions, chunked.actions)
+    np.testing.assert_array_equal(whole.status, chunked.status)
+
+
+def test_predicted_poses_follow_the_effect_table():
+    plan = _planner().plan(Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0)))
+    xs = [plan.start[0]] + [s.pose[0] for s in plan.steps]
+    np.testing.assert_allclose(np.diff(xs)[:3], 0.6, atol=1e-5)
+    assert "| 1 | straight |" in plan.table()
