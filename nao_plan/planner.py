@@ -87,8 +87,8 @@ class Plan:
     nodes_generated: int
 
     def table(self) -> str:
-        """The plan as the paper's Table II: the position before each action, and the action."""
-        lines = ["| # | action | x (m) | y (m) | theta (rad) | t (s) | HaBall | BallDir | BallTarg |",
+        """The plan as the paper's Table II: the pose and time before each action; the propositions after it."""
+        lines = ["| # | action | x (m) | y (m) | theta (rad) | t (s) | HaBall after | BallDir after | BallTarg after |",
                  "|---|---|---|---|---|---|---|---|---|"]
         x, y, th = self.start
         elapsed = 0.0

@@ -1,0 +1,126 @@
+"""Planner benchmark: latency of one plan, batch throughput, the recursive reference, and what pruning saves.
+
+Every figure is measured in this run, on this machine, and written with the
+machine's description to experiments/results/benchmark_planner/.
+
+    python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import nao_plan
+from nao_plan import PlannerConfig
+
+OUT = Path(__file__).parent / "results" / "benchmark_planner"
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "python": platform.python_version(), "jax": jax.__version__,
+            "device": str(jax.devices()[0]), "date": time.strftime("%Y-%m-%d")}
+
+
+def timed(fn, repeat: int) -> np.ndarray:
+    out = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - start)
+    return np.array(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--batches", default="1,1000,10000")
+    ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
+    ap.add_argument("--latency-calls", type=int, default=200)
+    args = ap.parse_args()
+    batches = [int(b) for b in args.batches.split(",")]
+    results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
+                                                      "capacity": PlannerConfig.capacity}}
+    planner = nao_plan.Planner()
+    scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
+
+    # One plan, after compile: a scenario whose optimal plan is deep (the paper's 10 s horizon, paper actions).
+    probe = planner.plan(scenarios.slice(0, 1000))
+    deep = int(np.flatnonzero(probe.found & (probe.status == probe.PLANNED))[np.argmax(
+        probe.depth[probe.found & (probe.status == probe.PLANNED)])])
+    one = scenarios[deep]
+    planner.plan(one)
+    latency = timed(lambda: planner.plan(one), args.latency_calls)
+    results["one_plan"] = {"scenario": one.__dict__, "depth": planner.plan(one).depth,
+                           "p50_ms": 1e3 * float(np.median(latency)), "p95_ms": 1e3 * float(np.percentile(latency, 95))}
+    print(f"one plan (depth {results['one_plan']['depth']}): p50 {results['one_plan']['p50_ms']:.2f} ms, "
+          f"p95 {results['one_plan']['p95_ms']:.2f} ms")
+
+    throughput = {}
+    for b in batches:
+        part = scenarios.slice(0, b)
+        bench = nao_plan.Planner(config=PlannerConfig(chunk=min(b, PlannerConfig.chunk)))
+        bench.plan(part.slice(0, min(b, bench.config.chunk)))  # compile
+        seconds = float(np.min(timed(lambda: bench.plan(part), 2 if b >= 1000 else 20)))
+        throughput[b] = {"seconds": seconds, "scenarios_per_s": b / seconds}
+        print(f"batch {b}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s)")
+    results["throughput"] = throughput
+
+    # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
+    reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances)
+    k = args.reference
+    start = time.perf_counter()
+    ref_plans = [reference.plan(scenarios[i], 10) for i in range(k)]
+    ref_seconds = time.perf_counter() - start
+    vec = planner.plan(scenarios.slice(0, k))
+    agree = all(bool(vec.found[i]) == r.found and (not r.found or int(vec.depth[i]) == r.depth)
+                for i, r in enumerate(ref_plans) if vec.status[i] != vec.TRUNCATED)
+    best_b = max(throughput)
+    ratio = (k / ref_seconds) ** -1 * throughput[best_b]["scenarios_per_s"]
+    results["reference"] = {"scenarios": k, "seconds": ref_seconds, "scenarios_per_s": k / ref_seconds,
+                            "nodes_mean": float(np.mean([r.nodes for r in ref_plans])),
+                            "agrees_where_exact": agree, f"speedup_vs_batch_{best_b}": ratio}
+    print(f"recursive reference: {k / ref_seconds:.2f} scenarios/s on {k} scenarios "
+          f"({results['reference']['nodes_mean']:.0f} nodes each); batch {best_b} is {ratio:.0f}x faster; "
+          f"agree: {agree}")
+
+    pruning = {}
+    part = scenarios.slice(0, 1000)
+    variants = {"all pruning": {}, "no time bound": {"time_bound": False},
+                "no planning-graph bound": {"graphplan_bound": False}, "no duplicate pruning": {"dedup_cell": None},
+                "none": {"time_bound": False, "graphplan_bound": False, "dedup_cell": None}}
+    for name, change in variants.items():
+        p = nao_plan.Planner(config=PlannerConfig(**change)).plan(part)
+        pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
+                         "nodes_expanded_mean": float(p.nodes_expanded.mean()),
+                         "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),
+                         "truncated": int((p.status == p.TRUNCATED).sum())}
+        print(f"{name}: {pruning[name]}")
+    results["pruning"] = pruning
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "results.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
+    m = results["machine"]
+    lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, {m['device']}, jax {m['jax']}.", "",
+             "| measurement | value |", "|---|---|",
+             f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
+             f"{results['one_plan']['p95_ms']:.2f} ms |"]
+    lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s |" for b, v in throughput.items()]
+    lines += [f"| recursive reference ({k} scenarios) | {k / ref_seconds:.2f} scenarios/s |",
+              f"| batch {best_b} / reference | {ratio:.0f}x |", "", "| pruning (1000 scenarios) | nodes generated "
+              "per scenario | planned | no_plan | truncated |", "|---|---|---|---|---|"]
+    lines += [f"| {n} | {v['nodes_generated_mean']:.0f} | {v['planned']} | {v['no_plan']} | {v['truncated']} |"
+              for n, v in pruning.items()]
+    (OUT / "results.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT}/results.md and results.json")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,221 @@
+"""The `nao-plan` command line: plan one scenario, sweep many, or re-plan the paper's two."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from nao_plan import ACTION_SETS
+from nao_plan.effects import EffectModel
+from nao_plan.planner import Plan, Planner, PlannerConfig
+from nao_plan.scenario import Scenario, random_scenarios
+from nao_plan.schema import SCHEMAS
+
+PAPER_SCENARIOS = {
+    "experience_1": Scenario(robot=(-1.7, -1.11, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
+    "experience_2": Scenario(robot=(-3.09, 0.37, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
+}
+# The paper's Table II: the robot's position before each of its six actions (experience 1).
+PAPER_TABLE_II = ((-1.72624, -1.11048), (-1.12624, -1.11048), (-0.526237, -1.11048), (-0.526237, -1.11048),
+                  (-0.526237, -1.11048), (-0.00301497, -0.515413))
+
+
+def _numbers(n: int):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}") from None
+        if len(values) != n:
+            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers, got {text!r}")
+        return values
+
+    return parse
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan (default 10)")
+    p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
+    p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
+    p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer")
+    p.add_argument("--effects", type=Path, help="an effect table (JSON) instead of the default")
+
+
+def _planner(args) -> Planner:
+    effects = EffectModel.load(args.effects) if args.effects else None
+    config = PlannerConfig(depth=args.depth, actions=args.actions, schema=args.schema, capacity=args.capacity,
+                           **({"chunk": args.chunk} if getattr(args, "chunk", None) else {}))
+    return Planner(effects, config)
+
+
+def _plan_json(plan: Plan) -> dict:
+    return {"status": plan.status, "found": plan.found, "depth": plan.depth,
+            "duration": plan.duration if math.isfinite(plan.duration) else None,
+            "success_probability": plan.success_probability, "nodes_expanded": plan.nodes_expanded,
+            "start": plan.start,
+            "steps": [{"action": s.action, "duration": s.duration, "pose": s.pose, "ball": s.ball,
+                       "propositions": s.propositions} for s in plan.steps]}
+
+
+def _describe(plan: Plan) -> str:
+    head = f"status: {plan.status}"
+    if plan.found:
+        head += f", {plan.depth} actions, {plan.duration:.2f} s: " + " -> ".join(plan.actions)
+    else:
+        head += f" (searched {plan.depth} layers)"
+    return head + f"\nnodes expanded: {plan.nodes_expanded}, generated: {plan.nodes_generated}\n" + (
+        plan.table() if plan.found else "")
+
+
+def cmd_plan(args) -> int:
+    planner = _planner(args)
+    scenario = Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
+    plan = planner.plan(scenario)
+    print(json.dumps(_plan_json(plan), indent=1) if args.json else _describe(plan))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    import jax
+    from tqdm import tqdm
+
+    from nao_plan.plotting import plot_sweep
+
+    if args.n < 1:
+        raise ValueError(f"--n: must be >= 1 (got {args.n})")
+    planner = _planner(args)
+    scenarios = random_scenarios(jax.random.key(args.seed), args.n)
+    warm = planner.plan_batch(scenarios.slice(0, 1))  # compile outside the timing
+    del warm
+    start = time.perf_counter()
+    with tqdm(total=args.n, unit="scenario", disable=args.quiet) as bar:
+        plans = planner.plan_batch(scenarios, progress=bar.update)
+    seconds = time.perf_counter() - start
+    found = plans.found
+    counts = {name: int((plans.status == code).sum()) for code, name in enumerate(plans.STATUS_NAMES)}
+    durations = plans.duration[found]
+    summary = {
+        "scenarios": args.n, "seed": args.seed, "actions": args.actions, "schema": args.schema,
+        "depth": args.depth, "capacity": args.capacity, "status": counts, "solved_rate": float(found.mean()),
+        "depth_histogram": np.bincount(plans.depth[found], minlength=args.depth + 1).tolist(),
+        "duration_s": ({"mean": float(durations.mean()), "p50": float(np.median(durations)),
+                        "p95": float(np.percentile(durations, 95)), "max": float(durations.max())}
+                       if found.any() else None),
+        "planning_time_s": seconds, "scenarios_per_s": args.n / seconds,
+        "nodes_expanded_mean": float(plans.nodes_expanded.mean()),
+        "effects": dict(planner.effects.provenance),
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    rows = ["| quantity | value |", "|---|---|"]
+    rows += [f"| scenarios | {args.n} (seed {args.seed}) |", f"| actions / schema / depth | {args.actions} / "
+             f"{args.schema} / {args.depth} |"]
+    rows += [f"| {k} | {v} ({v / args.n:.1%}) |" for k, v in counts.items()]
+    if summary["duration_s"]:
+        d = summary["duration_s"]
+        rows.append(f"| plan duration mean / p50 / p95 | {d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s |")
+    rows.append(f"| depth histogram (0..{args.depth}) | {summary['depth_histogram']} |")
+    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.0f} scenarios/s) |")
+    (out / "summary.md").write_text("\n".join(rows) + "\n")
+    with open(out / "plans.csv", "w") as f:
+        f.write("robot_x,robot_y,robot_theta,ball_x,ball_y,target_x,target_y,status,depth,duration,actions\n")
+        for i in range(len(plans)):
+            p = plans[i]
+            f.write(",".join(f"{v:.4f}" for v in (*scenarios.robot[i], *scenarios.ball[i], *scenarios.target[i]))
+                    + f",{p.status},{p.depth},{p.duration:.3f},{' '.join(p.actions)}\n")
+    plot_sweep(out / "sweep.png", plans, f"{args.n} scenarios, actions {args.actions}, schema {args.schema}")
+    print("\n".join(rows))
+    print(f"wrote {out}/summary.md, summary.json, plans.csv, sweep.png")
+    return 0
+
+
+def cmd_paper(args) -> int:
+    from nao_plan.plotting import plot_tree
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = ["# The paper's two experiences, re-planned", "",
+              "Ball (0, 0), target (7, 0); robot heading 0 (the paper does not give it).", ""]
+    results = {}
+    for actions in ("paper", "full"):
+        args.actions = actions
+        planner = _planner(args)
+        for name, scenario in PAPER_SCENARIOS.items():
+            plan = planner.plan(scenario)
+            results[f"{name}/{actions}"] = _plan_json(plan)
+            print(f"{name}, robot {scenario.robot[:2]}, actions {actions}, schema {args.schema}:\n{_describe(plan)}\n")
+            report += [f"## {name}: robot at {scenario.robot[:2]}, action set `{actions}`", "",
+                       _describe(plan).replace("\n", "\n\n", 1), ""]
+            figure = out / f"fig8_{name}_{actions}.png"
+            plot_tree(figure, scenario, planner.explore(scenario), planner.effects.names,
+                      f"{name}, actions {actions}: {plan.status}" + (f", {plan.depth} actions" if plan.found else ""))
+            report += [f"![explored tree]({figure.name})", ""]
+    report += ["## The paper's Table II (experience 1), for comparison", "",
+               "| # | x (m) | y (m) |", "|---|---|---|"]
+    report += [f"| {i} | {x} | {y} |" for i, (x, y) in enumerate(PAPER_TABLE_II, 1)]
+    (out / "table2.md").write_text("\n".join(report) + "\n")
+    (out / "plans.json").write_text(json.dumps(results, indent=1) + "\n")
+    print(f"wrote {out}/table2.md, plans.json and the fig8_*.png trees")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    top = argparse.ArgumentParser(prog="nao-plan", description=__doc__)
+    sub = top.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan one scenario")
+    p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH")
+    p.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y")
+    p.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y")
+    p.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="repeatable")
+    p.add_argument("--json", action="store_true", help="print the plan as JSON")
+    _common(p)
+    p.set_defaults(run=cmd_plan)
+    s = sub.add_parser("sweep", help="plan N random scenarios and summarise")
+    s.add_argument("--n", type=int, default=10_000)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="nao-plan-out/sweep")
+    s.add_argument("--chunk", type=int, help="scenarios per compiled call")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    _common(s)
+    s.set_defaults(run=cmd_sweep)
+    q = sub.add_parser("paper", help="re-plan the paper's two experiences; write Table II and Fig. 8 analogues")
+    q.add_argument("--out", default="nao-plan-out/paper")
+    _common(q)
+    q.set_defaults(run=cmd_paper)
+    return top
+
+
+_POINT_FLAGS = ("--robot", "--ball", "--target", "--obstacle")
+
+
+def _join_points(argv: list[str]) -> list[str]:
+    """``--robot -1.7,-1.11,0`` as ``--robot=-1.7,-1.11,0``: argparse would read a leading minus as a flag."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in _POINT_FLAGS and i + 1 < len(argv):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(_join_points(list(sys.argv[1:] if argv is None else argv)))
+    try:
+        return args.run(args)
+    except (ValueError, OSError) as err:
+        print(f"nao-plan: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,77 @@
+"""Figures: the explored tree with the chosen plan (the paper's Fig. 8), and sweep histograms."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nao_plan.scenario import Scenario
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_tree(path, scenario: Scenario, result, action_names, title: str = "") -> None:
+    """Every explored node as a segment from its parent, the chosen plan on top (`result`: one `SearchResult`)."""
+    plt = _pyplot()
+    tree = result.tree
+    fig, ax = plt.subplots(figsize=(8, 6))
+    segments = 0
+    for d in range(1, tree.valid.shape[0]):
+        valid = np.flatnonzero(tree.valid[d])
+        if not len(valid):
+            continue
+        parents = tree.parent[d, valid]
+        xy0, xy1 = tree.pose[d - 1, parents, :2], tree.pose[d, valid, :2]
+        ax.plot(np.stack([xy0[:, 0], xy1[:, 0]]), np.stack([xy0[:, 1], xy1[:, 1]]), color="0.75", lw=0.4,
+                zorder=1)
+        segments += len(valid)
+    if bool(result.found):
+        n = int(result.depth)
+        poses = result.poses[: n + 1]
+        ax.plot(poses[:, 0], poses[:, 1], "-o", color="tab:red", ms=3, lw=1.5, zorder=3, label="plan")
+        for k in range(n):
+            ax.annotate(action_names[int(result.actions[k])], poses[k + 1, :2], fontsize=6, color="tab:red",
+                        xytext=(3, 3), textcoords="offset points")
+        ball = result.ball[n]
+        ax.plot([scenario.ball[0], ball[0]], [scenario.ball[1], ball[1]], "--", color="tab:orange", lw=1,
+                label="predicted ball path")
+    x, y, th = scenario.robot
+    ax.arrow(x, y, 0.3 * np.cos(th), 0.3 * np.sin(th), width=0.02, color="tab:blue", zorder=4)
+    ax.plot(*scenario.ball, "o", color="tab:orange", ms=8, label="ball", zorder=4)
+    ax.plot(*scenario.target, "x", color="k", ms=10, mew=2, label="target", zorder=4)
+    for ox, oy, r in scenario.obstacles:
+        ax.add_patch(plt.Circle((ox, oy), r, color="tab:purple", alpha=0.5))
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or f"explored tree: {segments} nodes")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def plot_sweep(path, plans, title: str) -> None:
+    """Depth and duration histograms of a sweep's plans."""
+    plt = _pyplot()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    found = plans.found
+    depth_max = plans.actions.shape[1]
+    left.bar(np.arange(depth_max + 1), np.bincount(plans.depth[found], minlength=depth_max + 1), color="tab:blue")
+    left.set_xlabel("actions in the plan")
+    left.set_ylabel("scenarios")
+    left.set_title(f"solved {found.mean():.1%} of {len(plans)}")
+    if found.any():
+        right.hist(plans.duration[found], bins=20, color="tab:green")
+    right.set_xlabel("plan duration (s)")
+    right.set_title("durations of the plans")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

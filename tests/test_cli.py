@@ -1,0 +1,46 @@
+import json
+
+import pytest
+
+from nao_plan import cli
+
+
+def test_plan_json(capsys):
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "planned" and [s["action"] for s in out["steps"]] == ["straight"] * 3 + ["kick"]
+
+
+def test_plan_table(capsys):
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--depth", "5"]) == 0
+    assert "| 4 | kick |" in capsys.readouterr().out
+
+
+def test_bad_input_is_one_line_and_exit_2(capsys):
+    assert cli.main(["plan", "--robot", "-2,0,0", "--ball", "0,0", "--target", "0.3,0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("nao-plan: error: target:")
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["plan", "--robot", "1,2", "--ball", "0,0", "--target", "3,0"])
+    assert exit_info.value.code == 2
+    assert cli.main(["plan", "--robot", "0,0,0", "--ball", "1,0", "--target", "3,0", "--depth", "99"]) == 2
+    assert "depth: must be an integer in [1, 24]" in capsys.readouterr().err
+
+
+def test_sweep_writes_a_summary(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--n", "40", "--seed", "1", "--out", str(out), "--depth", "6", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenarios"] == 40 and sum(summary["status"].values()) == 40
+    assert sum(summary["depth_histogram"]) == summary["status"]["planned"] + sum(
+        1 for line in (out / "plans.csv").read_text().splitlines()[1:] if ",truncated," in line and line.split(",")[-1])
+    assert (out / "sweep.png").stat().st_size > 0 and "| planned |" in (out / "summary.md").read_text()
+
+
+def test_paper_writes_table_and_trees(tmp_path):
+    assert cli.main(["paper", "--out", str(tmp_path)]) == 0
+    table = (tmp_path / "table2.md").read_text()
+    assert "experience_1" in table and "-1.72624" in table
+    assert len(list(tmp_path.glob("fig8_*.png"))) == 4
+    plans = json.loads((tmp_path / "plans.json").read_text())
+    assert plans["experience_1/full"]["status"] == "planned"
