@@ -13,7 +13,7 @@ from nao_plan.propositions import Tolerances
 from nao_plan.reference import Reference
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, random_scenarios
 from nao_plan.schema import ANY, PAPER, RELAXATIONS, RELAXED, ActionSchema, Schema
-from nao_plan.search import SearchOptions, SearchResult, make_model, search
+from nao_plan.layered import SearchOptions, SearchResult, make_model, search
 
 __all__ = [
     "ACTION_SETS", "ANY", "ActionSchema", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",

@@ -3,7 +3,7 @@
 `Planner` binds a configuration and an effect table, checks both eagerly and
 compiles the vectorised search once per batch shape.  `plan` is a shortcut that
 keeps one `Planner` per configuration.  For your own `jit`/`vmap`, use
-`nao_plan.search.search` directly.
+`nao_plan.search` directly.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from nao_plan import schema as schema_lib
-from nao_plan import search as search_lib
+from nao_plan import layered
 from nao_plan.effects import PRIMITIVES, EffectModel, action_set, analytic_effects
 from nao_plan.propositions import NAMES as PROPOSITIONS
 from nao_plan.propositions import Tolerances
@@ -46,7 +46,7 @@ class PlannerConfig:
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 raise ValueError(f"{name}: must be an integer in [{lo}, {hi}] (got {v!r})")
 
-        integer("depth", 1, search_lib.MAX_DEPTH)
+        integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         integer("chunk", 1, 1 << 20)
         if self.dedup_cell is not None:
@@ -158,18 +158,18 @@ class Planner:
         self.effects = library if config.actions is None else library.select(action_set(config.actions))
         self.config = config
         self.schema = schema_lib.get(config.schema)
-        self.options = search_lib.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
+        self.options = layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
                                                 graphplan_bound=config.graphplan_bound,
                                                 dedup_cell=config.dedup_cell)
-        self.model = search_lib.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
+        self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
         self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
         self._batched = jax.jit(self._search_batch)
-        self._tree = jax.jit(functools.partial(search_lib.search, depth=config.depth, capacity=config.capacity,
+        self._tree = jax.jit(functools.partial(layered.search, depth=config.depth, capacity=config.capacity,
                                                options=self.options))
 
     def _search_batch(self, model, problems):
         cfg = self.config
-        run = functools.partial(search_lib.search, depth=cfg.depth, capacity=cfg.capacity, options=self.options)
+        run = functools.partial(layered.search, depth=cfg.depth, capacity=cfg.capacity, options=self.options)
         result = run(model, problems)
         survival = jnp.where(result.actions >= 0, self._log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
         status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
@@ -189,8 +189,8 @@ class Planner:
         return batch
 
     @staticmethod
-    def problems(batch: ScenarioBatch) -> search_lib.Problem:
-        return search_lib.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
+    def problems(batch: ScenarioBatch) -> layered.Problem:
+        return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                   target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
 
     def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
@@ -213,7 +213,7 @@ class Planner:
             return self.plan_batch(scenario)[0]
         return self.plan_batch(scenario)
 
-    def explore(self, scenario: Scenario) -> search_lib.SearchResult:
+    def explore(self, scenario: Scenario) -> layered.SearchResult:
         """The whole search of one scenario, explored tree included (for plots and inspection)."""
         batch = self.check(scenario)
         return jax.tree.map(lambda x: x[0], jax.device_get(self._tree(self.model, self.problems(batch))))

@@ -21,7 +21,6 @@ import math
 
 import jax.numpy as jnp
 
-from nao_plan import geometry
 
 HA_BALL, BALL_DIR, BALL_TARG = 0, 1, 2
 NAMES = ("HaBall", "BallDir", "BallTarg")  # index order of the proposition axis
@@ -69,23 +68,34 @@ class Tolerances:
         return math.hypot(half_depth, self.kick_half_width) + 2 * self.kick_centre * math.sin(self.heading / 2)
 
 
-def evaluate(pose, ball, target, tol: Tolerances):
-    """[3] bool: HaBall, BallDir, BallTarg of one state.  pose [3], ball [2], target [2]."""
-    local = geometry.to_frame(pose, ball)
-    ha_ball = ((local[0] >= tol.kick_near) & (local[0] <= tol.kick_far)
-               & (jnp.abs(local[1]) <= tol.kick_half_width))
-    to_target = target - ball
-    ball_targ = jnp.hypot(to_target[0], to_target[1]) <= tol.target_radius
-    heading_error = geometry.wrap_angle(pose[2] - jnp.arctan2(to_target[1], to_target[0]))
-    ball_dir = ball_targ | (jnp.abs(heading_error) <= tol.heading)
-    return jnp.stack([ha_ball, ball_dir, ball_targ])
+def evaluate(x, y, c, s, bx, by, tx, ty, tol: Tolerances):
+    """HaBall, BallDir, BallTarg of one state, from scalars: the robot at (x, y) with heading (c, s) = (cos, sin),
+    the ball at (bx, by), the target at (tx, ty).
+
+    Scalars in, scalars out, so that vmapped over nodes and actions every array
+    is [nodes, actions] with no small trailing axis (XLA on a CPU vectorises those
+    poorly).  BallDir compares cosines: |heading error| <= tol iff cos(error) >= cos(tol).
+    """
+    dx, dy = bx - x, by - y
+    ahead, left = c * dx + s * dy, -s * dx + c * dy
+    ha_ball = (ahead >= tol.kick_near) & (ahead <= tol.kick_far) & (jnp.abs(left) <= tol.kick_half_width)
+    distance, ux, uy = ball_to_target(bx, by, tx, ty)
+    ball_targ = distance <= tol.target_radius
+    ball_dir = ball_targ | (c * ux + s * uy >= math.cos(tol.heading))
+    return ha_ball, ball_dir, ball_targ
 
 
-def kicked_ball(ball, direction, distance, target, tol: Tolerances):
-    """[2]: where a ball kicked along `direction` (rad) for `distance` (m) comes to rest."""
-    unit = jnp.stack([jnp.cos(direction), jnp.sin(direction)])
-    along = jnp.clip(jnp.dot(target - ball, unit), 0.0, distance)
-    closest = ball + along * unit
-    gap = closest - target
-    caught = jnp.hypot(gap[0], gap[1]) <= tol.target_radius
-    return jnp.where(caught, closest, ball + distance * unit)
+def ball_to_target(bx, by, tx, ty):
+    """The distance from the ball to the target and the unit vector (ux, uy) of that direction (zero if none)."""
+    gx, gy = tx - bx, ty - by
+    distance = jnp.hypot(gx, gy)
+    inv = 1.0 / jnp.maximum(distance, 1e-9)
+    return distance, gx * inv, gy * inv
+
+
+def kicked_ball(bx, by, ux, uy, distance, tx, ty, tol: Tolerances):
+    """Where a ball at (bx, by) kicked along the unit vector (ux, uy) for `distance` (m) comes to rest."""
+    along = jnp.clip((tx - bx) * ux + (ty - by) * uy, 0.0, distance)
+    cx, cy = bx + along * ux, by + along * uy
+    caught = jnp.hypot(cx - tx, cy - ty) <= tol.target_radius
+    return jnp.where(caught, cx, bx + distance * ux), jnp.where(caught, cy, by + distance * uy)

@@ -75,6 +75,8 @@ class SearchModel:
     """The effect table and schema as device arrays, A actions."""
 
     delta: jax.Array  # [A, 3] mean displacement in the robot frame
+    turn_cs: jax.Array  # [A, 2] cosine and sine of each primitive's heading change
+    kick_cs: jax.Array  # [A, 2] cosine and sine of each kick's direction offset
     duration: jax.Array  # [A]
     kick: jax.Array  # [A, 2] ball travel (m), direction offset (rad)
     is_kick: jax.Array  # [A] bool
@@ -109,7 +111,8 @@ def make_model(effects: EffectModel, schema: Schema) -> SearchModel:
     kick_needs = {p: all(dict(r.pre).get(p) is True for r in kick_rows) for p in ("HaBall", "BallDir")}
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     return SearchModel(
-        delta=f32(effects.mean), duration=f32(effects.duration), kick=f32(effects.kick),
+        delta=f32(effects.mean), turn_cs=f32(np.stack([np.cos(effects.mean[:, 2]), np.sin(effects.mean[:, 2])], 1)),
+        kick_cs=f32(np.stack([np.cos(effects.kick[:, 1]), np.sin(effects.kick[:, 1])], 1)), duration=f32(effects.duration), kick=f32(effects.kick),
         is_kick=jnp.asarray(~walking), path=f32(path), pre_mask=jnp.asarray(compiled.pre_mask),
         pre_value=jnp.asarray(compiled.pre_value), eff_code=jnp.asarray(compiled.eff_code),
         goal_level=jnp.asarray(graphplan.goal_levels(schema, set(effects.kinds)), jnp.int32),
@@ -181,18 +184,16 @@ class SearchResult:
     nodes_generated: jax.Array  # [] int32: successors that passed preconditions, effects and obstacles
 
 
-def _actions_to_go(model: SearchModel, options: SearchOptions, pose, ball, props, target):
-    """Admissible lower bound [] int32 on the actions (kick included) from this node to a goal."""
+def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, by, ha, dr, tg, tx, ty):
+    """Admissible lower bound (int32 scalar) on the actions, kick included, from this node to a goal."""
     tol = options.tolerances
     h = jnp.int32(0)
     if options.time_bound:
-        to_target = target - ball
-        direction = jnp.arctan2(to_target[1], to_target[0])
-        # Every kick pose lies in a disc of radius `kick_disc` around `centre`, behind the ball.
-        centre = ball - tol.kick_centre * jnp.stack([jnp.cos(direction), jnp.sin(direction)])
-        gap = centre - pose[:2]
-        distance = jnp.maximum(jnp.hypot(gap[0], gap[1]) - tol.kick_disc - _EPS_M, 0.0) * model.kick_needs_ball
-        error = geometry.wrap_angle(direction - pose[2])  # the turn that aligns, counter-clockwise
+        _, ux, uy = propositions.ball_to_target(bx, by, tx, ty)
+        # Every kick pose lies in a disc of radius `kick_disc` around a centre behind the ball.
+        gap = jnp.hypot(bx - tol.kick_centre * ux - x, by - tol.kick_centre * uy - y)
+        distance = jnp.maximum(gap - tol.kick_disc - _EPS_M, 0.0) * model.kick_needs_ball
+        error = jnp.arctan2(c * uy - s * ux, c * ux + s * uy)  # the aligning turn, counter-clockwise
         # One-way primitives must turn the long way round when the short way is the other way.
         one_way = jnp.mod(model.turn_sign * error, 2 * jnp.pi)
         turn = jnp.where(model.turn_sign == 0, jnp.abs(error), jnp.where(one_way > 2 * jnp.pi - tol.heading, 0.0,
@@ -202,68 +203,102 @@ def _actions_to_go(model: SearchModel, options: SearchOptions, pose, ball, props
         stuck = ((distance > 0) & ~model.can_move) | ((turn > 0) & ~jnp.any(model.step_dual[:, 1] > 0))
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
     if options.graphplan_bound:
-        index = jnp.sum(props.astype(jnp.int32) * jnp.array([1, 2, 4]))
-        h = jnp.maximum(h, model.goal_level[index])
-    return jnp.where(props[BALL_TARG], 0, h)
+        # The 8-entry table by selects, not a gather (cheaper per element on a CPU).
+        level = model.goal_level
+        pick = lambda t: jnp.where(dr, jnp.where(ha, level[t + 3], level[t + 2]), jnp.where(ha, level[t + 1],
+                                                                                             level[t]))
+        h = jnp.maximum(h, jnp.where(tg, pick(4), pick(0)))
+    return jnp.where(tg, 0, h)
 
 
-def _expand(model: SearchModel, options: SearchOptions, problem: Problem, pose, ball, props, valid, a):
-    """Apply action `a` to one node: the successor and whether the model allows it."""
+def _action_rows(model: SearchModel) -> dict:
+    """Per-action scalars of the model, [A] each: `_expand` is vmapped over them (in_axes 0).
+
+    Vmapping over rows, rather than indexing the model's tables with a vmapped
+    action index, keeps XLA from element-wise gathers; splitting every small axis
+    keeps each array [nodes, actions].
+    """
+    rows = dict(dx=model.delta[:, 0], dy=model.delta[:, 1], dth=model.delta[:, 2], turn_c=model.turn_cs[:, 0],
+                turn_s=model.turn_cs[:, 1], kick_c=model.kick_cs[:, 0], kick_s=model.kick_cs[:, 1],
+                kick_distance=model.kick[:, 0], is_kick=model.is_kick, path_x=model.path[..., 0],
+                path_y=model.path[..., 1])
+    for p in range(model.pre_mask.shape[1]):
+        rows[f"pre_mask{p}"], rows[f"pre_value{p}"] = model.pre_mask[:, p], model.pre_value[:, p]
+        rows[f"eff_code{p}"] = model.eff_code[:, p]
+    return rows
+
+
+def _expand(model: SearchModel, options: SearchOptions, problem: Problem, node: dict, act: dict):
+    """Apply one action (`act`: its scalars from `_action_rows`) to one node (`node`: scalars).
+
+    Returns the successor's scalars, whether the model allows it, and its bound.
+    The node's heading (c, s) is computed once per node; the successor's comes
+    by rotation, so a successor costs no trigonometric call but the bound's one
+    arctangent.
+    """
     tol = options.tolerances
-    new_pose = geometry.compose(pose, model.delta[a])
-    direction = pose[2] + model.kick[a, 1]
-    kicked = propositions.kicked_ball(ball, direction, model.kick[a, 0], problem.target, tol)
-    new_ball = jnp.where(model.is_kick[a], kicked, ball)
-    new_props = propositions.evaluate(new_pose, new_ball, problem.target, tol)
+    tx, ty = problem.target[0], problem.target[1]
+    x, y, c, s = node["x"], node["y"], node["c"], node["s"]
+    nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
+    nth = geometry.wrap_angle(node["th"] + act["dth"])
+    nc, ns = c * act["turn_c"] - s * act["turn_s"], s * act["turn_c"] + c * act["turn_s"]
+    kbx, kby = propositions.kicked_ball(node["bx"], node["by"], c * act["kick_c"] - s * act["kick_s"],
+                                        s * act["kick_c"] + c * act["kick_s"], act["kick_distance"], tx, ty, tol)
+    nbx, nby = jnp.where(act["is_kick"], kbx, node["bx"]), jnp.where(act["is_kick"], kby, node["by"])
+    new_props = propositions.evaluate(nx, ny, nc, ns, nbx, nby, tx, ty, tol)
 
-    applicable = valid & jnp.all(~model.pre_mask[a] | (props == model.pre_value[a]))
-    code = model.eff_code[a]
-    # KEEP: unchanged; SET_*: the guaranteed value; FREE: the geometry decides.
-    wanted = jnp.where(code == KEEP, props, code == SET_TRUE)
-    consistent = jnp.all((code == FREE) | (new_props == wanted))
+    allowed = node["valid"]
+    for p, (old, new) in enumerate(zip((node["ha"], node["dr"], node["tg"]), new_props)):
+        allowed &= ~act[f"pre_mask{p}"] | (old == act[f"pre_value{p}"])
+        code = act[f"eff_code{p}"]
+        # KEEP: unchanged; SET_*: the guaranteed value; FREE: the geometry decides.
+        allowed &= (code == FREE) | (new == jnp.where(code == KEEP, old, code == SET_TRUE))
 
-    obstacle_xy, radius = problem.obstacles[:, :2], problem.obstacles[:, 2]
+    ox, oy, radius = problem.obstacles[:, 0], problem.obstacles[:, 1], problem.obstacles[:, 2]
     active = radius > 0  # radius 0 pads a batch to a common obstacle count
-    points = jax.vmap(lambda d: geometry.compose(pose, d)[:2])(model.path[a])  # [S, 2]
-    gaps = jnp.hypot(points[:, None, 0] - obstacle_xy[None, :, 0], points[:, None, 1] - obstacle_xy[None, :, 1])
-    robot_clear = jnp.all(~active[None, :] | (gaps > radius[None, :] + tol.robot_radius))
-    ball_gaps = jax.vmap(lambda o: geometry.segment_distance(ball, new_ball, o))(obstacle_xy)
-    ball_clear = ~model.is_kick[a] | jnp.all(~active | (ball_gaps > radius + tol.ball_radius))
-    allowed = applicable & consistent & robot_clear & ball_clear
-    return new_pose, new_ball, new_props, allowed
+    px = x + c * act["path_x"] - s * act["path_y"]  # [S] points along the primitive
+    py = y + s * act["path_x"] + c * act["path_y"]
+    gaps = jnp.hypot(px[:, None] - ox[None, :], py[:, None] - oy[None, :])
+    allowed &= jnp.all(~active[None, :] | (gaps > radius[None, :] + tol.robot_radius))
+    start, end = jnp.stack([node["bx"], node["by"]]), jnp.stack([nbx, nby])
+    ball_gaps = jax.vmap(lambda o: geometry.segment_distance(start, end, o))(problem.obstacles[:, :2])
+    allowed &= ~act["is_kick"] | jnp.all(~active | (ball_gaps > radius + tol.ball_radius))
+    bound = _actions_to_go(model, options, nx, ny, nc, ns, nbx, nby, *new_props, tx, ty)
+    return dict(x=nx, y=ny, th=nth, bx=nbx, by=nby, ha=new_props[0], dr=new_props[1], tg=new_props[2],
+                allowed=allowed, bound=bound)
 
 
 def _root_layer(problem: Problem, options: SearchOptions, capacity: int):
-    pose = problem.robot.at[2].set(geometry.wrap_angle(problem.robot[2]))
-    props = propositions.evaluate(pose, problem.ball, problem.target, options.tolerances)
+    x, y, th = problem.robot[0], problem.robot[1], geometry.wrap_angle(problem.robot[2])
+    props = jnp.stack(propositions.evaluate(x, y, jnp.cos(th), jnp.sin(th), problem.ball[0], problem.ball[1],
+                                            problem.target[0], problem.target[1], options.tolerances))
     first = jnp.arange(capacity) == 0
     return dict(
-        pose=jnp.zeros((capacity, 3)).at[0].set(pose), ball=jnp.zeros((capacity, 2)).at[0].set(problem.ball),
+        pose=jnp.zeros((capacity, 3)).at[0].set(jnp.stack([x, y, th])),
+        ball=jnp.zeros((capacity, 2)).at[0].set(problem.ball),
         props=jnp.zeros((capacity, props.shape[0]), bool).at[0].set(props), elapsed=jnp.zeros(capacity),
         parent=jnp.full(capacity, NO_PARENT, jnp.int32), action=jnp.full(capacity, NO_ACTION, jnp.int32),
         valid=first)
 
 
-def _duplicates(options: SearchOptions, pose, ball, props, elapsed, keep):
+def _duplicates(options: SearchOptions, succ: dict, elapsed, keep):
     """[N] bool: successors that an earlier-or-faster one in the same grid cell makes redundant."""
     cell_xy, cell_th = options.dedup_cell
-    n = pose.shape[0]
-    cells = jnp.concatenate([
-        jnp.floor(pose[:, :2] / cell_xy), jnp.floor(pose[:, 2:] / cell_th), jnp.floor(ball / cell_xy),
-        props.astype(jnp.float32)], axis=1).astype(jnp.int32)  # [N, 8]
+    n = elapsed.shape[0]
+    cells = [jnp.floor(succ[k] / cell).astype(jnp.int32)
+             for k, cell in (("x", cell_xy), ("y", cell_xy), ("th", cell_th), ("bx", cell_xy), ("by", cell_xy))]
+    cells += [succ[k].astype(jnp.int32) for k in ("ha", "dr", "tg")]
     size = 1 << max(1, (2 * n - 1).bit_length())  # a power of two >= 2N: few collisions
-    primes = jnp.array([73856093, 19349663, 83492791, 49979687, 97623451, 1, 2, 4], jnp.uint32)
-    mixed = cells.astype(jnp.uint32) * primes  # wraps modulo 2**32
-    digest = mixed[:, 0]
-    for column in range(1, mixed.shape[1]):
-        digest = digest ^ mixed[:, column]
-    slot = (digest % size).astype(jnp.int32)
-    slot = jnp.where(keep, slot, size)  # masked successors take no part
+    primes = (73856093, 19349663, 83492791, 49979687, 97623451, 1, 2, 4)
+    digest = jnp.zeros(n, jnp.uint32)
+    for cell, prime in zip(cells, primes):
+        digest = digest ^ (cell.astype(jnp.uint32) * jnp.uint32(prime))  # wraps modulo 2**32
+    slot = jnp.where(keep, (digest % size).astype(jnp.int32), size)  # masked successors take no part
     fastest = jnp.full(size + 1, jnp.inf).at[slot].min(elapsed)
     tied = keep & (elapsed == fastest[slot])
     winner = jnp.full(size + 1, n, jnp.int32).at[jnp.where(tied, slot, size)].min(jnp.arange(n, dtype=jnp.int32))
     w = winner[slot]
-    same_cell = jnp.all(cells[jnp.minimum(w, n - 1)] == cells, axis=1)
+    same_cell = functools.reduce(jnp.logical_and, [cell[jnp.minimum(w, n - 1)] == cell for cell in cells])
     # A hash collision between different cells keeps both: never prune what is not a duplicate.
     return keep & (w != jnp.arange(n)) & (w < n) & same_cell
 
@@ -289,31 +324,35 @@ def _next_layer(model: SearchModel, options: SearchOptions, problem: Problem, la
                 capacity: int):
     """Layer d+1 of one scenario from its layer d (d is shared by the batch, so it is not vmapped)."""
     num_actions = model.delta.shape[0]
-    actions = jnp.arange(num_actions)
     parents = jnp.repeat(jnp.arange(capacity, dtype=jnp.int32), num_actions)
-    action_of = jnp.tile(actions.astype(jnp.int32), capacity)
-    expand = jax.vmap(jax.vmap(functools.partial(_expand, model, options, problem),
-                               in_axes=(None, None, None, None, 0)), in_axes=(0, 0, 0, 0, None))
-    new_pose, new_ball, new_props, allowed = expand(layer["pose"], layer["ball"], layer["props"], layer["valid"],
-                                                    actions)
-    new_pose, new_ball, new_props = (x.reshape((-1,) + x.shape[2:]) for x in (new_pose, new_ball, new_props))
-    allowed = allowed.reshape(-1)
+    action_of = jnp.tile(jnp.arange(num_actions, dtype=jnp.int32), capacity)
+    th = layer["pose"][:, 2]
+    node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=th, c=jnp.cos(th), s=jnp.sin(th),
+                bx=layer["ball"][:, 0], by=layer["ball"][:, 1], ha=layer["props"][:, 0], dr=layer["props"][:, 1],
+                tg=layer["props"][:, 2], valid=layer["valid"])
+    # One vmap over the flat [C * A] successor axis (node-major), so that every array is born in the layout the
+    # selection below reads.
+    flat_nodes = {k: jnp.repeat(v, num_actions) for k, v in node.items()}
+    flat_rows = {k: jnp.tile(v, (capacity,) + (1,) * (v.ndim - 1)) for k, v in _action_rows(model).items()}
+    succ = jax.vmap(functools.partial(_expand, model, options, problem))(flat_nodes, flat_rows)
+    allowed = succ["allowed"]
     elapsed = layer["elapsed"][parents] + model.duration[action_of]
-    bound = d + 1 + jax.vmap(lambda p, b, q: _actions_to_go(model, options, p, b, q, problem.target))(
-        new_pose, new_ball, new_props)
+    bound = d + 1 + succ["bound"]
     keep = allowed & (bound <= depth)
     if options.dedup_cell is not None:
-        keep = keep & ~_duplicates(options, new_pose, new_ball, new_props, elapsed, keep)
-    is_goal = keep & new_props[:, BALL_TARG]
+        keep = keep & ~_duplicates(options, succ, elapsed, keep)
+    is_goal = keep & succ["tg"]
     # Best goal: shortest elapsed time, then ball nearest the target, then layer order.
-    miss = jnp.hypot(*(new_ball - problem.target).T)
+    miss = jnp.hypot(succ["bx"] - problem.target[0], succ["by"] - problem.target[1])
     best_time = jnp.where(is_goal, elapsed, jnp.inf).min()
     best = jnp.argmin(jnp.where(is_goal & (elapsed == best_time), miss, jnp.inf))
     found = is_goal.any()
     # In a goal layer the best goal comes first and the other goals next, so that the plan is always stored.
     order = jnp.where(jnp.arange(bound.shape[0]) == best, 0, jnp.where(is_goal, 1, bound + 1))
     slots, dropped_bound = _select(jnp.where(found, order, bound), keep, capacity, depth + 2)
-    new_layer = dict(pose=new_pose, ball=new_ball, props=new_props, elapsed=elapsed, parent=parents,
+    new_layer = dict(pose=jnp.stack([succ["x"], succ["y"], succ["th"]], -1),
+                     ball=jnp.stack([succ["bx"], succ["by"]], -1),
+                     props=jnp.stack([succ["ha"], succ["dr"], succ["tg"]], -1), elapsed=elapsed, parent=parents,
                      action=action_of, valid=keep)
     written = {k: jnp.zeros((capacity,) + v.shape[1:], v.dtype).at[slots].set(v, mode="drop")
                for k, v in new_layer.items()}
