@@ -1,7 +1,8 @@
 """nao_plan.envs: the physics side (MuJoCo / MJX through Brax).
 
-It will hold the NAO model, the walk engine, the kick, the calibration that
-writes `nao_plan.EffectModel` tables and the full-physics execution of plans
-(issue 2).  It imports the planner's types; the planner never imports it.
-Nothing is implemented here yet.
+So far: the NAO model and scene (`nao/xmls`), its constants and the leg inverse
+kinematics.  Still to come (issue 2): the walk engine, the kick, the Brax
+environment, the calibration that writes `nao_plan.EffectModel` tables, and the
+full-physics execution of plans.  It imports the planner's types; the planner
+never imports it.
 """

@@ -1,0 +1,23 @@
+"""Figures of the NAO model (shared/nao-facts.md) that code needs besides the XML."""
+
+from pathlib import Path
+
+XML_DIR = Path(__file__).parent / "xmls"
+SCENE_XML = XML_DIR / "scene.xml"
+
+HEAD = ("HeadYaw", "HeadPitch")
+LEFT_ARM = ("LShoulderPitch", "LShoulderRoll", "LElbowYaw", "LElbowRoll")
+RIGHT_ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll")
+LEFT_LEG = ("LHipYawPitch", "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch", "LAnkleRoll")
+RIGHT_LEG = ("RHipYawPitch", "RHipRoll", "RHipPitch", "RKneePitch", "RAnklePitch", "RAnkleRoll")
+JOINTS = HEAD + LEFT_ARM + RIGHT_ARM + LEFT_LEG + RIGHT_LEG  # the actuator order of nao.xml
+
+# Leg geometry of SimSpark 2011 (m).
+HIP_OFFSET = (-0.01, 0.055, -0.115)  # left hip joint from the torso centre; the right one mirrors y
+THIGH = 0.12
+TIBIA = 0.10
+ANKLE_TO_SOLE = 0.05
+
+JOINT_SPEED_LIMIT = 6.14  # rad/s, every joint (SimSpark); the controller rate-limits its targets to it
+CONTROL_DT = 0.02  # s, the league's agent cycle
+TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses
