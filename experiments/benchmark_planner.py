@@ -1,7 +1,7 @@
 """Planner benchmark: latency of one plan, batch throughput, the recursive reference, and what pruning saves.
 
 Every figure is measured in this run, on this machine, and written with the
-machine's description to experiments/results/benchmark_planner/.
+machine's description to experiments/results/benchmark_planner/<device>.md and .json.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000]
 """
@@ -76,20 +76,21 @@ def main() -> None:
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
     reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances)
     k = args.reference
-    start = time.perf_counter()
-    ref_plans = [reference.plan(scenarios[i], 10) for i in range(k)]
-    ref_seconds = time.perf_counter() - start
-    vec = planner.plan(scenarios.slice(0, k))
-    agree = all(bool(vec.found[i]) == r.found and (not r.found or int(vec.depth[i]) == r.depth)
-                for i, r in enumerate(ref_plans) if vec.status[i] != vec.TRUNCATED)
     best_b = max(throughput)
-    ratio = (k / ref_seconds) ** -1 * throughput[best_b]["scenarios_per_s"]
-    results["reference"] = {"scenarios": k, "seconds": ref_seconds, "scenarios_per_s": k / ref_seconds,
-                            "nodes_mean": float(np.mean([r.nodes for r in ref_plans])),
-                            "agrees_where_exact": agree, f"speedup_vs_batch_{best_b}": ratio}
-    print(f"recursive reference: {k / ref_seconds:.2f} scenarios/s on {k} scenarios "
-          f"({results['reference']['nodes_mean']:.0f} nodes each); batch {best_b} is {ratio:.0f}x faster; "
-          f"agree: {agree}")
+    if k:
+        start = time.perf_counter()
+        ref_plans = [reference.plan(scenarios[i], 10) for i in range(k)]
+        ref_seconds = time.perf_counter() - start
+        vec = planner.plan(scenarios.slice(0, k))
+        agree = all(bool(vec.found[i]) == r.found and (not r.found or int(vec.depth[i]) == r.depth)
+                    for i, r in enumerate(ref_plans) if vec.status[i] != vec.TRUNCATED)
+        ratio = throughput[best_b]["scenarios_per_s"] * ref_seconds / k
+        results["reference"] = {"scenarios": k, "seconds": ref_seconds, "scenarios_per_s": k / ref_seconds,
+                                "nodes_mean": float(np.mean([r.nodes for r in ref_plans])),
+                                "agrees_where_exact": agree, f"speedup_vs_batch_{best_b}": ratio}
+        print(f"recursive reference: {k / ref_seconds:.2f} scenarios/s on {k} scenarios "
+              f"({results['reference']['nodes_mean']:.0f} nodes each); batch {best_b} is {ratio:.0f}x faster; "
+              f"agree: {agree}")
 
     pruning = {}
     part = scenarios.slice(0, 1000)
@@ -106,20 +107,24 @@ def main() -> None:
     results["pruning"] = pruning
 
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "results.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
+    name = jax.devices()[0].device_kind.replace(" ", "_").lower()
+    (OUT / f"{name}.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     m = results["machine"]
     lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, {m['device']}, jax {m['jax']}.", "",
              "| measurement | value |", "|---|---|",
              f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
              f"{results['one_plan']['p95_ms']:.2f} ms |"]
     lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s |" for b, v in throughput.items()]
-    lines += [f"| recursive reference ({k} scenarios) | {k / ref_seconds:.2f} scenarios/s |",
-              f"| batch {best_b} / reference | {ratio:.0f}x |", "", "| pruning (1000 scenarios) | nodes generated "
-              "per scenario | planned | no_plan | truncated |", "|---|---|---|---|---|"]
+    if k:
+        ref = results["reference"]
+        lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
+                  f"| batch {best_b} / reference | {ref[f'speedup_vs_batch_{best_b}']:.0f}x |"]
+    lines += ["", "| pruning (1000 scenarios) | nodes generated per scenario | planned | no_plan | truncated |",
+              "|---|---|---|---|---|"]
     lines += [f"| {n} | {v['nodes_generated_mean']:.0f} | {v['planned']} | {v['no_plan']} | {v['truncated']} |"
               for n, v in pruning.items()]
-    (OUT / "results.md").write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT}/results.md and results.json")
+    (OUT / f"{name}.md").write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT}/{name}.md and .json")
 
 
 if __name__ == "__main__":

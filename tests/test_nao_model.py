@@ -10,9 +10,6 @@ import pytest
 
 from nao_plan.envs.nao import constants, kinematics, model as nao_model
 
-STAND_DEPTH = 0.19  # ankle joint below the hip joint when standing (knees bent)
-
-
 @pytest.fixture(scope="module")
 def mj_model():
     return nao_model.load_model()
@@ -72,23 +69,8 @@ def test_leg_ik_matches_mujoco_forward_kinematics(mj_model, side):
     assert np.all(np.isfinite(far))
 
 
-def stand(m):
-    """A crouched standing state: feet flat under the hips, soles on the floor, servos holding the pose."""
-    d = mujoco.MjData(m)
-    q = np.asarray(kinematics.leg_ik(jnp.array([0.0, 0.0, -STAND_DEPTH])))
-    _set_leg(m, d, "l", q)
-    _set_leg(m, d, "r", q)
-    d.qpos[2] = -constants.HIP_OFFSET[2] + STAND_DEPTH + constants.ANKLE_TO_SOLE + 1e-3
-    # Arms down along the body.
-    for name in ("LShoulderPitch", "RShoulderPitch"):
-        d.qpos[m.jnt_qposadr[m.joint(name).id]] = math.radians(90)
-    d.ctrl[:] = [d.qpos[m.jnt_qposadr[m.joint(n).id]] for n in constants.JOINTS]
-    mujoco.mj_forward(m, d)
-    return d
-
-
 def test_stands_for_ten_seconds_in_the_c_engine(mj_model):
-    d = stand(mj_model)
+    d = nao_model.standing_data(mj_model)
     z0 = d.qpos[2]
     for _ in range(int(10 / mj_model.opt.timestep)):
         mujoco.mj_step(mj_model, d)
@@ -106,7 +88,7 @@ def test_mjx_matches_the_c_engine_while_standing(mj_model):
     from mujoco import mjx
 
     steps = 250
-    d = stand(mj_model)
+    d = nao_model.standing_data(mj_model)
     mx = mjx.put_model(mj_model)
     dx = mjx.put_data(mj_model, d)
     rollout = jax.jit(lambda dx: jax.lax.fori_loop(0, steps, lambda _, s: mjx.step(mx, s), dx))

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import mujoco
+import math
 
-from nao_plan.envs.nao import constants
+import mujoco
+import numpy as np
+
+from nao_plan.envs.nao import constants, kinematics
+
+STAND_DEPTH = 0.19  # m, ankle joint below the hip joint when standing (knees bent)
 
 
 def load_model() -> mujoco.MjModel:
@@ -20,3 +25,18 @@ def load_mjx_model(model: mujoco.MjModel | None = None):
 def joint_qpos_index(model: mujoco.MjModel, names=constants.JOINTS) -> list[int]:
     """qpos addresses of the named hinge joints."""
     return [int(model.jnt_qposadr[model.joint(n).id]) for n in names]
+
+
+def standing_data(model: mujoco.MjModel, depth: float = STAND_DEPTH) -> mujoco.MjData:
+    """A crouched standing state: feet flat under the hips, soles on the floor, arms down, servos holding it."""
+    data = mujoco.MjData(model)
+    leg = np.asarray(kinematics.leg_ik(np.array([0.0, 0.0, -depth])))
+    for names in (constants.LEFT_LEG, constants.RIGHT_LEG):
+        for name, value in zip(names[1:], leg):  # the hip yaw-pitch stays at zero
+            data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
+    for name in ("LShoulderPitch", "RShoulderPitch"):
+        data.qpos[model.jnt_qposadr[model.joint(name).id]] = math.radians(90)
+    data.qpos[2] = -constants.HIP_OFFSET[2] + depth + constants.ANKLE_TO_SOLE + 1e-3
+    data.ctrl[:] = data.qpos[joint_qpos_index(model)]
+    mujoco.mj_forward(model, data)
+    return data

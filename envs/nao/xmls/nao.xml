@@ -9,7 +9,9 @@
 -->
 <mujoco model="nao">
   <compiler angle="degree" inertiafromgeom="true" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <!-- Few solver iterations, as MuJoCo Playground's locomotion scenes use: MJX runs a fixed number of them for
+       the whole batch. The tests check that the robot still stands and that MJX and the C engine agree. -->
+  <option timestep="0.002" integrator="implicitfast" iterations="4" ls_iterations="8"/>
 
   <default>
     <joint damping="0.1" armature="0.01"/>
