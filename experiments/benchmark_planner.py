@@ -9,6 +9,7 @@ machine's description to experiments/results/benchmark_planner/<device>.md and .
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -68,7 +69,7 @@ def main() -> None:
         part = scenarios.slice(0, b)
         bench = nao_plan.Planner(config=PlannerConfig(chunk=min(b, PlannerConfig.chunk)))
         bench.plan(part.slice(0, min(b, bench.config.chunk)))  # compile
-        seconds = float(np.min(timed(lambda: bench.plan(part), 2 if b >= 1000 else 20)))
+        seconds = float(np.min(timed(functools.partial(bench.plan, part), 2 if b >= 1000 else 20)))
         throughput[b] = {"seconds": seconds, "scenarios_per_s": b / seconds}
         print(f"batch {b}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s)")
     results["throughput"] = throughput

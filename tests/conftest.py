@@ -1,5 +1,4 @@
 import jax
-import numpy as np
 import pytest
 
 import nao_plan
@@ -15,15 +14,6 @@ def near_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
     return nao_plan.random_scenarios(jax.random.key(seed), n, robot_distance=(0.2, 2.5), target_distance=(1.5, 7.0))
 
 
-@pytest.fixture(scope="session")
-def near_ball():
-    return near_ball_scenarios
-
-
 def kick_ready(offset=0.25) -> nao_plan.Scenario:
     """The ball right in front of the robot, the target straight ahead: one kick scores."""
     return nao_plan.Scenario(robot=(0.0, 0.0, 0.0), ball=(offset, 0.0), target=(4.0, 0.0))
-
-
-def as_np(x):
-    return np.asarray(x)

@@ -1,13 +1,12 @@
 import math
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import nao_plan
 from nao_plan import PlannerConfig, Reference, Scenario
-from nao_plan.layered import Problem, SearchOptions, make_model, search
+from nao_plan.layered import Problem, make_model, search
 from conftest import kick_ready, near_ball_scenarios
 
 ORACLE_DEPTH = 6
