@@ -2,9 +2,9 @@
 
 Layer d of the tree is a fixed-capacity array of nodes.  Layer d+1 is built in
 one vectorised step: every action is applied to every node of layer d
-(`_expand`, written for one node and one action, vmapped over both), the
-successors that the schema or an obstacle forbids are masked, and the rest are
-written into the next layer.  The first layer that holds a goal is the optimal
+(`_expand`, written for one node and one action, vmapped over the flat
+node-by-action axis), the successors that the schema or an obstacle forbids are
+masked, and the rest are written into the next layer.  The first layer that holds a goal is the optimal
 depth, exactly as iterative deepening finds it; among the goals of that layer
 the shortest elapsed time wins, then the smallest predicted distance of the
 ball from the target, then the first in layer order.
@@ -13,10 +13,11 @@ Pruning that keeps optimality:
 
 - preconditions and effects of the schema (the model's semantics);
 - an admissible bound on the actions still needed (`_actions_to_go`): the
-  distance to the kick zone over the longest primitive step, the heading error
-  beyond the tolerance over the largest primitive turn, and the planning-graph
-  level of the node's propositions; a node whose depth plus bound exceeds the
-  depth limit cannot lead to a plan within it;
+  distance to the disc that holds every kick pose and the heading error beyond
+  the tolerance (turned the long way round where every primitive turns one way),
+  combined through the linear programme of `_step_lp_vertices`, plus the kick;
+  and the planning-graph level of the node's propositions.  A node whose depth
+  plus bound exceeds the depth limit cannot lead to a plan within it;
 - duplicates: successors in one layer whose pose falls in the same grid cell
   (default 1 mm x 1 mrad: the same pose reached by commuting actions, up to
   rounding) with the same propositions and ball cell; the earliest is kept.
@@ -27,8 +28,9 @@ admits a plan no longer than the one returned; the search records the smallest
 bound it dropped and `SearchResult.exact` says whether the answer is still
 provably optimal.
 
-`search` plans one scenario; vmap it for a batch.  It is a pure function: jit
-it (with `depth`, `capacity` and `options` static) where you call it.
+`search` plans a batch of scenarios (a leading axis on every array of its
+`Problem`).  It is a pure function: jit it (with `depth`, `capacity` and
+`options` static) where you call it.
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ class SearchOptions:
     """Static choices of the search (hashable: part of the compiled function's key)."""
 
     tolerances: Tolerances = Tolerances()
-    time_bound: bool = True  # prune by distance and heading over top speed and turn rate
+    time_bound: bool = True  # prune by the distance to the kick poses and the heading error (`_actions_to_go`)
     graphplan_bound: bool = True  # prune by the planning-graph level of the propositions
     dedup_cell: tuple[float, float] | None = (1e-3, 1e-3)  # m, rad; None: no duplicate pruning
 
@@ -105,19 +107,18 @@ def make_model(effects: EffectModel, schema: Schema) -> SearchModel:
         turn_sign = 1.0
     elif np.all(turns <= 0) and np.any(turns < 0):
         turn_sign = -1.0
-    # The distance and heading bounds hold only if every kick needs the ball in the zone and the heading aligned.
-    kick_rows = [schema.row(k) for k in set(effects.kinds) if k == "kick"]
-    kick_needs = {p: all(dict(r.pre).get(p) is True for r in kick_rows) for p in ("HaBall", "BallDir")}
+    # The distance and heading bounds hold only if the kick needs the ball in the zone and the heading aligned.
+    kick_pre = dict(schema.row("kick").pre)  # every effect table holds a kick
     f32 = lambda a: jnp.asarray(a, jnp.float32)
+    cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], 1))
     return SearchModel(
-        delta=f32(effects.mean), turn_cs=f32(np.stack([np.cos(effects.mean[:, 2]), np.sin(effects.mean[:, 2])], 1)),
-        kick_cs=f32(np.stack([np.cos(effects.kick[:, 1]), np.sin(effects.kick[:, 1])], 1)), duration=f32(effects.duration), kick=f32(effects.kick),
-        is_kick=jnp.asarray(~walking), path=f32(path), pre_mask=jnp.asarray(compiled.pre_mask),
+        delta=f32(effects.mean), turn_cs=cos_sin(effects.mean[:, 2]), kick_cs=cos_sin(effects.kick[:, 1]),
+        duration=f32(effects.duration), kick=f32(effects.kick), is_kick=jnp.asarray(~walking), path=f32(path), pre_mask=jnp.asarray(compiled.pre_mask),
         pre_value=jnp.asarray(compiled.pre_value), eff_code=jnp.asarray(compiled.eff_code),
         goal_level=jnp.asarray(graphplan.goal_levels(schema, set(effects.kinds)), jnp.int32),
         step_dual=f32(_step_lp_vertices(step, np.abs(turns))), can_move=jnp.asarray(bool(np.any(step > 0))),
-        turn_sign=f32(turn_sign), kick_needs_ball=jnp.asarray(kick_needs["HaBall"]),
-        kick_needs_heading=jnp.asarray(kick_needs["BallDir"]))
+        turn_sign=f32(turn_sign), kick_needs_ball=jnp.asarray(kick_pre.get("HaBall") is True),
+        kick_needs_heading=jnp.asarray(kick_pre.get("BallDir") is True))
 
 
 def _step_lp_vertices(step: np.ndarray, turn: np.ndarray) -> np.ndarray:
@@ -353,10 +354,9 @@ def _next_layer(model: SearchModel, options: SearchOptions, problem: Problem, la
                      ball=jnp.stack([succ["bx"], succ["by"]], -1),
                      props=jnp.stack([succ["ha"], succ["dr"], succ["tg"]], -1), elapsed=elapsed, parent=parents,
                      action=action_of, valid=keep)
+    # Empty slots stay zero here; `search` marks their parent and action as none.
     written = {k: jnp.zeros((capacity,) + v.shape[1:], v.dtype).at[slots].set(v, mode="drop")
                for k, v in new_layer.items()}
-    written["parent"] = jnp.where(written["valid"], written["parent"], NO_PARENT)
-    written["action"] = jnp.where(written["valid"], written["action"], NO_ACTION)
     # Dropping non-goal nodes of a goal layer loses nothing: the answer's depth is this layer's.
     dropped_bound = jnp.where(found, BIG, dropped_bound)
     return written, found, slots[best], dropped_bound, layer["valid"].sum(), allowed.sum()
@@ -411,7 +411,7 @@ def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int,
         layer = {k: v[:, d] for k, v in tree.items()}
         written, layer_found, layer_goal, layer_dropped, layer_expanded, layer_generated = next_layer(
             problems, layer, d)
-        # Scenarios that are done keep an empty layer; their counts stop.
+        # Scenarios that are done keep an empty layer; their counts stop.  Empty slots have no parent or action.
         mask = lambda x: jnp.where(searching.reshape((-1,) + (1,) * (x.ndim - 1)), x, jnp.zeros_like(x))
         written = {k: mask(v) for k, v in written.items()}
         written["parent"] = jnp.where(written["valid"], written["parent"], NO_PARENT)

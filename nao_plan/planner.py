@@ -30,7 +30,7 @@ MAX_CAPACITY = 1 << 16
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
-    capacity: int = 256  # nodes kept per layer; see `nao_plan.search`
+    capacity: int = 256  # nodes kept per layer; see `nao_plan.layered`
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     schema: str | schema_lib.Schema = "relaxed"
     tolerances: Tolerances = Tolerances()
