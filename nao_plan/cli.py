@@ -39,9 +39,10 @@ def _numbers(n: int):
     return parse
 
 
-def _common(p: argparse.ArgumentParser) -> None:
+def _common(p: argparse.ArgumentParser, actions: bool = True) -> None:
     p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan (default 10)")
-    p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
+    if actions:
+        p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
     p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer")
     p.add_argument("--effects", type=Path, help="an effect table (JSON) instead of the default")
@@ -185,9 +186,10 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(s)
     s.set_defaults(run=cmd_sweep)
-    q = sub.add_parser("paper", help="re-plan the paper's two experiences; write Table II and Fig. 8 analogues")
+    q = sub.add_parser("paper", help="re-plan the paper's two experiences with both action sets; write Table II "
+                                      "and Fig. 8 analogues")
     q.add_argument("--out", default="nao-plan-out/paper")
-    _common(q)
+    _common(q, actions=False)
     q.set_defaults(run=cmd_paper)
     return top
 
