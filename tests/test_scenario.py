@@ -49,10 +49,13 @@ def test_batch_error_names_the_scenario(planner):
         planner.plan(batch)
 
 
-def test_field_is_configurable():
+def test_field_is_configurable(planner):
+    beyond_2011 = Scenario(robot=(12.75, 0.0, math.pi), ball=(12.0, 0.0), target=(9.0, 0.0))
+    with pytest.raises(ValueError, match=r"robot: must lie on the field, \|x\| <= 10.5 m"):
+        planner.plan(beyond_2011)
     wide = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=2, capacity=8, field=nao_plan.Field(30.0, 20.0)))
-    assert wide.plan(Scenario(robot=(14.0, 0.0, 0.0), ball=(13.0, 0.0), target=(9.0, 0.0))).status in (
-        "planned", "no_plan", "truncated")
+    plan = wide.plan(beyond_2011)  # 2012's field: one straight walk puts the ball in the kick zone
+    assert plan.status == "planned" and plan.actions == ("straight", "kick")
 
 
 @pytest.mark.parametrize("value,field", [(0, "depth"), (25, "depth"), (0, "capacity"), (2.5, "depth")])
