@@ -31,6 +31,9 @@ MAX_CAPACITY = 1 << 16
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
     capacity: int = 256  # nodes kept per layer; see `nao_plan.layered`
+    # Plan at this capacity first and re-plan at `capacity` only the answers it cannot prove optimal
+    # (`truncated`); None: one pass at `capacity`.  The answers are as exact as one pass at `capacity`.
+    first_capacity: int | None = 64
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     schema: str | schema_lib.Schema = "relaxed"
     tolerances: Tolerances = Tolerances()
@@ -49,6 +52,8 @@ class PlannerConfig:
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         integer("chunk", 1, 1 << 20)
+        if self.first_capacity is not None:
+            integer("first_capacity", 1, MAX_CAPACITY)
         if self.dedup_cell is not None:
             cell = tuple(self.dedup_cell)
             if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
@@ -145,9 +150,22 @@ class PlanBatch:
                     nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]))
 
     @staticmethod
+    def _array_fields() -> list[str]:
+        return [f.name for f in dataclasses.fields(PlanBatch) if f.name != "action_names"]
+
+    @staticmethod
     def concatenate(parts: list["PlanBatch"]) -> "PlanBatch":
-        fields = [f.name for f in dataclasses.fields(PlanBatch) if f.name != "action_names"]
-        return PlanBatch(parts[0].action_names, **{f: np.concatenate([getattr(p, f) for p in parts]) for f in fields})
+        return PlanBatch(parts[0].action_names,
+                         **{f: np.concatenate([getattr(p, f) for p in parts]) for f in PlanBatch._array_fields()})
+
+    def replace_rows(self, rows: np.ndarray, other: "PlanBatch") -> "PlanBatch":
+        """This batch with `rows` taken from `other` (one row of `other` per index, in order)."""
+        fields = {}
+        for f in self._array_fields():
+            mine = getattr(self, f).copy()
+            mine[rows] = getattr(other, f)
+            fields[f] = mine
+        return PlanBatch(self.action_names, **fields)
 
 
 class Planner:
@@ -163,13 +181,15 @@ class Planner:
                                                 dedup_cell=config.dedup_cell)
         self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
         self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
-        self._batched = jax.jit(self._search_batch)
+        first = config.first_capacity
+        self.capacities = (first, config.capacity) if first is not None and first < config.capacity else (
+            config.capacity,)
+        self._batched = {c: jax.jit(functools.partial(self._search_batch, capacity=c)) for c in self.capacities}
         self._tree = jax.jit(functools.partial(layered.search, depth=config.depth, capacity=config.capacity,
                                                options=self.options))
 
-    def _search_batch(self, model, problems):
-        cfg = self.config
-        run = functools.partial(layered.search, depth=cfg.depth, capacity=cfg.capacity, options=self.options)
+    def _search_batch(self, model, problems, capacity: int):
+        run = functools.partial(layered.search, depth=self.config.depth, capacity=capacity, options=self.options)
         result = run(model, problems)
         survival = jnp.where(result.actions >= 0, self._log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
         status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
@@ -193,19 +213,34 @@ class Planner:
         return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                   target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
 
-    def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
-        """Plan every scenario; `progress(n)` is called after each chunk of n scenarios."""
-        batch = self.check(scenarios)
-        chunk = min(self.config.chunk, len(batch))
+    def _plan_at(self, batch: ScenarioBatch, capacity: int, progress) -> PlanBatch:
+        """One pass over `batch` at one capacity, in chunks; `progress(n)` gets the proven answers of each chunk."""
+        # Chunks of a power-of-two size (at most `chunk`): few distinct shapes, so few compiles.
+        chunk = min(self.config.chunk, 1 << (len(batch) - 1).bit_length())
         parts = []
         for start in range(0, len(batch), chunk):
             part = batch.slice(start, start + chunk)
-            out = jax.device_get(self._batched(self.model, self.problems(part.pad_to(chunk))))
-            parts.append(PlanBatch(self.effects.names, start=part.robot,
-                                   **{k: np.asarray(v)[:len(part)] for k, v in out.items()}))
+            out = jax.device_get(self._batched[capacity](self.model, self.problems(part.pad_to(chunk))))
+            plans = PlanBatch(self.effects.names, start=part.robot,
+                              **{k: np.asarray(v)[:len(part)] for k, v in out.items()})
+            parts.append(plans)
             if progress is not None:
-                progress(len(part))
+                last = capacity == self.capacities[-1]
+                progress(len(part) if last else int((plans.status != PlanBatch.TRUNCATED).sum()))
         return PlanBatch.concatenate(parts)
+
+    def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
+        """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled."""
+        batch = self.check(scenarios)
+        plans = self._plan_at(batch, self.capacities[0], progress)
+        for capacity in self.capacities[1:]:
+            again = np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
+            if not len(again):
+                break
+            subset = ScenarioBatch(batch.robot[again], batch.ball[again], batch.target[again], batch.obstacles[again])
+            wider = self._plan_at(subset, capacity, progress)
+            plans = plans.replace_rows(again, wider)
+        return plans
 
     def plan(self, scenario):
         """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them."""

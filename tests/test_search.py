@@ -142,3 +142,15 @@ def test_predicted_poses_follow_the_effect_table():
     xs = [plan.start[0]] + [s.pose[0] for s in plan.steps]
     np.testing.assert_allclose(np.diff(xs)[:3], 0.6, atol=1e-5)
     assert "| 1 | straight |" in plan.table()
+
+
+def test_planning_narrow_first_changes_no_answer():
+    """Capacity 8 first, 4096 for what it cannot prove: the same statuses, depths and durations as 4096 alone."""
+    scenarios = near_ball_scenarios(61, 48)
+    one_pass = _planner(first_capacity=None).plan(scenarios)
+    two_pass = _planner(first_capacity=8).plan(scenarios)
+    narrow = _planner(capacity=8, first_capacity=None).plan(scenarios)
+    assert (narrow.status == narrow.TRUNCATED).any()  # the narrow pass alone cannot prove everything
+    np.testing.assert_array_equal(two_pass.status, one_pass.status)
+    np.testing.assert_array_equal(two_pass.depth, one_pass.depth)
+    np.testing.assert_allclose(two_pass.duration, one_pass.duration)
