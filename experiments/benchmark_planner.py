@@ -57,12 +57,19 @@ def main() -> None:
     deep = int(np.flatnonzero(probe.found & (probe.status == probe.PLANNED))[np.argmax(
         probe.depth[probe.found & (probe.status == probe.PLANNED)])])
     one = scenarios[deep]
-    planner.plan(one)
+    planner.warm_up(1)
     latency = timed(lambda: planner.plan(one), args.latency_calls)
     results["one_plan"] = {"scenario": one.__dict__, "depth": planner.plan(one).depth,
                            "p50_ms": 1e3 * float(np.median(latency)), "p95_ms": 1e3 * float(np.percentile(latency, 95))}
     print(f"one plan (depth {results['one_plan']['depth']}): p50 {results['one_plan']['p50_ms']:.2f} ms, "
           f"p95 {results['one_plan']['p95_ms']:.2f} ms")
+    # A control loop plans one scenario at a time, a different one each cycle: the spread over many.
+    singles = [scenarios[i] for i in range(args.latency_calls)]
+    each = np.array([timed(functools.partial(planner.plan, s), 1)[0] for s in singles])
+    results["one_plan_each"] = {"scenarios": len(singles), "p50_ms": 1e3 * float(np.median(each)),
+                                "p95_ms": 1e3 * float(np.percentile(each, 95)), "max_ms": 1e3 * float(each.max())}
+    print(f"one plan each of {len(singles)} scenarios: p50 {results['one_plan_each']['p50_ms']:.2f} ms, "
+          f"p95 {results['one_plan_each']['p95_ms']:.2f} ms, max {results['one_plan_each']['max_ms']:.2f} ms")
 
     throughput = {}
     for b in batches:
@@ -99,7 +106,8 @@ def main() -> None:
                 "no planning-graph bound": {"graphplan_bound": False}, "no duplicate pruning": {"dedup_cell": None},
                 "none": {"time_bound": False, "graphplan_bound": False, "dedup_cell": None}}
     for name, change in variants.items():
-        p = nao_plan.Planner(config=PlannerConfig(**change)).plan(part)
+        # One pass at the full capacity, so that the counts show the pruning alone.
+        p = nao_plan.Planner(config=PlannerConfig(first_capacity=None, **change)).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),
                          "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),
@@ -114,13 +122,17 @@ def main() -> None:
     lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, {m['device']}, jax {m['jax']}.", "",
              "| measurement | value |", "|---|---|",
              f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
-             f"{results['one_plan']['p95_ms']:.2f} ms |"]
+             f"{results['one_plan']['p95_ms']:.2f} ms |",
+             f"| one plan each of {results['one_plan_each']['scenarios']} scenarios, p50 / p95 / max | "
+             f"{results['one_plan_each']['p50_ms']:.2f} / {results['one_plan_each']['p95_ms']:.2f} / "
+             f"{results['one_plan_each']['max_ms']:.2f} ms |"]
     lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s |" for b, v in throughput.items()]
     if k:
         ref = results["reference"]
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
                   f"| batch {best_b} / reference | {ref[f'speedup_vs_batch_{best_b}']:.0f}x |"]
-    lines += ["", "| pruning (1000 scenarios) | nodes generated per scenario | planned | no_plan | truncated |",
+    lines += ["", "| pruning (1000 scenarios, one pass at capacity 256) | nodes generated per scenario | planned | "
+              "no_plan | truncated |",
               "|---|---|---|---|---|"]
     lines += [f"| {n} | {v['nodes_generated_mean']:.0f} | {v['planned']} | {v['no_plan']} | {v['truncated']} |"
               for n, v in pruning.items()]

@@ -202,6 +202,14 @@ class Planner:
                     elapsed=result.elapsed, success_probability=jnp.exp(survival),
                     nodes_expanded=result.nodes_expanded, nodes_generated=result.nodes_generated)
 
+    def warm_up(self, batch_size: int = 1) -> None:
+        """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
+        (the wide pass otherwise compiles the first time a scenario needs it)."""
+        chunk = min(self.config.chunk, 1 << (batch_size - 1).bit_length())
+        probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))).pad_to(chunk)
+        for capacity in self.capacities:
+            jax.block_until_ready(self._batched[capacity](self.model, self.problems(probe)))
+
     def check(self, scenarios) -> ScenarioBatch:
         batch = as_batch(scenarios)
         tol = self.config.tolerances

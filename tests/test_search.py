@@ -154,3 +154,12 @@ def test_planning_narrow_first_changes_no_answer():
     np.testing.assert_array_equal(two_pass.status, one_pass.status)
     np.testing.assert_array_equal(two_pass.depth, one_pass.depth)
     np.testing.assert_allclose(two_pass.duration, one_pass.duration)
+
+
+def test_warm_up_compiles_every_pass():
+    planner = _planner(first_capacity=8, capacity=64)
+    planner.warm_up(1)
+    sizes = {c: f._cache_size() for c, f in planner._batched.items()}
+    assert all(n == 1 for n in sizes.values()), sizes
+    planner.plan(near_ball_scenarios(71, 1)[0])  # whichever passes it takes, nothing new compiles
+    assert {c: f._cache_size() for c, f in planner._batched.items()} == sizes
