@@ -33,12 +33,20 @@ def behind_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
                                               ("paper", behind_ball_scenarios(12, 110))])
 def test_vectorised_search_agrees_with_the_recursive_reference(schema, scenarios):
     """Same optimal depth and same best duration as the paper's Fig. 2 search, on random scenarios."""
-    planner = _planner(schema)
+    _assert_agrees(_planner(schema), scenarios, ORACLE_DEPTH, min_each=10)
+
+
+@pytest.mark.slow
+def test_agreement_with_the_reference_at_depth_eight():
+    _assert_agrees(_planner(depth=8, capacity=8192), near_ball_scenarios(13, 40), 8, min_each=5)
+
+
+def _assert_agrees(planner, scenarios, depth: int, min_each: int):
     plans = planner.plan(scenarios)
     reference = Reference(planner.effects, planner.schema, planner.config.tolerances)
     outcomes = {"planned": 0, "no_plan": 0}
     for i in range(len(scenarios)):
-        got, want = plans[i], reference.plan(scenarios[i], ORACLE_DEPTH)
+        got, want = plans[i], reference.plan(scenarios[i], depth)
         assert got.status != "truncated", i  # the capacity holds every node here: the comparison is exact
         assert got.found == want.found, (i, got, want)
         outcomes[got.status] += 1
@@ -49,7 +57,7 @@ def test_vectorised_search_agrees_with_the_recursive_reference(schema, scenarios
             states = reference.replay(scenarios[i], got.actions)
             assert states is not None and states[-1].props["BallTarg"], (i, got.actions)
     # Both outcomes occur, so the agreement is not vacuous.
-    assert outcomes["planned"] >= 10 and outcomes["no_plan"] >= 10, outcomes
+    assert outcomes["planned"] >= min_each and outcomes["no_plan"] >= min_each, outcomes
 
 
 def test_pruning_keeps_the_optimum():
