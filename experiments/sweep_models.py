@@ -43,8 +43,9 @@ def main() -> None:
             "status": counts, "solved": int(found.sum()), "seconds": seconds,
             "depth_histogram": np.bincount(plans.depth[found], minlength=11).tolist(),
             "duration_mean_s": float(plans.duration[found].mean()) if found.any() else None}
+        mean_duration = results[f"{schema}/{actions}"]["duration_mean_s"] or float("nan")
         rows.append(f"| {schema} | {actions} | {found.mean():.1%} | {counts['planned']} | {counts['no_plan']} | "
-                    f"{counts['truncated']} | {results[f'{schema}/{actions}']['duration_mean_s'] or float('nan'):.2f} |")
+                    f"{counts['truncated']} | {mean_duration:.2f} |")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "results.json").write_text(json.dumps({"n": args.n, "seed": args.seed, "capacity": args.capacity,
                                                   "results": results}, indent=1) + "\n")

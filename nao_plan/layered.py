@@ -113,7 +113,8 @@ def make_model(effects: EffectModel, schema: Schema) -> SearchModel:
     cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], 1))
     return SearchModel(
         delta=f32(effects.mean), turn_cs=cos_sin(effects.mean[:, 2]), kick_cs=cos_sin(effects.kick[:, 1]),
-        duration=f32(effects.duration), kick=f32(effects.kick), is_kick=jnp.asarray(~walking), path=f32(path), pre_mask=jnp.asarray(compiled.pre_mask),
+        duration=f32(effects.duration), kick=f32(effects.kick), is_kick=jnp.asarray(~walking), path=f32(path),
+        pre_mask=jnp.asarray(compiled.pre_mask),
         pre_value=jnp.asarray(compiled.pre_value), eff_code=jnp.asarray(compiled.eff_code),
         goal_level=jnp.asarray(graphplan.goal_levels(schema, set(effects.kinds)), jnp.int32),
         step_dual=f32(_step_lp_vertices(step, np.abs(turns))), can_move=jnp.asarray(bool(np.any(step > 0))),

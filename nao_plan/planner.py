@@ -144,8 +144,9 @@ class PlanBatch:
                  tuple(float(v) for v in self.ball[i, k + 1]),
                  {p: bool(self.props[i, k + 1, j]) for j, p in enumerate(PROPOSITIONS)})
             for k in range(n))
-        return Plan(status=self.STATUS_NAMES[self.status[i]], found=bool(self.found[i]), actions=acts, durations=durations, steps=steps,
-                    start=tuple(float(v) for v in self.start[i]), depth=int(self.depth[i]),
+        return Plan(status=self.STATUS_NAMES[self.status[i]], found=bool(self.found[i]), actions=acts,
+                    durations=durations, steps=steps, start=tuple(float(v) for v in self.start[i]),
+                    depth=int(self.depth[i]),
                     duration=float(self.duration[i]), success_probability=float(self.success_probability[i]),
                     nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]))
 
@@ -177,8 +178,7 @@ class Planner:
         self.config = config
         self.schema = schema_lib.get(config.schema)
         self.options = layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
-                                                graphplan_bound=config.graphplan_bound,
-                                                dedup_cell=config.dedup_cell)
+                                             graphplan_bound=config.graphplan_bound, dedup_cell=config.dedup_cell)
         self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
         self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
         first = config.first_capacity
@@ -219,7 +219,7 @@ class Planner:
     @staticmethod
     def problems(batch: ScenarioBatch) -> layered.Problem:
         return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
-                                  target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
+                               target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
 
     def _plan_at(self, batch: ScenarioBatch, capacity: int, progress) -> PlanBatch:
         """One pass over `batch` at one capacity, in chunks; `progress(n)` gets the proven answers of each chunk."""

@@ -16,7 +16,8 @@ def mj_model():
 
 
 def test_joints_and_actuators_follow_the_facts(mj_model):
-    hinges = [mj_model.joint(i).name for i in range(mj_model.njnt) if mj_model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+    hinges = [mj_model.joint(i).name for i in range(mj_model.njnt)
+              if mj_model.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
     assert sorted(hinges) == sorted(constants.JOINTS) and len(hinges) == 22
     assert [mj_model.actuator(i).name for i in range(mj_model.nu)] == list(constants.JOINTS)
     deg = lambda name: tuple(round(math.degrees(v)) for v in mj_model.jnt_range[mj_model.joint(name).id])
@@ -29,7 +30,8 @@ def test_masses_and_ball(mj_model):
     torso = mj_model.body("torso").id
     assert math.isclose(mj_model.body_subtreemass[torso], 4.607, abs_tol=1e-3)  # SimSpark: about 4.61 kg
     ball = mj_model.geom("ball")
-    assert math.isclose(mj_model.geom_size[ball.id][0], 0.042) and math.isclose(mj_model.body_mass[ball.bodyid[0]], 0.026)
+    assert math.isclose(mj_model.geom_size[ball.id][0], 0.042)
+    assert math.isclose(mj_model.body_mass[ball.bodyid[0]], 0.026)
 
 
 def test_only_the_contact_pairs_that_matter(mj_model):
