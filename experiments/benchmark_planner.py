@@ -48,7 +48,8 @@ def main() -> None:
     args = ap.parse_args()
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
-                                                      "capacity": PlannerConfig.capacity}}
+                                                      "capacity": PlannerConfig.capacity,
+                                                      "first_capacity": PlannerConfig.first_capacity}}
     planner = nao_plan.Planner()
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 

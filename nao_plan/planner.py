@@ -245,8 +245,7 @@ class Planner:
             again = np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
             if not len(again):
                 break
-            subset = ScenarioBatch(batch.robot[again], batch.ball[again], batch.target[again], batch.obstacles[again])
-            wider = self._plan_at(subset, capacity, progress)
+            wider = self._plan_at(batch.take(again), capacity, progress)
             plans = plans.replace_rows(again, wider)
         return plans
 

@@ -22,8 +22,8 @@ import math
 import jax.numpy as jnp
 
 
-HA_BALL, BALL_DIR, BALL_TARG = 0, 1, 2
 NAMES = ("HaBall", "BallDir", "BallTarg")  # index order of the proposition axis
+BALL_TARG = NAMES.index("BallTarg")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -102,6 +102,10 @@ class ScenarioBatch:
         return ScenarioBatch(self.robot[start:stop], self.ball[start:stop], self.target[start:stop],
                              self.obstacles[start:stop])
 
+    def take(self, rows) -> "ScenarioBatch":
+        """The scenarios at the given indices."""
+        return ScenarioBatch(self.robot[rows], self.ball[rows], self.target[rows], self.obstacles[rows])
+
     def pad_to(self, size: int) -> "ScenarioBatch":
         """The batch padded to `size` by repeating its last scenario (for a fixed compiled shape)."""
         extra = size - len(self)

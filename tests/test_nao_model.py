@@ -28,7 +28,7 @@ def test_joints_and_actuators_follow_the_facts(mj_model):
 
 def test_masses_and_ball(mj_model):
     torso = mj_model.body("torso").id
-    assert math.isclose(mj_model.body_subtreemass[torso], 4.607, abs_tol=1e-3)  # SimSpark: about 4.61 kg
+    assert math.isclose(mj_model.body_subtreemass[torso], constants.TOTAL_MASS, abs_tol=1e-3)
     ball = mj_model.geom("ball")
     assert math.isclose(mj_model.geom_size[ball.id][0], 0.042)
     assert math.isclose(mj_model.body_mass[ball.bodyid[0]], 0.026)

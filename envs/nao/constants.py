@@ -18,6 +18,4 @@ THIGH = 0.12
 TIBIA = 0.10
 ANKLE_TO_SOLE = 0.05
 
-JOINT_SPEED_LIMIT = 6.14  # rad/s, every joint (SimSpark); the controller rate-limits its targets to it
-CONTROL_DT = 0.02  # s, the league's agent cycle
-TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses
+TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses (SimSpark: about 4.61 kg)
