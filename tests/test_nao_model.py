@@ -45,19 +45,21 @@ def test_only_the_contact_pairs_that_matter(mj_model):
 
 def _set_leg(m, d, side: str, angles):
     names = constants.LEFT_LEG if side == "l" else constants.RIGHT_LEG
-    for name, value in zip(names[1:], np.asarray(angles)):
+    for name, value in zip(names, np.asarray(angles)):
         d.qpos[m.jnt_qposadr[m.joint(name).id]] = value
 
 
 @pytest.mark.parametrize("side", ["l", "r"])
 def test_leg_ik_matches_mujoco_forward_kinematics(mj_model, side):
+    """Ankle positions and foot yaws within reach (yaws toes-in, the way the hip yaw-pitch turns)."""
     rng = np.random.default_rng(0)
     d = mujoco.MjData(mj_model)
     targets = np.column_stack([rng.uniform(-0.08, 0.08, 200), rng.uniform(-0.06, 0.06, 200),
                                rng.uniform(-0.21, -0.14, 200)])
     targets = targets[np.linalg.norm(targets, axis=1) < constants.THIGH + constants.TIBIA - 0.005][:50]
-    angles = jax.vmap(kinematics.leg_ik)(jnp.asarray(targets))
-    for target, q in zip(targets, np.asarray(angles)):
+    yaws = rng.uniform(0.0, 0.6, len(targets)) * (-1 if side == "l" else 1)
+    angles = jax.vmap(lambda p, yaw: kinematics.leg_ik(p, yaw, side))(jnp.asarray(targets), jnp.asarray(yaws))
+    for target, yaw, q in zip(targets, yaws, np.asarray(angles)):
         d.qpos[:] = mj_model.qpos0
         _set_leg(mj_model, d, side, q)
         mujoco.mj_kinematics(mj_model, d)
@@ -65,7 +67,8 @@ def test_leg_ik_matches_mujoco_forward_kinematics(mj_model, side):
         ankle = d.xpos[mj_model.body(f"{side}_ankle").id]
         np.testing.assert_allclose(ankle - hip, target, atol=1e-5)
         foot = d.xmat[mj_model.body(f"{side}_foot").id].reshape(3, 3)
-        np.testing.assert_allclose(foot, np.eye(3), atol=1e-5)  # the sole stays flat
+        turned = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
+        np.testing.assert_allclose(foot, turned, atol=1e-5)  # the sole flat, turned by the yaw
     # Beyond reach: the stretched leg along the same line, never NaN.
     far = np.asarray(kinematics.leg_ik(jnp.array([0.1, 0.05, -0.3])))
     assert np.all(np.isfinite(far))

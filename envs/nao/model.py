@@ -30,9 +30,9 @@ def joint_qpos_index(model: mujoco.MjModel, names=constants.JOINTS) -> list[int]
 def standing_data(model: mujoco.MjModel, depth: float = STAND_DEPTH) -> mujoco.MjData:
     """A crouched standing state: feet flat under the hips, soles on the floor, arms down, servos holding it."""
     data = mujoco.MjData(model)
-    leg = np.asarray(kinematics.leg_ik(np.array([0.0, 0.0, -depth])))
-    for names in (constants.LEFT_LEG, constants.RIGHT_LEG):
-        for name, value in zip(names[1:], leg):  # the hip yaw-pitch stays at zero
+    for side, names in (("l", constants.LEFT_LEG), ("r", constants.RIGHT_LEG)):
+        leg = np.asarray(kinematics.leg_ik(np.array([0.0, 0.0, -depth]), 0.0, side))
+        for name, value in zip(names, leg):
             data.qpos[model.jnt_qposadr[model.joint(name).id]] = value
     for name in ("LShoulderPitch", "RShoulderPitch"):
         data.qpos[model.jnt_qposadr[model.joint(name).id]] = math.radians(90)
