@@ -1,5 +1,6 @@
 """Figures of the NAO model (shared/nao-facts.md) that code needs besides the XML."""
 
+import math
 from pathlib import Path
 
 XML_DIR = Path(__file__).parent / "xmls"
@@ -19,3 +20,10 @@ TIBIA = 0.10
 ANKLE_TO_SOLE = 0.05
 
 TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses (SimSpark: about 4.61 kg)
+
+CONTROL_DT = 0.02  # s, the league's server cycle: one walk-engine tick
+MAX_JOINT_SPEED = 6.14  # rad/s, every joint of the simulated NAO (SimSpark 2011)
+
+# A robot has fallen when its torso centre is this low (m; standing: 0.355) or this tilted (rad).
+FALL_HEIGHT = 0.25
+FALL_TILT = math.radians(45)

@@ -27,6 +27,11 @@ def joint_qpos_index(model: mujoco.MjModel, names=constants.JOINTS) -> list[int]
     return [int(model.jnt_qposadr[model.joint(n).id]) for n in names]
 
 
+def actuator_index(model: mujoco.MjModel, names=constants.JOINTS) -> list[int]:
+    """ctrl addresses of the actuators of the named joints."""
+    return [int(model.actuator(n).id) for n in names]
+
+
 def standing_data(model: mujoco.MjModel, depth: float = STAND_DEPTH) -> mujoco.MjData:
     """A crouched standing state: feet flat under the hips, soles on the floor, arms down, servos holding it."""
     data = mujoco.MjData(model)

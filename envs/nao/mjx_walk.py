@@ -1,0 +1,80 @@
+"""Walking NAOs in MJX: the walk engine and the physics of one robot in one `lax.scan`, for `jax.vmap`.
+
+`MjxWalker(model)` holds the MJX model and the addresses the engine needs; its methods are pure
+functions of arrays (the caller jits and vmaps them, over robots and over walk parameters).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from nao_plan.envs.nao import constants, model as nao_model, walk
+
+
+class Rollout(NamedTuple):
+    base: jax.Array  # [T, 3] torso (x, y, yaw) after each control tick; the yaw unwrapped
+    height: jax.Array  # [T] torso centre height (m)
+    fell_at: jax.Array  # [] s, the first tick counted as fallen; inf if the robot stayed up
+
+
+def torso_pose(qpos):
+    """(x, y, yaw, height, cos tilt) of the free-joint torso from qpos."""
+    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
+    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    up = 1 - 2 * (x * x + y * y)  # the z component of the torso's z axis
+    return qpos[0], qpos[1], yaw, qpos[2], up
+
+
+class MjxWalker:
+    def __init__(self, model: mujoco.MjModel | None = None):
+        from mujoco import mjx
+
+        self._mjx = mjx
+        self.model = nao_model.load_model() if model is None else model
+        self.mx = mjx.put_model(self.model)
+        self.legs = jnp.asarray(nao_model.actuator_index(self.model, constants.LEFT_LEG + constants.RIGHT_LEG))
+        adr = int(self.model.sensor_adr[self.model.sensor("gyro").id])
+        self.gyro = slice(adr, adr + 3)
+        self.substeps = round(constants.CONTROL_DT / self.model.opt.timestep)
+        self.mass = float(self.model.body_subtreemass[self.model.body("torso").id])
+        self._standing = mjx.put_data(self.model, nao_model.standing_data(self.model))
+
+    def reset(self, params: walk.WalkParams):
+        """The walk state and the MJX data of the standing robot."""
+        state = walk.init(params)
+        data = self._standing.replace(ctrl=self._standing.ctrl.at[self.legs].set(state.targets))
+        return state, data
+
+    def tick(self, params: walk.WalkParams, state: walk.WalkState, data, command, impulse=jnp.zeros(3)):
+        """One 20 ms control tick; `impulse` [3] (N s) pushes the torso at its start."""
+        state, targets = walk.control(params, state, command, data.sensordata[self.gyro])
+        data = data.replace(ctrl=data.ctrl.at[self.legs].set(targets),
+                            qvel=data.qvel.at[:3].add(impulse / self.mass))
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: self._mjx.step(self.mx, d), data)
+        return state, data
+
+    def rollout(self, params: walk.WalkParams, commands, push_tick=-1, impulse=jnp.zeros(3)) -> Rollout:
+        """Walk with `commands` [T, 3] from standing; push with `impulse` at tick `push_tick` (-1: never)."""
+        state, data = self.reset(params)
+        commands = jnp.asarray(commands, jnp.float32)
+
+        def body(carry, inputs):
+            state, data, yaw, fell_at = carry
+            tick, command = inputs
+            state, data = self.tick(params, state, data, command, jnp.where(tick == push_tick, impulse, 0.0))
+            x, y, new_yaw, height, up = torso_pose(data.qpos)
+            yaw = yaw + jnp.arctan2(jnp.sin(new_yaw - yaw), jnp.cos(new_yaw - yaw))
+            fallen = (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
+            t = (tick + 1) * constants.CONTROL_DT
+            fell_at = jnp.where(fallen & jnp.isinf(fell_at), t, fell_at)
+            return (state, data, yaw, fell_at), (jnp.stack([x, y, yaw]), height)
+
+        ticks = jnp.arange(commands.shape[0])
+        carry = (state, data, jnp.zeros(()), jnp.array(jnp.inf))
+        (_, _, _, fell_at), (base, height) = jax.lax.scan(body, carry, (ticks, commands))
+        return Rollout(base=base, height=height, fell_at=fell_at)

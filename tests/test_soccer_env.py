@@ -1,0 +1,72 @@
+"""The Brax environment (MJX): jit and vmap of reset and step, and MJX against MuJoCo's C engine walking.
+
+One compile of each function is shared by the module's tests (MJX compiles take 20-30 s on a CPU).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from nao_plan.envs.nao import c_engine, soccer
+
+BATCH = 2
+FAR_BALL = ((3.0, 3.5), (-0.5, 0.5))  # out of the robot's way for a second of walking
+
+
+@pytest.fixture(scope="module")
+def env():
+    return soccer.NaoSoccer(ball_range=FAR_BALL)
+
+
+@pytest.fixture(scope="module")
+def batched(env):
+    return jax.jit(jax.vmap(env.reset)), jax.jit(jax.vmap(env.step))
+
+
+def test_reset_and_step_jit_and_vmap_without_nan(env, batched):
+    reset, step = batched
+    state = reset(jax.random.split(jax.random.PRNGKey(0), BATCH))
+    assert state.obs.shape == (BATCH, soccer.OBSERVATION_SIZE)
+    balls = np.asarray(jax.vmap(env.ball_xy)(state.pipeline_state))
+    assert not np.allclose(balls[0], balls[1])  # each member draws its own ball
+    actions = jnp.stack([soccer.primitive_command("straight"), soccer.primitive_command("turn_left")])
+    for _ in range(5):
+        state = step(state, actions)
+    assert bool(jnp.all(jnp.isfinite(state.obs))) and bool(jnp.all(state.done == 0))
+    assert np.allclose(np.asarray(state.obs[:, -1]), 0.1, atol=1e-5)  # five 20 ms ticks
+
+
+def test_bad_arguments_are_refused_before_tracing():
+    with pytest.raises(ValueError, match="ball_range"):
+        soccer.NaoSoccer(ball_range=((2.0, 1.0), (0.0, 1.0)))
+    with pytest.raises(ValueError, match="primitive"):
+        soccer.primitive_command("moonwalk")
+
+
+@pytest.mark.parametrize("name", ["straight", "curve_left_0.5"])
+def test_mjx_walks_like_the_c_engine(env, batched, name):
+    """One second of the same walk from the same state in MJX and in the C engine.
+
+    The engines differ in arithmetic (MJX runs float32 here, the C engine float64) and in how their
+    solvers converge at the foot impacts, which amplify small differences every step; over 1 s (four
+    steps) the torso paths agree within 1.5 cm and 0.06 rad, a tenth of the planner's kick-zone
+    tolerance (0.15 m, 0.30 rad), which is what the comparison must guarantee for the effect tables
+    measured in MJX to hold in the C engine.
+    """
+    reset, step = batched
+    state = reset(jax.random.split(jax.random.PRNGKey(1), BATCH))
+    command = soccer.primitive_command(name)
+    path = []
+    for _ in range(50):
+        state = step(state, jnp.stack([command, command]))
+        path.append(np.asarray(state.obs[0, :4]))
+    path = np.array(path)
+    mjx_base = np.column_stack([path[:, 0], path[:, 1], np.unwrap(np.arctan2(path[:, 3], path[:, 2]))])
+    ball = tuple(np.asarray(jax.vmap(env.ball_xy)(state.pipeline_state))[0])
+    c = c_engine.run_walk(np.tile(np.asarray(command), (50, 1)), env.walk_params, ball=ball)
+    assert math.isnan(c.fell_at) and bool(jnp.all(state.done == 0))
+    np.testing.assert_allclose(mjx_base[:, :2], c.base[:, :2], atol=0.015)
+    np.testing.assert_allclose(mjx_base[:, 2], c.base[:, 2], atol=0.06)

@@ -1,0 +1,130 @@
+"""The walk engine: its contract as a JAX function, and the primitives walked in MuJoCo's C engine.
+
+Behaviour, not exact figures: every walking primitive for 10 s without a fall, the speed's sign and
+magnitude, the curve's radius, a push survived. The C engine runs 10 s of walking in a fraction of a
+second, so these are fast tests; the MJX comparison lives in test_soccer_env.py.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from nao_plan.effects import PRIMITIVES
+from nao_plan.envs.nao import c_engine, constants, model as nao_model, walk
+
+PARAMS = walk.default_params()
+TICKS = round(10.0 / constants.CONTROL_DT)
+
+
+@pytest.fixture(scope="module")
+def mj_model():
+    return nao_model.load_model()
+
+
+def _command(name):
+    spec = PRIMITIVES[name]
+    return np.array([spec.forward, spec.lateral, spec.turn], np.float32)
+
+
+def _walk(mj_model, command, ticks=TICKS, **kwargs):
+    return c_engine.run_walk(np.tile(command, (ticks, 1)), PARAMS, mj_model, **kwargs)
+
+
+def test_shipped_params_are_tuned_and_valid():
+    assert walk.PARAMS_FILE.exists()
+    walk.check(PARAMS)
+    with pytest.raises(ValueError, match="step_period"):
+        walk.check(PARAMS._replace(step_period=0.01))
+
+
+def test_control_is_a_pure_vmappable_function():
+    """Batched over robots and over parameter sets; targets change at most at the joint speed limit."""
+    robots = 3
+    params = jax.tree.map(lambda v: jnp.full(robots, v, jnp.float32), PARAMS)
+    params = params._replace(step_period=jnp.array([0.2, 0.24, 0.3], jnp.float32))
+    state = jax.vmap(walk.init)(params)
+    commands = jnp.array([[0.6, 0.0, 0.0], [0.0, 0.0, 1.0], [-0.2, 0.1, -0.5]], jnp.float32)
+    control = jax.jit(jax.vmap(walk.control))
+    previous = state.targets
+    for _ in range(40):
+        state, targets = control(params, state, commands, jnp.zeros((robots, 3)))
+        assert targets.shape == (robots, 12) and bool(jnp.all(jnp.isfinite(targets)))
+        step = float(jnp.max(jnp.abs(targets - previous)))
+        assert step <= constants.MAX_JOINT_SPEED * constants.CONTROL_DT + 1e-5
+        previous = targets
+    # Different step periods reach different phases: the batch members are independent.
+    assert len(set(np.round(np.asarray(state.phase), 4))) == robots
+
+
+def test_feet_move_continuously_when_the_command_jumps():
+    """A command change takes effect at a foot exchange, where each foot starts from where it was."""
+    state = walk.init(PARAMS)
+    control = jax.jit(walk.control)
+    commands = [np.array([0.6, 0.0, 0.0])] * 30 + [np.array([-0.2, 0.2, -1.5])] * 30 + [np.zeros(3)] * 30
+    feet = []
+    for command in commands:
+        state, _ = control(PARAMS, state, command, jnp.zeros(3))
+        feet.append(np.concatenate([o for o, _ in walk._feet(PARAMS, state)]))
+    jumps = np.abs(np.diff(np.array(feet), axis=0)).max()
+    # The fastest a foot moves in one tick is a whole step in its swing.
+    largest_step = PARAMS.max_forward * PARAMS.step_period
+    assert jumps < largest_step * 0.6, jumps
+
+
+def test_steps_stay_inside_the_limits():
+    """Commands beyond the limits are scaled into the diamond of the limits, and the feet toe in only."""
+    state = walk.init(PARAMS)
+    control = jax.jit(walk.control)
+    for _ in range(60):
+        state, _ = control(PARAMS, state, np.array([5.0, 5.0, 5.0]), jnp.zeros(3))
+        left, right = walk._feet(PARAMS, state)
+        assert float(left[0][2]) <= 1e-6 and float(right[0][2]) >= -1e-6  # yaws: toes inwards
+    limits = np.array([PARAMS.max_forward, PARAMS.max_side, PARAMS.max_turn]) * PARAMS.step_period
+    assert float(np.sum(np.abs(np.asarray(state.step)) / limits)) <= 1.0 + 1e-5
+
+
+WALKS = ["straight", "backward", "side_left", "side_right", "turn_left", "turn_right", "curve_left_0.5",
+         "curve_left_1.0", "curve_left_1.5", "curve_right_0.5", "curve_right_1.0", "curve_right_1.5"]
+
+
+@pytest.mark.parametrize("name", WALKS)
+def test_every_primitive_walks_ten_seconds(mj_model, name):
+    """No fall in 10 s; the speed has the command's sign and is within 35 % of it (these are the
+    engine's commands, whose measured effects the calibration writes into the planner's tables)."""
+    command = _command(name)
+    trajectory = _walk(mj_model, command)
+    assert math.isnan(trajectory.fell_at), f"{name} fell at {trajectory.fell_at} s"
+    # Speeds from the last 8 s, in the robot's frame at each tick, averaged (the first 2 s accelerate).
+    base = trajectory.base[-401:]
+    delta = np.diff(base, axis=0)
+    c, s = np.cos(base[:-1, 2]), np.sin(base[:-1, 2])
+    forward = (c * delta[:, 0] + s * delta[:, 1]).sum() / 8.0
+    left = (-s * delta[:, 0] + c * delta[:, 1]).sum() / 8.0
+    turn = delta[:, 2].sum() / 8.0
+    measured = np.array([forward, left, turn])
+    for axis, (want, got) in enumerate(zip(command, measured)):
+        if abs(want) > 1e-6:
+            assert np.sign(got) == np.sign(want) and abs(got - want) <= 0.35 * abs(want), (name, measured)
+        else:
+            # No motion asked along this axis: at most a small fraction of the primitive's main speed.
+            assert abs(got) <= (0.08 if axis < 2 else 0.15), (name, measured)
+    if name.startswith("curve"):
+        radius = math.hypot(forward, left) / abs(turn)
+        want = float(name.rsplit("_", 1)[1])
+        assert abs(radius - want) <= 0.2 * want, (name, radius)
+
+
+def test_survives_a_push_while_stepping_in_place(mj_model):
+    for angle in np.linspace(0, 2 * np.pi, 4, endpoint=False):
+        impulse = 1.0 * np.array([np.cos(angle), np.sin(angle), 0.0])
+        trajectory = _walk(mj_model, np.zeros(3), ticks=250, push=(2.0, impulse))
+        assert math.isnan(trajectory.fell_at), (angle, trajectory.fell_at)
+
+
+def test_a_fall_is_detected(mj_model):
+    """A hard shove topples the robot, and the trajectory says when."""
+    trajectory = _walk(mj_model, np.zeros(3), ticks=150, push=(1.0, np.array([0.0, 8.0, 0.0])))
+    assert 1.0 < trajectory.fell_at < 3.0
