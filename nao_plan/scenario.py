@@ -59,6 +59,10 @@ class Scenario:
         object.__setattr__(self, "ball", _floats("ball", self.ball, 2))
         object.__setattr__(self, "target", _floats("target", self.target, 2))
         obstacles = tuple(_floats(f"obstacles[{i}]", o, 3) for i, o in enumerate(self.obstacles))
+        for i, o in enumerate(obstacles):
+            # Radius 0 marks padding in a ScenarioBatch; an obstacle a user names must be one.
+            if not o[2] > 0:
+                raise ValueError(f"obstacles[{i}]: radius must be in (0, 5] m (got {o[2]:g})")
         object.__setattr__(self, "obstacles", obstacles)
 
     def batch(self) -> "ScenarioBatch":

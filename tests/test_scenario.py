@@ -23,7 +23,7 @@ BASE = dict(robot=(-1.0, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
     (dict(target=(0.0, 7.5)), r"target: must lie on the field"),
     (dict(target=(0.5, 0.0)), r"target: must be more than target_radius=1 m from the ball"),
     (dict(obstacles=((-1.0, 0.05, 0.2),)), r"obstacles\[0\]: the robot's start"),
-    (dict(obstacles=((2.0, 0.0, -0.2),)), r"obstacles\[0\]: must be finite x, y and a radius in \(0, 5\]"),
+    (dict(obstacles=((2.0, 0.0, -0.2),)), r"obstacles\[0\]: radius must be in \(0, 5\]"),
 ])
 def test_bad_scenarios_are_refused_naming_the_field(planner, change, match):
     with pytest.raises(ValueError, match=match):
@@ -73,3 +73,9 @@ def test_random_scenarios_are_reproducible_and_valid():
     nao_plan.scenario.validate(a, nao_plan.Field(), 1.0, 0.15)
     gap = np.hypot(*(a.robot[:, :2] - a.ball).T)
     assert gap.min() >= 0.5 - 1e-5 and gap.max() <= 5.0 + 1e-5
+
+
+def test_an_obstacle_of_radius_zero_is_refused_not_taken_as_padding():
+    with pytest.raises(ValueError, match=r"obstacles\[1\]: radius"):
+        Scenario(robot=(0.0, 0.0, 0.0), ball=(1.0, 0.0), target=(5.0, 0.0),
+                 obstacles=((2.0, 2.0, 0.3), (3.0, -2.0, 0.0)))
