@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from nao_plan.envs.nao import c_engine, soccer
+from nao_plan.envs.nao import c_engine, constants, soccer
 
 BATCH = 2
 FAR_BALL = ((3.0, 3.5), (-0.5, 0.5))  # out of the robot's way for a second of walking
@@ -73,6 +73,6 @@ def test_mjx_walks_like_the_c_engine(env, batched, name):
     gap = np.abs(mjx_base[:, :2] - c.base[:, :2]).max()
     # The torso's yaw wobbles with every step (by up to 0.1 rad) and the two engines wobble out of step;
     # the heading that a primitive leaves behind is the mean over the last step.
-    last_step = round(env.walk_params.step_period / 0.02)
+    last_step = round(env.walk_params.step_period / constants.CONTROL_DT)
     heading_gap = abs(mjx_base[-last_step:, 2].mean() - c.base[-last_step:, 2].mean())
     assert gap <= 0.04 and heading_gap <= 0.15, (name, gap, heading_gap)

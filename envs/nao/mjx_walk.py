@@ -30,6 +30,12 @@ def torso_pose(qpos):
     return qpos[0], qpos[1], yaw, qpos[2], up
 
 
+def fallen(qpos):
+    """Whether the torso is lower than `constants.FALL_HEIGHT` or tilted more than `constants.FALL_TILT`."""
+    _, _, _, height, up = torso_pose(qpos)
+    return (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
+
+
 class MjxWalker:
     def __init__(self, model: mujoco.MjModel | None = None):
         from mujoco import mjx
@@ -67,11 +73,10 @@ class MjxWalker:
             state, data, yaw, fell_at = carry
             tick, command = inputs
             state, data = self.tick(params, state, data, command, jnp.where(tick == push_tick, impulse, 0.0))
-            x, y, new_yaw, height, up = torso_pose(data.qpos)
+            x, y, new_yaw, height, _ = torso_pose(data.qpos)
             yaw = yaw + jnp.arctan2(jnp.sin(new_yaw - yaw), jnp.cos(new_yaw - yaw))
-            fallen = (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
             t = (tick + 1) * constants.CONTROL_DT
-            fell_at = jnp.where(fallen & jnp.isinf(fell_at), t, fell_at)
+            fell_at = jnp.where(fallen(data.qpos) & jnp.isinf(fell_at), t, fell_at)
             return (state, data, yaw, fell_at), (jnp.stack([x, y, yaw]), height)
 
         ticks = jnp.arange(commands.shape[0])

@@ -87,8 +87,7 @@ class NaoSoccer(PipelineEnv):
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
         pipeline_state = self.pipeline_step(state.pipeline_state, ctrl)
         time = state.info["time"] + constants.CONTROL_DT
-        _, _, _, height, up = mjx_walk.torso_pose(pipeline_state.qpos)
-        fallen = (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
+        fallen = mjx_walk.fallen(pipeline_state.qpos)
         distance = self._ball_distance(pipeline_state)
         reward = state.metrics["ball_distance"] - distance
         info = {"walk": walk_state, "time": time}

@@ -216,11 +216,6 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
     return state._replace(targets=targets), targets
 
 
-def stand_targets(params: WalkParams) -> jax.Array:
-    """The leg joint targets [12] of the walk's standing pose."""
-    return init(params).targets
-
-
 def check(params: WalkParams) -> None:
     """Refuse parameters outside what the engine supports, naming the field."""
     ranges = {"step_period": (0.1, 1.0), "foot_lift": (0.0, 0.1), "com_height": (0.1, 0.5),
