@@ -43,8 +43,7 @@ def _stand(seconds, push):
             data.qvel[:3] += push[1] / mass
         for _ in range(round(constants.CONTROL_DT / model.opt.timestep)):
             mujoco.mj_step(model, data)
-        _, _, _, height, tilt = c_engine.torso_pose(model, data)
-        fell = fell or height < constants.FALL_HEIGHT or tilt > constants.FALL_TILT
+        fell = fell or c_engine.fallen(model, data)
     return fell
 
 
@@ -62,14 +61,8 @@ def _rollout(job):
     if np.isfinite(trajectory.fell_at):
         return {"fell": True}
     # Speeds over the last 60 % of the rollout, in the robot frame of each tick.
-    base = trajectory.base[-round(0.6 * ticks) - 1:]
-    delta = np.diff(base, axis=0)
-    c, s = np.cos(base[:-1, 2]), np.sin(base[:-1, 2])
-    span = 0.6 * seconds
-    forward = float((c * delta[:, 0] + s * delta[:, 1]).sum() / span)
-    left = float((-s * delta[:, 0] + c * delta[:, 1]).sum() / span)
-    turn = float(delta[:, 2].sum() / span)
-    return {"fell": False, "forward": forward, "left": left, "turn": turn}
+    forward, left, turn = c_engine.mean_twist(trajectory.base[-round(0.6 * ticks) - 1:])
+    return {"fell": False, "forward": float(forward), "left": float(left), "turn": float(turn)}
 
 
 def main(argv=None) -> None:

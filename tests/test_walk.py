@@ -98,13 +98,8 @@ def test_every_primitive_walks_ten_seconds(mj_model, name):
     trajectory = _walk(mj_model, command)
     assert math.isnan(trajectory.fell_at), f"{name} fell at {trajectory.fell_at} s"
     # Speeds from the last 8 s, in the robot's frame at each tick, averaged (the first 2 s accelerate).
-    base = trajectory.base[-401:]
-    delta = np.diff(base, axis=0)
-    c, s = np.cos(base[:-1, 2]), np.sin(base[:-1, 2])
-    forward = (c * delta[:, 0] + s * delta[:, 1]).sum() / 8.0
-    left = (-s * delta[:, 0] + c * delta[:, 1]).sum() / 8.0
-    turn = delta[:, 2].sum() / 8.0
-    measured = np.array([forward, left, turn])
+    measured = c_engine.mean_twist(trajectory.base[-401:])
+    forward, left, turn = measured
     for axis, (want, got) in enumerate(zip(command, measured)):
         if abs(want) > 1e-6:
             assert np.sign(got) == np.sign(want) and abs(got - want) <= 0.35 * abs(want), (name, measured)

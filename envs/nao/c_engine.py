@@ -30,6 +30,22 @@ def torso_pose(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float
             math.acos(min(1.0, float(mat[2, 2]))))
 
 
+def fallen(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+    """Whether the torso is lower than `constants.FALL_HEIGHT` or tilted more than `constants.FALL_TILT`."""
+    _, _, _, height, tilt = torso_pose(model, data)
+    return height < constants.FALL_HEIGHT or tilt > constants.FALL_TILT
+
+
+def mean_twist(base: np.ndarray) -> np.ndarray:
+    """The mean (forward m/s, left m/s, turn rad/s) over a stretch of a trajectory's `base` [T, 3], each
+    tick's displacement taken in the robot's frame of that tick."""
+    delta = np.diff(base, axis=0)
+    c, s = np.cos(base[:-1, 2]), np.sin(base[:-1, 2])
+    seconds = len(delta) * constants.CONTROL_DT
+    return np.array([(c * delta[:, 0] + s * delta[:, 1]).sum(), (-s * delta[:, 0] + c * delta[:, 1]).sum(),
+                     delta[:, 2].sum()]) / seconds
+
+
 def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjModel | None = None,
          push: tuple[float, np.ndarray] | None = None, ball: tuple[float, float] | None = None,
          stop_on_fall: bool = True) -> Trajectory:
@@ -59,11 +75,11 @@ def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjMo
             data.qvel[:3] += np.asarray(push[1]) / mass
         for _ in range(substeps):
             mujoco.mj_step(model, data)
-        x, y, yaw, height, tilt = torso_pose(model, data)
+        x, y, yaw, height, _ = torso_pose(model, data)
         times.append(t)
         bases.append((x, y, yaw))
         heights.append(height)
-        if math.isnan(fell_at) and (height < constants.FALL_HEIGHT or tilt > constants.FALL_TILT):
+        if math.isnan(fell_at) and fallen(model, data):
             fell_at = t
             if stop_on_fall:
                 break

@@ -92,21 +92,21 @@ def load_params(path) -> WalkParams:
     return params
 
 
-def _pendulum_time(params: WalkParams) -> jax.Array:
-    return jnp.sqrt(params.com_height / GRAVITY)
+def _pendulum_phase(params: WalkParams, phase):
+    """The step's time from mid-step and its half length, both in units of the pendulum's time constant."""
+    time_constant = jnp.sqrt(params.com_height / GRAVITY)
+    return (phase - 0.5) * params.step_period / time_constant, 0.5 * params.step_period / time_constant
 
 
 def _stance_profile(params: WalkParams, phase):
     """0 -> 1 over a step with the pendulum's velocity profile (slowest with the CoM over the foot)."""
-    half = 0.5 * params.step_period / _pendulum_time(params)
-    u = (phase - 0.5) * params.step_period / _pendulum_time(params)
+    u, half = _pendulum_phase(params, phase)
     return 0.5 + 0.5 * jnp.sinh(u) / jnp.sinh(half)
 
 
 def _sway_profile(params: WalkParams, phase):
     """0 at the foot exchanges, 1 at mid-step: the pendulum's lateral arc over the support foot."""
-    half = 0.5 * params.step_period / _pendulum_time(params)
-    u = (phase - 0.5) * params.step_period / _pendulum_time(params)
+    u, half = _pendulum_phase(params, phase)
     return (1 - jnp.cosh(u) / jnp.cosh(half)) / (1 - 1 / jnp.cosh(half))
 
 
