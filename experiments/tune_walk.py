@@ -24,9 +24,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
-
-from nao_plan.envs.nao import constants, model as nao_model, mjx_walk, walk
+from nao_plan.envs import cem
+from nao_plan.envs.nao import constants, model as nao_model, mjx_engine, walk
 
 # Searched parameters and their ranges; the others keep their defaults.
 SEARCH = {
@@ -61,19 +60,18 @@ DRIFT_PENALTY = 0.2  # score lost per rad of heading drift over a straight task
 PUSH = 1.0  # N s, the push while stepping in place (random direction in the horizontal plane)
 
 
-def to_params(unit: np.ndarray, base: walk.WalkParams) -> walk.WalkParams:
-    """Candidates [P, len(SEARCH)] in [0, 1] -> a WalkParams whose leaves are [P] arrays."""
-    values = {f: jnp.full(unit.shape[0], v, jnp.float32) for f, v in base._asdict().items()}
-    for i, (name, (lo, hi)) in enumerate(SEARCH.items()):
-        values[name] = jnp.asarray(lo + (hi - lo) * np.clip(unit[:, i], 0, 1), jnp.float32)
-    return walk.WalkParams(**values)
+def to_params(values: dict, base: walk.WalkParams) -> walk.WalkParams:
+    """Searched values {name: [P]} over `base` -> a WalkParams whose leaves are [P] arrays."""
+    count = len(next(iter(values.values())))
+    return walk.WalkParams(**{f: jnp.asarray(values.get(f, np.full(count, v)), jnp.float32)
+                              for f, v in base._asdict().items()})
 
 
-def make_evaluate(walker: mjx_walk.MjxWalker, ticks: int):
+def make_evaluate(runner: mjx_engine.MjxRunner, ticks: int):
     def one(params, command, delay, push_tick, impulse):
         tick = jnp.arange(ticks)
         commands = jnp.where((tick >= delay)[:, None], command[None, :], 0.0)
-        return walker.rollout(params, commands, push_tick, impulse)
+        return runner.rollout(params, commands, push_tick, impulse)
 
     # Over tasks x seeds (inner) and candidates (outer).
     inner = jax.vmap(one, in_axes=(None, 0, 0, 0, 0))
@@ -136,20 +134,14 @@ def main(argv=None) -> None:
     ticks = round(args.seconds / constants.CONTROL_DT)
     substeps = round(constants.CONTROL_DT / nao_model.load_model().opt.timestep)
     if args.engine == "mjx":
-        walker = mjx_walk.MjxWalker()
-        evaluate = make_evaluate(walker, ticks)
+        evaluate_batch = make_evaluate(mjx_engine.MjxRunner(), ticks)
     else:
         pool = multiprocessing.get_context("spawn").Pool(os.cpu_count())
     base = walk.WalkParams() if args.start is None else walk.load_params(args.start)
-    defaults = np.array([(getattr(base, n) - lo) / (hi - lo) for n, (lo, hi) in SEARCH.items()])
-    mean, std = np.clip(defaults, 0, 1), np.full(len(SEARCH), args.std)
     commands = jnp.asarray(np.repeat([t[1] for t in TASKS], args.seeds, axis=0), jnp.float32)
     pushed = np.repeat([t[0] == "in_place_pushed" for t in TASKS], args.seeds)
-    best = (-np.inf, None, None)
-    history = []
-    for generation in tqdm(range(args.generations), desc="generations"):
-        unit = np.clip(mean + std * rng.standard_normal((args.population, len(SEARCH))), 0, 1)
-        unit[0] = mean  # the current mean is always evaluated
+
+    def evaluate(values, generation):
         n = args.population * len(TASKS) * args.seeds
         delay = rng.integers(0, round(walk.WalkParams().step_period / constants.CONTROL_DT) * 2, n)
         push_tick = np.where(np.tile(pushed, args.population), rng.integers(ticks // 4, 3 * ticks // 4, n), -1)
@@ -157,47 +149,41 @@ def main(argv=None) -> None:
         impulse = PUSH * np.stack([np.cos(angle), np.sin(angle), np.zeros(n)], axis=1)
         shape = (args.population, len(TASKS) * args.seeds)
         delay, push_tick, impulse = delay.reshape(shape), push_tick.reshape(shape), impulse.reshape(shape + (3,))
+        candidates = to_params(values, base)
         start = time.perf_counter()
         if args.engine == "mjx":
-            rollouts = evaluate(to_params(unit, base), commands, jnp.asarray(delay), jnp.asarray(push_tick),
-                                jnp.asarray(impulse, jnp.float32))
+            rollouts = evaluate_batch(candidates, commands, jnp.asarray(delay), jnp.asarray(push_tick),
+                                      jnp.asarray(impulse, jnp.float32))
             final_base = np.asarray(rollouts.base[:, :, -1, :])
             fell = np.isfinite(np.asarray(rollouts.fell_at))
         else:
-            candidates = to_params(unit, base)._asdict()
-            jobs = [({f: float(v[i]) for f, v in candidates.items()}, np.asarray(commands), delay[i], push_tick[i],
-                     impulse[i], ticks) for i in range(args.population)]
+            jobs = [({f: float(v[i]) for f, v in candidates._asdict().items()}, np.asarray(commands), delay[i],
+                     push_tick[i], impulse[i], ticks) for i in range(args.population)]
             results = pool.map(_c_engine_rollouts, jobs)
             final_base = np.stack([r[0] for r in results])
             fell = np.stack([r[1] for r in results])
         elapsed = time.perf_counter() - start
         total, parts = score(final_base, fell, args.seconds, args.seeds)
-        order = np.argsort(-total)
-        elite = unit[order[: max(2, int(args.elite * args.population))]]
-        mean, std = elite.mean(axis=0), np.maximum(elite.std(axis=0), 0.02)
-        top = order[0]
-        if total[top] > best[0]:
-            best = (float(total[top]), unit[top].copy(), {k: float(v[top]) for k, v in parts.items()})
-        steps = n * ticks * substeps
-        history.append({"generation": generation, "best_score": float(total[top]),
-                        "mean_score": float(total.mean()), "seconds": elapsed, "physics_steps_per_s": steps / elapsed,
-                        **{k: float(v[top]) for k, v in parts.items()}})
-        tqdm.write(json.dumps(history[-1]))
+        return total, parts, {"seconds": elapsed, "physics_steps_per_s": n * ticks * substeps / elapsed}
 
-    params = to_params(best[1][None, :], base)
-    values = {f: round(float(np.asarray(v)[0]), 5) for f, v in params._asdict().items()}
+    best = cem.cross_entropy(evaluate, SEARCH, base._asdict(), rng, args.population, args.generations,
+                             args.elite, args.std)
+    values = {f: round(float(np.asarray(v)[0]), 5)
+              for f, v in to_params({k: [v] for k, v in best.values.items()}, base)._asdict().items()}
     provenance = {
         "script": "experiments/tune_walk.py", "date": datetime.date.today().isoformat(),
         "engine": args.engine, "device": str(jax.devices()[0].device_kind) if args.engine == "mjx" else "cpu",
         "cpus": os.cpu_count(), "host": platform.node(), "jax": jax.__version__,
         "population": args.population, "generations": args.generations, "seeds": args.seeds,
         "rollout_seconds": args.seconds, "seed": args.seed,
-        "start": None if args.start is None else str(args.start), "score": best[0], "measured": best[2],
-        "search": SEARCH, "tasks": [t[0] for t in TASKS], "push_N_s": PUSH, "history": history,
+        "start": None if args.start is None else str(args.start),
+        "start_provenance": None if args.start is None else json.loads(args.start.read_text())["provenance"],
+        "score": best.score, "measured": best.parts,
+        "search": SEARCH, "tasks": [t[0] for t in TASKS], "push_N_s": PUSH, "history": best.history,
     }
     args.out.write_text(json.dumps({"format": walk.PARAMS_FORMAT, "params": values, "provenance": provenance},
                                    indent=1) + "\n")
-    print(f"wrote {args.out}: score {best[0]:.3f}", json.dumps(best[2]))
+    print(f"wrote {args.out}: score {best.score:.3f}", json.dumps(best.parts))
 
 
 if __name__ == "__main__":

@@ -9,17 +9,19 @@ import jax
 import mujoco
 import numpy as np
 
-from nao_plan.envs.nao import constants, model as nao_model, walk
+from nao_plan.envs.nao import constants, kick, model as nao_model, walk
 
 
 class Trajectory(NamedTuple):
     time: np.ndarray  # [T] s, after each control tick
     base: np.ndarray  # [T, 3] torso (x, y, yaw); the yaw unwrapped
     height: np.ndarray  # [T] torso centre height (m)
+    ball: np.ndarray  # [T, 2] the ball's centre (x, y)
     fell_at: float  # s, the first tick the robot counted as fallen; nan if it stayed up
 
 
-_control = jax.jit(walk.control)
+_walk_control = jax.jit(walk.control)
+_kick_control = jax.jit(kick.control)
 
 
 def torso_pose(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float, float, float, float]:
@@ -47,30 +49,61 @@ def mean_twist(base: np.ndarray) -> np.ndarray:
 
 
 def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjModel | None = None,
-         push: tuple[float, np.ndarray] | None = None, ball: tuple[float, float] | None = None,
-         stop_on_fall: bool = True) -> Trajectory:
+             push: tuple[float, np.ndarray] | None = None, ball: tuple[float, float] | None = None,
+             stop_on_fall: bool = True) -> Trajectory:
     """Walk with `commands` [T, 3] (forward m/s, left m/s, turn rad/s; one row per 20 ms tick) from the
     standing pose. `push` = (time s, impulse [3] N s) adds a torso velocity change at that time; `ball`
     (x, y) moves the ball from where the scene puts it."""
     params = walk.default_params() if params is None else params
+    state = walk.init(params)
+    commands = np.asarray(commands, dtype=np.float32)
+
+    def controller(tick, gyro):
+        nonlocal state
+        state, targets = _walk_control(params, state, commands[tick], gyro)
+        return targets
+
+    return _simulate(controller, state.targets, len(commands), model, push, ball, stop_on_fall)
+
+
+def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, params: kick.KickParams | None = None,
+             walk_params: walk.WalkParams | None = None, model: mujoco.MjModel | None = None,
+             push: tuple[float, np.ndarray] | None = None, stop_on_fall: bool = True) -> Trajectory:
+    """Kick with the left foot (or the right) from the standing pose, the ball at `kick.ball_spot` moved by
+    `ball_offset` (x, y) m; simulate `seconds` (the robot stands still after the kick)."""
+    params = kick.default_params() if params is None else params
+    walk_params = walk.default_params() if walk_params is None else walk_params
+    state = kick.init(walk_params)
+    ball = np.asarray(kick.ball_spot(walk_params, params, left)) + np.asarray(ball_offset)
+    left = np.array(left)
+
+    def controller(tick, gyro):
+        nonlocal state
+        state, targets = _kick_control(params, walk_params, state, left, gyro)
+        return targets
+
+    ticks = round(seconds / constants.CONTROL_DT)
+    return _simulate(controller, state.targets, ticks, model, push, tuple(ball), stop_on_fall)
+
+
+def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: bool) -> Trajectory:
+    """Run `controller(tick, gyro) -> leg targets [12]` for `ticks` control ticks from the standing pose
+    (legs at `targets`), the ball at `ball` (x, y) if given."""
     model = nao_model.load_model() if model is None else model
     data = nao_model.standing_data(model)
+    ball_adr = model.jnt_qposadr[model.joint("ball").id]
     if ball is not None:
-        adr = model.jnt_qposadr[model.joint("ball").id]
-        data.qpos[adr:adr + 2] = ball
+        data.qpos[ball_adr:ball_adr + 2] = ball
         mujoco.mj_forward(model, data)
     legs = nao_model.actuator_index(model, constants.LEFT_LEG + constants.RIGHT_LEG)
     gyro = model.sensor_adr[model.sensor("gyro").id]
     substeps = round(constants.CONTROL_DT / model.opt.timestep)
-    state = walk.init(params)
-    data.ctrl[legs] = np.asarray(state.targets)
+    data.ctrl[legs] = np.asarray(targets)
     mass = model.body_subtreemass[model.body("torso").id]
-    commands = np.asarray(commands, dtype=np.float32)
-    times, bases, heights, fell_at = [], [], [], math.nan
-    for tick, command in enumerate(commands):
+    times, bases, heights, balls, fell_at = [], [], [], [], math.nan
+    for tick in range(ticks):
         t = (tick + 1) * constants.CONTROL_DT
-        state, targets = _control(params, state, command, data.sensordata[gyro:gyro + 3])
-        data.ctrl[legs] = np.asarray(targets)
+        data.ctrl[legs] = np.asarray(controller(tick, data.sensordata[gyro:gyro + 3]))
         if push is not None and t - constants.CONTROL_DT < push[0] <= t:
             data.qvel[:3] += np.asarray(push[1]) / mass
         for _ in range(substeps):
@@ -79,10 +112,11 @@ def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjMo
         times.append(t)
         bases.append((x, y, yaw))
         heights.append(height)
+        balls.append(data.qpos[ball_adr:ball_adr + 2].copy())
         if math.isnan(fell_at) and fallen(model, data):
             fell_at = t
             if stop_on_fall:
                 break
     bases = np.array(bases).reshape(-1, 3)
     bases[:, 2] = np.unwrap(bases[:, 2])
-    return Trajectory(np.array(times), bases, np.array(heights), fell_at)
+    return Trajectory(np.array(times), bases, np.array(heights), np.array(balls).reshape(-1, 2), fell_at)

@@ -18,6 +18,9 @@ HIP_OFFSET = (-0.01, 0.055, -0.115)  # left hip joint from the torso centre; the
 THIGH = 0.12
 TIBIA = 0.10
 ANKLE_TO_SOLE = 0.05
+FOOT_FRONT = 0.11  # m, the foot box's front face ahead of the ankle (nao.xml)
+
+BALL_RADIUS = 0.042  # m
 
 TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses (SimSpark: about 4.61 kg)
 

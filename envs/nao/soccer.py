@@ -1,13 +1,17 @@
-"""The soccer scene as a Brax `PipelineEnv` (MJX backend) whose actions are walk commands.
+"""The soccer scene as a Brax `PipelineEnv` (MJX backend) whose actions are motion-primitive commands.
 
-An action is a motion-primitive command [3] (forward m/s, left m/s, turn rad/s), the twist of a
-`nao_plan.effects.PRIMITIVES` entry (`primitive_command`); each `step` is one 20 ms control tick of
-the walk engine, which turns the command into leg joint targets, followed by the physics steps of
-that tick. The walk engine's state rides in `state.info["walk"]`.
+An action [4] is (forward m/s, left m/s, turn rad/s, kick): the twist of a `nao_plan.effects.PRIMITIVES`
+entry and, for the kick, a last component > 0.5 (`primitive_command`). Each `step` is one 20 ms control
+tick of the walk engine or of the kick, which turn the action into leg joint targets, followed by the
+physics steps of that tick. A kick asked for while walking first stops the walk: it begins at the foot
+exchange where both feet stand in their nominal places, kicks with the foot on the ball's side, and
+ends standing, when the walk takes over again (a kick asked for while kicking changes nothing). The
+states of both ride in `state.info` ("walk", "kick", "kicking", "kick_left").
 
-Observation [16]: torso (x, y, cos yaw, sin yaw, height), the gyro [3], the ball relative to the
+Observation [17]: torso (x, y, cos yaw, sin yaw, height), the gyro [3], the ball relative to the
 torso in its yaw frame (x, y), the ball's velocity in the world (x, y), the walk phase (cos, sin),
-whether the left foot swings, and the time since reset. `done` when the torso falls (lower than
+whether the left foot swings, the kick's progress (0 when walking, 0 -> 1 over a kick) and the time
+since reset. `done` when the torso falls (lower than
 `constants.FALL_HEIGHT` or tilted more than `constants.FALL_TILT`). The reward is the decrease of the
 robot-to-ball distance over the tick (m), a shaping for approaching the ball that a planner or a
 learner can replace.
@@ -22,28 +26,32 @@ from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
 from nao_plan.effects import PRIMITIVES
-from nao_plan.envs.nao import constants, model as nao_model, mjx_walk, walk
+from nao_plan.envs.nao import constants, kick, model as nao_model, mjx_engine, walk
 
-OBSERVATION_SIZE = 16
+OBSERVATION_SIZE = 17
+ACTION_SIZE = 4
 
 
 def primitive_command(name: str) -> jax.Array:
-    """The walk command [3] of a primitive of `nao_plan.effects.PRIMITIVES` (the kick: stand still)."""
+    """The action [4] of a primitive of `nao_plan.effects.PRIMITIVES`: its twist, and 1 for the kick."""
     if name not in PRIMITIVES:
         raise ValueError(f"primitive: unknown name {name!r}; known: {tuple(PRIMITIVES)}")
     spec = PRIMITIVES[name]
-    return jnp.array([spec.forward, spec.lateral, spec.turn], jnp.float32)
+    return jnp.array([spec.forward, spec.lateral, spec.turn, float(spec.kind == "kick")], jnp.float32)
 
 
 class NaoSoccer(PipelineEnv):
     """The NAO and the ball on the 2011 field; jit and vmap `reset` and `step`."""
 
-    def __init__(self, walk_params: walk.WalkParams | None = None, ball_range=((0.3, 2.0), (-1.0, 1.0))):
+    def __init__(self, walk_params: walk.WalkParams | None = None, kick_params: kick.KickParams | None = None,
+                 ball_range=((0.3, 2.0), (-1.0, 1.0))):
         """`ball_range` ((x lo, x hi), (y lo, y hi)), m: where `reset` places the ball, uniformly, ahead of
         the robot (which stands at the origin facing +x)."""
         model = nao_model.load_model()
         self._walk_params = walk.default_params() if walk_params is None else walk_params
         walk.check(self._walk_params)
+        self._kick_params = kick.default_params() if kick_params is None else kick_params
+        kick.check(self._kick_params)
         self._ball_range = np.asarray(ball_range, np.float32)
         if self._ball_range.shape != (2, 2) or np.any(self._ball_range[:, 0] > self._ball_range[:, 1]):
             raise ValueError(f"ball_range: expected ((x lo, x hi), (y lo, y hi)) with lo <= hi, got {ball_range}")
@@ -59,15 +67,27 @@ class NaoSoccer(PipelineEnv):
 
     @property
     def action_size(self) -> int:
-        return 3
+        return ACTION_SIZE
 
     @property
     def walk_params(self) -> walk.WalkParams:
         return self._walk_params
 
+    @property
+    def kick_params(self) -> kick.KickParams:
+        return self._kick_params
+
     def ball_xy(self, pipeline_state) -> jax.Array:
         """The ball's position [2] on the field (m)."""
         return pipeline_state.qpos[self._ball_qpos:self._ball_qpos + 2]
+
+    def place_ball(self, state: State, xy) -> State:
+        """The state with the ball moved to `xy` [2] on the field (m), at rest."""
+        q = state.pipeline_state.qpos.at[self._ball_qpos:self._ball_qpos + 2].set(jnp.asarray(xy, jnp.float32))
+        qd = state.pipeline_state.qvel.at[self._ball_qvel:self._ball_qvel + 6].set(0.0)
+        pipeline_state = state.pipeline_state.replace(qpos=q, qvel=qd)
+        return state.replace(pipeline_state=pipeline_state, obs=self._observe(pipeline_state, state.info),
+                             metrics={"ball_distance": self._ball_distance(pipeline_state)})
 
     def reset(self, rng: jax.Array) -> State:
         lo, hi = self._ball_range[:, 0], self._ball_range[:, 1]
@@ -76,22 +96,40 @@ class NaoSoccer(PipelineEnv):
         walk_state = walk.init(self._walk_params)
         ctrl = self._ctrl0.at[self._legs].set(walk_state.targets)
         pipeline_state = self.pipeline_init(q, jnp.zeros(self.sys.nv), ctrl=ctrl)
-        info = {"walk": walk_state, "time": jnp.zeros(())}
-        obs = self._observe(pipeline_state, walk_state, info["time"])
+        info = {"walk": walk_state, "kick": kick.init(self._walk_params, walk_state.targets),
+                "kicking": jnp.array(False), "kick_left": jnp.array(True), "time": jnp.zeros(())}
+        obs = self._observe(pipeline_state, info)
         zero = jnp.zeros(())
         return State(pipeline_state, obs, zero, zero, {"ball_distance": self._ball_distance(pipeline_state)}, info)
 
     def step(self, state: State, action: jax.Array) -> State:
-        walk_state, targets = walk.control(self._walk_params, state.info["walk"], action,
-                                           state.pipeline_state.sensordata[self._gyro])
+        info, gyro = state.info, state.pipeline_state.sensordata[self._gyro]
+        kick_asked = action[3] > 0.5
+        # A kick asked for stops the walk (zero command) until the feet stand in their nominal places.
+        command = jnp.where(kick_asked | info["kicking"], 0.0, action[:3])
+        walk_state, walk_targets = walk.control(self._walk_params, info["walk"], command, gyro)
+        exchange = walk_state.steps != info["walk"].steps
+        standing = (info["walk"].steps == 0) & (info["walk"].phase == 0)  # before the walk's first tick
+        begins = kick_asked & ~info["kicking"] & walk.at_rest(walk_state) & (exchange | standing)
+        ball = self._ball_in_robot_frame(state.pipeline_state)
+        kick_left = jnp.where(begins, ball[1] >= 0, info["kick_left"])
+        kick_state = jax.tree.map(lambda new, old: jnp.where(begins, new, old),
+                                  kick.init(self._walk_params, info["walk"].targets), info["kick"])
+        kick_state, kick_targets = kick.control(self._kick_params, self._walk_params, kick_state, kick_left, gyro)
+        kicking = info["kicking"] | begins
+        targets = jnp.where(kicking, kick_targets, walk_targets)
+        # After the kick the walk starts afresh from the standing stance the kick ended in.
+        ended = kicking & (kick_state.time >= kick.duration(self._kick_params))
+        fresh = walk.init(self._walk_params)._replace(targets=targets)
+        walk_state = jax.tree.map(lambda new, old: jnp.where(ended | kicking, new, old), fresh, walk_state)
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
         pipeline_state = self.pipeline_step(state.pipeline_state, ctrl)
-        time = state.info["time"] + constants.CONTROL_DT
-        fallen = mjx_walk.fallen(pipeline_state.qpos)
+        fallen = mjx_engine.fallen(pipeline_state.qpos)
         distance = self._ball_distance(pipeline_state)
         reward = state.metrics["ball_distance"] - distance
-        info = {"walk": walk_state, "time": time}
-        return state.replace(pipeline_state=pipeline_state, obs=self._observe(pipeline_state, walk_state, time),
+        info = {"walk": walk_state, "kick": kick_state, "kicking": kicking & ~ended, "kick_left": kick_left,
+                "time": info["time"] + constants.CONTROL_DT}
+        return state.replace(pipeline_state=pipeline_state, obs=self._observe(pipeline_state, info),
                              reward=reward, done=fallen.astype(jnp.float32), metrics={"ball_distance": distance},
                              info=info)
 
@@ -99,16 +137,22 @@ class NaoSoccer(PipelineEnv):
         ball = self.ball_xy(pipeline_state)
         return jnp.hypot(ball[0] - pipeline_state.qpos[0], ball[1] - pipeline_state.qpos[1])
 
-    def _observe(self, pipeline_state, walk_state: walk.WalkState, time):
-        q, qd = pipeline_state.qpos, pipeline_state.qvel
-        x, y, yaw, height, _ = mjx_walk.torso_pose(q)
+    def _ball_in_robot_frame(self, pipeline_state):
+        x, y, yaw, _, _ = mjx_engine.torso_pose(pipeline_state.qpos)
         c, s = jnp.cos(yaw), jnp.sin(yaw)
         ball = self.ball_xy(pipeline_state)
         dx, dy = ball[0] - x, ball[1] - y
-        ball = jnp.stack([c * dx + s * dy, -s * dx + c * dy])  # in the torso's yaw frame
+        return jnp.stack([c * dx + s * dy, -s * dx + c * dy])
+
+    def _observe(self, pipeline_state, info):
+        q, qd = pipeline_state.qpos, pipeline_state.qvel
+        x, y, yaw, height, _ = mjx_engine.torso_pose(q)
+        walk_state = info["walk"]
         phase = 2 * jnp.pi * walk_state.phase
+        progress = jnp.where(info["kicking"], info["kick"].time / kick.duration(self._kick_params), 0.0)
         return jnp.concatenate([
-            jnp.stack([x, y, c, s, height]), pipeline_state.sensordata[self._gyro], ball,
-            qd[self._ball_qvel:self._ball_qvel + 2],
-            jnp.stack([jnp.cos(phase), jnp.sin(phase), walk_state.left_swings.astype(jnp.float32), time]),
+            jnp.stack([x, y, jnp.cos(yaw), jnp.sin(yaw), height]), pipeline_state.sensordata[self._gyro],
+            self._ball_in_robot_frame(pipeline_state), qd[self._ball_qvel:self._ball_qvel + 2],
+            jnp.stack([jnp.cos(phase), jnp.sin(phase), walk_state.left_swings.astype(jnp.float32), progress,
+                       info["time"]]),
         ])

@@ -161,10 +161,15 @@ def init(params: WalkParams) -> WalkState:
 
 
 def _leg_targets(params: WalkParams, state: WalkState, gyro):
-    feet = _feet(params, state)
-    support_left = ~state.left_swings
     sway = params.sway * _sway_profile(params, state.phase) * jnp.minimum(1.0, state.steps / 2.0)
-    shift = jnp.where(support_left, sway, -sway)  # the torso moves over the support foot
+    shift = jnp.where(state.left_swings, -sway, sway)  # the torso moves over the support foot
+    return leg_joints(params, _feet(params, state), shift, gyro)
+
+
+def leg_joints(params: WalkParams, feet, shift, gyro):
+    """The 12 leg joint angles (LEFT_LEG then RIGHT_LEG) that put the ankles at `feet`, ((x, y, yaw) offset
+    [3] from the foot's nominal place, lift) for the left then the right foot, with the torso moved
+    `shift` (m) to its left, plus the gyro damping. Shared with the kick."""
     legs = []
     for side, sign, (offset, lift) in (("l", 1.0, feet[0]), ("r", -1.0, feet[1])):
         yaw = offset[2]
@@ -210,10 +215,21 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
         targets=state.targets,
         heading_error=heading_error,
     )
-    wanted = _leg_targets(params, state, gyro)
-    speed = constants.MAX_JOINT_SPEED * dt
-    targets = state.targets + jnp.clip(wanted - state.targets, -speed, speed)
+    targets = rate_limited(state.targets, _leg_targets(params, state, gyro), dt)
     return state._replace(targets=targets), targets
+
+
+def at_rest(state: WalkState, tolerance: float = 5e-3):
+    """Whether the current step is zero and began with both feet in their nominal places (to `tolerance`
+    m or rad). At the foot exchange that begins such a step, or before the walk's first tick, the robot
+    stands on both feet in the stance the kick begins from."""
+    return jnp.all(jnp.abs(jnp.concatenate([state.step, state.left_start, state.right_start])) < tolerance)
+
+
+def rate_limited(previous, wanted, dt: float):
+    """Joint targets moved from `previous` towards `wanted` by at most the joint speed limit over `dt`."""
+    speed = constants.MAX_JOINT_SPEED * dt
+    return previous + jnp.clip(wanted - previous, -speed, speed)
 
 
 def check(params: WalkParams) -> None:

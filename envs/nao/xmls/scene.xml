@@ -13,7 +13,7 @@
     <light pos="0 0 5" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="10.5 7 0.1" material="grass"/>
     <body name="ball" pos="0.3 0 0.042">
-      <joint name="ball" type="free" damping="0.0005"/>
+      <joint name="ball" type="free" damping="0" armature="0"/>
       <geom name="ball" type="sphere" size="0.042" mass="0.026" rgba="1 0.5 0 1"/>
     </body>
   </worldbody>

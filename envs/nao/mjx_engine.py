@@ -1,7 +1,8 @@
-"""Walking NAOs in MJX: the walk engine and the physics of one robot in one `lax.scan`, for `jax.vmap`.
+"""Walking and kicking NAOs in MJX: the walk engine or the kick and the physics of one robot in one
+`lax.scan`, for `jax.vmap`.
 
-`MjxWalker(model)` holds the MJX model and the addresses the engine needs; its methods are pure
-functions of arrays (the caller jits and vmaps them, over robots and over walk parameters).
+`MjxRunner(model)` holds the MJX model and the addresses the engines need; its methods are pure
+functions of arrays (the caller jits and vmaps them, over robots and over parameters).
 """
 
 from __future__ import annotations
@@ -13,12 +14,13 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from nao_plan.envs.nao import constants, model as nao_model, walk
+from nao_plan.envs.nao import constants, kick, model as nao_model, walk
 
 
 class Rollout(NamedTuple):
     base: jax.Array  # [T, 3] torso (x, y, yaw) after each control tick; the yaw unwrapped
     height: jax.Array  # [T] torso centre height (m)
+    ball: jax.Array  # [T, 2] the ball's centre (x, y)
     fell_at: jax.Array  # [] s, the first tick counted as fallen; inf if the robot stayed up
 
 
@@ -36,7 +38,7 @@ def fallen(qpos):
     return (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
 
 
-class MjxWalker:
+class MjxRunner:
     def __init__(self, model: mujoco.MjModel | None = None):
         from mujoco import mjx
 
@@ -48,6 +50,7 @@ class MjxWalker:
         self.gyro = slice(adr, adr + 3)
         self.substeps = round(constants.CONTROL_DT / self.model.opt.timestep)
         self.mass = float(self.model.body_subtreemass[self.model.body("torso").id])
+        self.ball = int(self.model.jnt_qposadr[self.model.joint("ball").id])
         self._standing = mjx.put_data(self.model, nao_model.standing_data(self.model))
 
     def reset(self, params: walk.WalkParams):
@@ -57,29 +60,53 @@ class MjxWalker:
         return state, data
 
     def tick(self, params: walk.WalkParams, state: walk.WalkState, data, command, impulse=jnp.zeros(3)):
-        """One 20 ms control tick; `impulse` [3] (N s) pushes the torso at its start."""
+        """One 20 ms control tick of the walk; `impulse` [3] (N s) pushes the torso at its start."""
         state, targets = walk.control(params, state, command, data.sensordata[self.gyro])
+        return state, self._physics(data, targets, impulse)
+
+    def _physics(self, data, targets, impulse):
         data = data.replace(ctrl=data.ctrl.at[self.legs].set(targets),
                             qvel=data.qvel.at[:3].add(impulse / self.mass))
-        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: self._mjx.step(self.mx, d), data)
-        return state, data
+        return jax.lax.fori_loop(0, self.substeps, lambda _, d: self._mjx.step(self.mx, d), data)
 
     def rollout(self, params: walk.WalkParams, commands, push_tick=-1, impulse=jnp.zeros(3)) -> Rollout:
         """Walk with `commands` [T, 3] from standing; push with `impulse` at tick `push_tick` (-1: never)."""
         state, data = self.reset(params)
-        commands = jnp.asarray(commands, jnp.float32)
 
-        def body(carry, inputs):
+        def control(state, data, tick, command):
+            return self.tick(params, state, data, command, jnp.where(tick == push_tick, impulse, 0.0))
+
+        return self._scan(control, state, data, jnp.asarray(commands, jnp.float32))
+
+    def kick_rollout(self, params: kick.KickParams, walk_params: walk.WalkParams, left, ball_offset,
+                     ticks: int) -> Rollout:
+        """Kick with the left foot (`left` true) or the right one from standing, the ball at
+        `kick.ball_spot` moved by `ball_offset` [2] (m); `ticks` control ticks in all."""
+        _, data = self.reset(walk_params)
+        ball = kick.ball_spot(walk_params, params, left) + ball_offset
+        data = data.replace(qpos=data.qpos.at[self.ball:self.ball + 2].set(ball))
+        state = kick.init(walk_params)
+
+        def control(state, data, tick, _):
+            state, targets = kick.control(params, walk_params, state, left, data.sensordata[self.gyro])
+            return state, self._physics(data, targets, jnp.zeros(3))
+
+        return self._scan(control, state, data, jnp.zeros((ticks, 0)))
+
+    def _scan(self, control, state, data, inputs) -> Rollout:
+        """Run `control(state, data, tick, input) -> (state, data)` over `inputs` [T, ...]."""
+
+        def body(carry, tick_input):
             state, data, yaw, fell_at = carry
-            tick, command = inputs
-            state, data = self.tick(params, state, data, command, jnp.where(tick == push_tick, impulse, 0.0))
+            tick, value = tick_input
+            state, data = control(state, data, tick, value)
             x, y, new_yaw, height, _ = torso_pose(data.qpos)
             yaw = yaw + jnp.arctan2(jnp.sin(new_yaw - yaw), jnp.cos(new_yaw - yaw))
             t = (tick + 1) * constants.CONTROL_DT
             fell_at = jnp.where(fallen(data.qpos) & jnp.isinf(fell_at), t, fell_at)
-            return (state, data, yaw, fell_at), (jnp.stack([x, y, yaw]), height)
+            return (state, data, yaw, fell_at), (jnp.stack([x, y, yaw]), height, data.qpos[self.ball:self.ball + 2])
 
-        ticks = jnp.arange(commands.shape[0])
+        ticks = jnp.arange(inputs.shape[0])
         carry = (state, data, jnp.zeros(()), jnp.array(jnp.inf))
-        (_, _, _, fell_at), (base, height) = jax.lax.scan(body, carry, (ticks, commands))
-        return Rollout(base=base, height=height, fell_at=fell_at)
+        (_, _, _, fell_at), (base, height, ball) = jax.lax.scan(body, carry, (ticks, inputs))
+        return Rollout(base=base, height=height, ball=ball, fell_at=fell_at)
