@@ -84,3 +84,9 @@ def test_kick_sends_the_ball_metres_along_the_heading(left):
     assert travel[0] >= 3.0, travel
     assert abs(math.degrees(math.atan2(travel[1], travel[0]))) <= 10.0, travel
     assert np.abs(run.base[-1, :2] - run.base[0, :2]).max() < 0.05  # it kicked, it did not walk
+
+
+def test_the_tuned_parameters_ship_with_the_package():
+    assert kick.PARAMS_FILE.exists() and walk.PARAMS_FILE.exists()
+    assert KICK != kick.KickParams() and WALK != walk.WalkParams()
+    assert kick.load_params(kick.PARAMS_FILE) == KICK
