@@ -3,8 +3,8 @@
 Every candidate kicks with the left foot (the model is mirror-symmetric; `kick_robustness.py` measures
 both feet) from standing, the ball at the kick spot and moved by each of `OFFSETS`, so that the kick
 works for a ball that is not exactly where it belongs. The score is the ball's travel along the robot's
-heading after `--seconds`, less penalties for leaving the heading by more than `ANGLE_FREE`, for falls
-and for the kick's duration; the best candidate's parameters are written as data
+heading after `--seconds`, less penalties for leaving the heading by more than `ANGLE_FREE`, for turning
+the robot (the swing's reaction spins it on its support foot), for falls and for the kick's duration; the best candidate's parameters are written as data
 (`envs/nao/kick_params.json` by default) with their provenance.
 
     python experiments/tune_kick.py --engine c --population 32 --generations 15   # on a CPU
@@ -47,6 +47,7 @@ OFFSETS = ((0.0, 0.0), (0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02))  # 
 DISTANCE_CAP = 10.0  # m; farther counts as this far (beyond it only the direction matters)
 ANGLE_FREE = math.radians(5)  # the ball may leave the heading by this much without penalty
 ANGLE_PENALTY = 10.0  # m of score per rad beyond ANGLE_FREE
+YAW_PENALTY = 5.0  # m of score per rad the robot turned during the kick
 FALL_PENALTY = 10.0  # m of score per fallen rollout
 DURATION_PENALTY = 0.5  # m of score per second of kick
 
@@ -61,35 +62,39 @@ def to_params(values: dict, base: kick.KickParams) -> kick.KickParams:
 def make_evaluate(runner: mjx_engine.MjxRunner, walk_params: walk.WalkParams, ticks: int):
     def one(params, offset):
         rollout = runner.kick_rollout(params, walk_params, jnp.array(True), offset, ticks)
-        return rollout.ball[-1] - rollout.ball[0], rollout.fell_at
+        return rollout.ball[-1] - rollout.ball[0], rollout.base[-1, 2] - rollout.base[0, 2], rollout.fell_at
 
     # Over ball offsets (inner) and candidates (outer).
     return jax.jit(jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, None)))
 
 
 def _c_engine_kicks(job):
-    """One candidate's kicks in MuJoCo's C engine (a worker process): ball travel [O, 2] and falls [O]."""
+    """One candidate's kicks in MuJoCo's C engine (a worker process): ball travel [O, 2], the robot's turn
+    [O] and falls [O]."""
     from nao_plan.envs.nao import c_engine
 
     values, offsets, seconds = job
     params = kick.KickParams(**values)
-    travel, fell = [], []
+    travel, turn, fell = [], [], []
     for offset in offsets:
         trajectory = c_engine.run_kick(True, offset, seconds, params)
         travel.append(trajectory.ball[-1] - trajectory.ball[0])
+        turn.append(trajectory.base[-1, 2] - trajectory.base[0, 2])
         fell.append(np.isfinite(trajectory.fell_at))
-    return np.array(travel), np.array(fell)
+    return np.array(travel), np.array(turn), np.array(fell)
 
 
-def score(travel: np.ndarray, fell: np.ndarray, durations: np.ndarray):
-    """Per candidate, from the ball's travel [P, O, 2] (robot frame), the falls [P, O] and the kick
-    durations [P] (s): the score and its parts."""
+def score(travel: np.ndarray, turn: np.ndarray, fell: np.ndarray, durations: np.ndarray):
+    """Per candidate, from the ball's travel [P, O, 2] (robot frame), the robot's turns [P, O] (rad), the
+    falls [P, O] and the kick durations [P] (s): the score and its parts."""
     distance = np.where(fell, 0.0, np.minimum(travel[..., 0], DISTANCE_CAP))
     angle = np.abs(np.arctan2(travel[..., 1], travel[..., 0]))
-    per_kick = distance - ANGLE_PENALTY * np.maximum(angle - ANGLE_FREE, 0.0) - FALL_PENALTY * fell
+    per_kick = (distance - ANGLE_PENALTY * np.maximum(angle - ANGLE_FREE, 0.0) - YAW_PENALTY * np.abs(turn)
+                - FALL_PENALTY * fell)
     total = per_kick.mean(axis=1) - DURATION_PENALTY * durations
     parts = {"distance": distance.mean(axis=1), "worst_distance": distance.min(axis=1),
-             "angle_deg": np.degrees(angle).mean(axis=1), "fell": fell.mean(axis=1), "duration": durations}
+             "angle_deg": np.degrees(angle).mean(axis=1), "turn_deg": np.degrees(np.abs(turn)).mean(axis=1),
+             "fell": fell.mean(axis=1), "duration": durations}
     return total, parts
 
 
@@ -123,16 +128,16 @@ def main(argv=None) -> None:
         candidates = to_params(values, base)
         start = time.perf_counter()
         if args.engine == "mjx":
-            travel, fell_at = evaluate_batch(candidates, jnp.asarray(offsets))
-            travel, fell = np.asarray(travel), np.isfinite(np.asarray(fell_at))
+            travel, turn, fell_at = evaluate_batch(candidates, jnp.asarray(offsets))
+            travel, turn, fell = np.asarray(travel), np.asarray(turn), np.isfinite(np.asarray(fell_at))
         else:
             jobs = [({f: float(v[i]) for f, v in candidates._asdict().items()}, offsets, args.seconds)
                     for i in range(args.population)]
             results = pool.map(_c_engine_kicks, jobs)
-            travel, fell = np.stack([r[0] for r in results]), np.stack([r[1] for r in results])
+            travel, turn, fell = (np.stack([r[k] for r in results]) for k in range(3))
         elapsed = time.perf_counter() - start
         durations = np.asarray(kick.duration(candidates))
-        total, parts = score(travel, fell, durations)
+        total, parts = score(travel, turn, fell, durations)
         steps = args.population * len(OFFSETS) * ticks * substeps
         return total, parts, {"seconds": elapsed, "physics_steps_per_s": steps / elapsed}
 

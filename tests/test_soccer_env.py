@@ -94,7 +94,7 @@ def test_a_kick_in_mjx_kicks_like_the_c_engine(env, batched):
     kicking, balls = [], []
     for _ in range(ticks):
         state = step(state, action)
-        kicking.append(np.asarray(state.info["kicking"]))
+        kicking.append(np.asarray(state.info["motion"].kicking))
         balls.append(np.asarray(jax.vmap(env.ball_xy)(state.pipeline_state)))
     kicking, balls = np.array(kicking), np.array(balls)
     assert kicking[0].all() and kicking[ticks // 2].all()

@@ -9,7 +9,7 @@ import jax
 import mujoco
 import numpy as np
 
-from nao_plan.envs.nao import constants, kick, model as nao_model, walk
+from nao_plan.envs.nao import constants, kick, model as nao_model, motion, walk
 
 
 class Trajectory(NamedTuple):
@@ -22,6 +22,7 @@ class Trajectory(NamedTuple):
 
 _walk_control = jax.jit(walk.control)
 _kick_control = jax.jit(kick.control)
+_motion_control = jax.jit(motion.control)
 
 
 def torso_pose(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float, float, float, float]:
@@ -58,7 +59,7 @@ def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjMo
     state = walk.init(params)
     commands = np.asarray(commands, dtype=np.float32)
 
-    def controller(tick, gyro):
+    def controller(tick, gyro, ball):
         nonlocal state
         state, targets = _walk_control(params, state, commands[tick], gyro)
         return targets
@@ -77,7 +78,7 @@ def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, pa
     ball = np.asarray(kick.ball_spot(walk_params, params, left)) + np.asarray(ball_offset)
     left = np.array(left)
 
-    def controller(tick, gyro):
+    def controller(tick, gyro, ball):
         nonlocal state
         state, targets = _kick_control(params, walk_params, state, left, gyro)
         return targets
@@ -86,9 +87,32 @@ def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, pa
     return _simulate(controller, state.targets, ticks, model, push, tuple(ball), stop_on_fall)
 
 
+def run_actions(actions, ball: tuple[float, float], walk_params: walk.WalkParams | None = None,
+                kick_params: kick.KickParams | None = None, model: mujoco.MjModel | None = None,
+                push: tuple[float, np.ndarray] | None = None, stop_on_fall: bool = True):
+    """Run `motion.control` with `actions` [T, 4] (forward m/s, left m/s, turn rad/s, kick; one row per
+    20 ms tick) from the standing pose, the ball at `ball` (x, y). Returns the trajectory and whether a
+    kick was under way after each tick [T]."""
+    walk_params = walk.default_params() if walk_params is None else walk_params
+    kick_params = kick.default_params() if kick_params is None else kick_params
+    state = motion.init(walk_params)
+    actions = np.asarray(actions, dtype=np.float32)
+    kicking = []
+
+    def controller(tick, gyro, ball):
+        nonlocal state
+        state, targets = _motion_control(walk_params, kick_params, state, actions[tick], ball, gyro)
+        kicking.append(bool(state.kicking))
+        return targets
+
+    trajectory = _simulate(controller, state.walk.targets, len(actions), model, push, ball, stop_on_fall)
+    return trajectory, np.array(kicking[:len(trajectory.time)])
+
+
 def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: bool) -> Trajectory:
-    """Run `controller(tick, gyro) -> leg targets [12]` for `ticks` control ticks from the standing pose
-    (legs at `targets`), the ball at `ball` (x, y) if given."""
+    """Run `controller(tick, gyro, ball) -> leg targets [12]` for `ticks` control ticks from the standing
+    pose (legs at `targets`), the ball at `ball` (x, y) if given; the controller sees the ball in the
+    torso's yaw frame."""
     model = nao_model.load_model() if model is None else model
     data = nao_model.standing_data(model)
     ball_adr = model.jnt_qposadr[model.joint("ball").id]
@@ -103,7 +127,9 @@ def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: 
     times, bases, heights, balls, fell_at = [], [], [], [], math.nan
     for tick in range(ticks):
         t = (tick + 1) * constants.CONTROL_DT
-        data.ctrl[legs] = np.asarray(controller(tick, data.sensordata[gyro:gyro + 3]))
+        x, y, yaw, _, _ = torso_pose(model, data)
+        seen = np.asarray(motion.ball_in_robot_frame((x, y, yaw), data.qpos[ball_adr:ball_adr + 2]))
+        data.ctrl[legs] = np.asarray(controller(tick, data.sensordata[gyro:gyro + 3], seen))
         if push is not None and t - constants.CONTROL_DT < push[0] <= t:
             data.qvel[:3] += np.asarray(push[1]) / mass
         for _ in range(substeps):

@@ -2,11 +2,9 @@
 
 An action [4] is (forward m/s, left m/s, turn rad/s, kick): the twist of a `nao_plan.effects.PRIMITIVES`
 entry and, for the kick, a last component > 0.5 (`primitive_command`). Each `step` is one 20 ms control
-tick of the walk engine or of the kick, which turn the action into leg joint targets, followed by the
-physics steps of that tick. A kick asked for while walking first stops the walk: it begins at the foot
-exchange where both feet stand in their nominal places, kicks with the foot on the ball's side, and
-ends standing, when the walk takes over again (a kick asked for while kicking changes nothing). The
-states of both ride in `state.info` ("walk", "kick", "kicking", "kick_left").
+tick of `motion.control` (the walk engine, or the kick primitive: approach the kick spot, then kick),
+which turns the action into leg joint targets, followed by the physics steps of that tick. The motion
+state rides in `state.info["motion"]`.
 
 Observation [17]: torso (x, y, cos yaw, sin yaw, height), the gyro [3], the ball relative to the
 torso in its yaw frame (x, y), the ball's velocity in the world (x, y), the walk phase (cos, sin),
@@ -26,7 +24,7 @@ from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
 from nao_plan.effects import PRIMITIVES
-from nao_plan.envs.nao import constants, kick, model as nao_model, mjx_engine, walk
+from nao_plan.envs.nao import constants, kick, model as nao_model, mjx_engine, motion, walk
 
 OBSERVATION_SIZE = 17
 ACTION_SIZE = 4
@@ -93,42 +91,24 @@ class NaoSoccer(PipelineEnv):
         lo, hi = self._ball_range[:, 0], self._ball_range[:, 1]
         ball = jax.random.uniform(rng, (2,), minval=lo, maxval=hi)
         q = self._q0.at[self._ball_qpos:self._ball_qpos + 2].set(ball)
-        walk_state = walk.init(self._walk_params)
-        ctrl = self._ctrl0.at[self._legs].set(walk_state.targets)
+        motion_state = motion.init(self._walk_params)
+        ctrl = self._ctrl0.at[self._legs].set(motion_state.walk.targets)
         pipeline_state = self.pipeline_init(q, jnp.zeros(self.sys.nv), ctrl=ctrl)
-        info = {"walk": walk_state, "kick": kick.init(self._walk_params, walk_state.targets),
-                "kicking": jnp.array(False), "kick_left": jnp.array(True), "time": jnp.zeros(())}
+        info = {"motion": motion_state, "time": jnp.zeros(())}
         obs = self._observe(pipeline_state, info)
         zero = jnp.zeros(())
         return State(pipeline_state, obs, zero, zero, {"ball_distance": self._ball_distance(pipeline_state)}, info)
 
     def step(self, state: State, action: jax.Array) -> State:
-        info, gyro = state.info, state.pipeline_state.sensordata[self._gyro]
-        kick_asked = action[3] > 0.5
-        # A kick asked for stops the walk (zero command) until the feet stand in their nominal places.
-        command = jnp.where(kick_asked | info["kicking"], 0.0, action[:3])
-        walk_state, walk_targets = walk.control(self._walk_params, info["walk"], command, gyro)
-        exchange = walk_state.steps != info["walk"].steps
-        standing = (info["walk"].steps == 0) & (info["walk"].phase == 0)  # before the walk's first tick
-        begins = kick_asked & ~info["kicking"] & walk.at_rest(walk_state) & (exchange | standing)
         ball = self._ball_in_robot_frame(state.pipeline_state)
-        kick_left = jnp.where(begins, ball[1] >= 0, info["kick_left"])
-        kick_state = jax.tree.map(lambda new, old: jnp.where(begins, new, old),
-                                  kick.init(self._walk_params, info["walk"].targets), info["kick"])
-        kick_state, kick_targets = kick.control(self._kick_params, self._walk_params, kick_state, kick_left, gyro)
-        kicking = info["kicking"] | begins
-        targets = jnp.where(kicking, kick_targets, walk_targets)
-        # After the kick the walk starts afresh from the standing stance the kick ended in.
-        ended = kicking & (kick_state.time >= kick.duration(self._kick_params))
-        fresh = walk.init(self._walk_params)._replace(targets=targets)
-        walk_state = jax.tree.map(lambda new, old: jnp.where(ended | kicking, new, old), fresh, walk_state)
+        motion_state, targets = motion.control(self._walk_params, self._kick_params, state.info["motion"], action,
+                                               ball, state.pipeline_state.sensordata[self._gyro])
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
         pipeline_state = self.pipeline_step(state.pipeline_state, ctrl)
         fallen = mjx_engine.fallen(pipeline_state.qpos)
         distance = self._ball_distance(pipeline_state)
         reward = state.metrics["ball_distance"] - distance
-        info = {"walk": walk_state, "kick": kick_state, "kicking": kicking & ~ended, "kick_left": kick_left,
-                "time": info["time"] + constants.CONTROL_DT}
+        info = {"motion": motion_state, "time": state.info["time"] + constants.CONTROL_DT}
         return state.replace(pipeline_state=pipeline_state, obs=self._observe(pipeline_state, info),
                              reward=reward, done=fallen.astype(jnp.float32), metrics={"ball_distance": distance},
                              info=info)
@@ -139,20 +119,16 @@ class NaoSoccer(PipelineEnv):
 
     def _ball_in_robot_frame(self, pipeline_state):
         x, y, yaw, _, _ = mjx_engine.torso_pose(pipeline_state.qpos)
-        c, s = jnp.cos(yaw), jnp.sin(yaw)
-        ball = self.ball_xy(pipeline_state)
-        dx, dy = ball[0] - x, ball[1] - y
-        return jnp.stack([c * dx + s * dy, -s * dx + c * dy])
+        return motion.ball_in_robot_frame(jnp.stack([x, y, yaw]), self.ball_xy(pipeline_state))
 
     def _observe(self, pipeline_state, info):
         q, qd = pipeline_state.qpos, pipeline_state.qvel
         x, y, yaw, height, _ = mjx_engine.torso_pose(q)
-        walk_state = info["walk"]
-        phase = 2 * jnp.pi * walk_state.phase
-        progress = jnp.where(info["kicking"], info["kick"].time / kick.duration(self._kick_params), 0.0)
+        motion_state = info["motion"]
+        phase = 2 * jnp.pi * motion_state.walk.phase
         return jnp.concatenate([
             jnp.stack([x, y, jnp.cos(yaw), jnp.sin(yaw), height]), pipeline_state.sensordata[self._gyro],
             self._ball_in_robot_frame(pipeline_state), qd[self._ball_qvel:self._ball_qvel + 2],
-            jnp.stack([jnp.cos(phase), jnp.sin(phase), walk_state.left_swings.astype(jnp.float32), progress,
-                       info["time"]]),
+            jnp.stack([jnp.cos(phase), jnp.sin(phase), motion_state.walk.left_swings.astype(jnp.float32),
+                       motion.kick_progress(self._kick_params, motion_state), info["time"]]),
         ])

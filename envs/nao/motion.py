@@ -1,0 +1,93 @@
+"""The robot's motion controller: an action [4] per 20 ms tick -> the walk or the kick -> leg joint targets.
+
+An action is (forward m/s, left m/s, turn rad/s, kick). While the kick component is <= 0.5 the walk
+engine follows the twist. A kick (component > 0.5) is the planner's kick primitive: the robot first
+walks (without turning) until the ball lies at the kick spot of the foot on the ball's side, chosen
+when the kick is first asked for; the kick begins at a foot exchange where both feet stand in their
+nominal places with the ball within `SPOT_TOLERANCE` of the spot, and ends standing, when the walk
+takes over again. A kick still asked for after it ended begins the next one; a kick asked for while
+kicking changes nothing, and taking the ask back during a kick does not stop it (a kick cut short
+would leave the robot on one foot).
+
+The ball comes in the torso's yaw frame (x ahead, y left, m), as a robot's vision would give it. Like the
+walk and the kick, this is a pure function with fixed shapes, for `jax.vmap` and `jax.jit` by the caller.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from nao_plan.envs.nao import kick, walk
+
+SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at which a kick begins (tuned for 2 cm)
+APPROACH_DEADBAND = 0.01  # m, the approach stops closer than this to the spot (so the walk comes to rest)
+APPROACH_LIMITS = (0.3, 0.15, 0.15)  # m/s: forward, backward, sideways, while approaching the spot
+APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot
+
+
+class MotionState(NamedTuple):
+    walk: walk.WalkState
+    kick: kick.KickState
+    kicking: jax.Array  # [] bool, a kick is under way
+    approaching: jax.Array  # [] bool, a kick was asked for and has not begun
+    kick_left: jax.Array  # [] bool, the kick (asked for, or under way) is with the left foot
+
+
+def init(walk_params: walk.WalkParams) -> MotionState:
+    walk_state = walk.init(walk_params)
+    return MotionState(walk=walk_state, kick=kick.init(walk_params, walk_state.targets), kicking=jnp.array(False),
+                       approaching=jnp.array(False), kick_left=jnp.array(True))
+
+
+def approach_command(walk_params: walk.WalkParams, kick_params: kick.KickParams, ball, left):
+    """The walk command [3] that brings `ball` (robot frame) to the kick spot of the left (or right) foot."""
+    error = ball - kick.ball_spot(walk_params, kick_params, left)
+    speed = error / (APPROACH_STEPS * walk_params.step_period)
+    forward, backward, side = APPROACH_LIMITS
+    command = jnp.stack([jnp.clip(speed[0], -backward, forward), jnp.clip(speed[1], -side, side), 0.0])
+    return jnp.where(jnp.linalg.norm(error) < APPROACH_DEADBAND, 0.0, command)
+
+
+def control(walk_params: walk.WalkParams, kick_params: kick.KickParams, state: MotionState, action, ball, gyro):
+    """One control tick: the new state and the 12 leg joint targets. `ball` [2]: in the robot frame."""
+    action = jnp.asarray(action, jnp.float32)
+    ball = jnp.asarray(ball, jnp.float32)
+    kick_asked = action[3] > 0.5
+    starting = kick_asked & ~state.approaching & ~state.kicking
+    kick_left = jnp.where(starting, ball[1] >= 0, state.kick_left)
+    approaching = kick_asked & ~state.kicking
+    command = jnp.where(approaching, approach_command(walk_params, kick_params, ball, kick_left), action[:3])
+    walk_state, walk_targets = walk.control(walk_params, state.walk, jnp.where(state.kicking, 0.0, command), gyro)
+    exchange = walk_state.steps != state.walk.steps
+    standing = (state.walk.steps == 0) & (state.walk.phase == 0)  # before the walk's first tick
+    on_spot = jnp.linalg.norm(ball - kick.ball_spot(walk_params, kick_params, kick_left)) <= SPOT_TOLERANCE
+    begins = approaching & walk.at_rest(walk_state) & (exchange | standing) & on_spot
+    kick_state = jax.tree.map(lambda new, old: jnp.where(begins, new, old),
+                              kick.init(walk_params, state.walk.targets), state.kick)
+    kick_state, kick_targets = kick.control(kick_params, walk_params, kick_state, kick_left, gyro)
+    kicking = state.kicking | begins
+    targets = jnp.where(kicking, kick_targets, walk_targets)
+    # While kicking the walk waits in its initial state, and starts from the stance the kick ends in.
+    ended = kicking & (kick_state.time >= kick.duration(kick_params))
+    fresh = walk.init(walk_params)._replace(targets=targets)
+    walk_state = jax.tree.map(lambda new, old: jnp.where(kicking, new, old), fresh, walk_state)
+    state = MotionState(walk=walk_state, kick=kick_state, kicking=kicking & ~ended,
+                        approaching=approaching & ~begins, kick_left=kick_left)
+    return state, targets
+
+
+def kick_progress(kick_params: kick.KickParams, state: MotionState):
+    """0 when no kick is under way, else the fraction of the kick done."""
+    return jnp.where(state.kicking, state.kick.time / kick.duration(kick_params), 0.0)
+
+
+def ball_in_robot_frame(torso_xy_yaw, ball_xy):
+    """The ball [2] in the torso's yaw frame, from the torso's (x, y, yaw) and the ball on the field."""
+    x, y, yaw = torso_xy_yaw[0], torso_xy_yaw[1], torso_xy_yaw[2]
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    dx, dy = ball_xy[0] - x, ball_xy[1] - y
+    return jnp.stack([c * dx + s * dy, -s * dx + c * dy])
+
