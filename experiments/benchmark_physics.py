@@ -3,8 +3,9 @@
 Two motions: "stand", the robot holding its standing pose under its position servos (a small random
 perturbation of the joints per batch member, so that the batch is not one state repeated), and "walk",
 the walk engine in the loop walking straight, each member starting at its own gait phase (what tuning
-and calibration run). Two models: the scene, and the scene without its feet-feet contact pair (a box-box
-pair, the most expensive collision in MJX; the walk and the kick never bring the feet together).
+and calibration run). Two models: the scene, and the scene with a feet-feet contact pair added (a box-box
+pair, the most expensive collision in MJX, which the scene leaves out: the walk and the kick never bring
+the feet together).
 
     python experiments/benchmark_physics.py [--batches 1,8,64,512] [--steps 100] [--motions stand,walk]
 
@@ -40,10 +41,10 @@ def c_engine_steps_per_s(model, seconds: float = 3.0) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def without_feet_pair() -> mujoco.MjModel:
-    """The scene without its l_foot-r_foot contact pair."""
+def with_feet_pair() -> mujoco.MjModel:
+    """The scene with an l_foot-r_foot contact pair."""
     spec = mujoco.MjSpec.from_file(str(constants.SCENE_XML))
-    spec.delete(next(p for p in spec.pairs if {p.geomname1, p.geomname2} == {"l_foot", "r_foot"}))
+    spec.add_pair(geomname1="l_foot", geomname2="r_foot", condim=3, friction=[0.5, 0.5, 0.005, 1e-4, 1e-4])
     return spec.compile()
 
 
@@ -98,9 +99,9 @@ def main() -> None:
     ap.add_argument("--batches", default="1,8,64,512")
     ap.add_argument("--steps", type=int, default=100, help="physics steps per rollout (a walk: whole ticks)")
     ap.add_argument("--motions", default="stand,walk")
-    ap.add_argument("--models", default="scene,no_feet_pair")
+    ap.add_argument("--models", default="scene,with_feet_pair")
     args = ap.parse_args()
-    models = {"scene": nao_model.load_model(), "no_feet_pair": without_feet_pair()}
+    models = {"scene": nao_model.load_model(), "with_feet_pair": with_feet_pair()}
     model = models["scene"]
     device = jax.devices()[0]
     machine = {"platform": platform.platform(), "cpus": os.cpu_count(), "jax": jax.__version__,

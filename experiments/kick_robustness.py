@@ -34,7 +34,8 @@ def _rollout(job):
     travel = run.ball[-1] - run.ball[0]
     still = float(np.hypot(*(run.ball[-1] - run.ball[-2])) / (run.time[-1] - run.time[-2]))
     return {"fell": bool(np.isfinite(run.fell_at)), "distance": float(np.hypot(*travel)),
-            "angle_deg": math.degrees(math.atan2(travel[1], travel[0])), "ball_speed_at_end": still}
+            "angle_deg": math.degrees(math.atan2(travel[1], travel[0])), "ball_speed_at_end": still,
+            "robot_turn_deg": math.degrees(run.base[-1, 2] - run.base[0, 2])}
 
 
 def main(argv=None) -> None:
@@ -65,6 +66,7 @@ def main(argv=None) -> None:
         distance = np.array([r["distance"] for r in part])
         angle = np.array([r["angle_deg"] for r in part])
         up = np.array([not r["fell"] for r in part])
+        turn = np.array([r["robot_turn_deg"] for r in part])
         rows.append({
             "foot": foot, "rollouts": len(part), "stayed_up_rate": float(up.mean()),
             "distance_median": float(np.median(distance)), "distance_p10": float(np.percentile(distance, 10)),
@@ -74,6 +76,7 @@ def main(argv=None) -> None:
             "at_least_3_m_rate": float(np.mean(distance >= 3)),
             "kicked_and_up_rate": float(np.mean(up & (distance >= 3) & (np.abs(angle) <= 10))),
             "ball_speed_at_end_max": float(max(r["ball_speed_at_end"] for r in part)),
+            "robot_turn_mean_deg": float(turn[up].mean()) if up.any() else math.nan,
         })
 
     machine = f"{platform.machine()}-{os.cpu_count()}cpu"
@@ -88,12 +91,13 @@ def main(argv=None) -> None:
              f"Kick duration {kick.duration(params):.2f} s. Distance: where the ball came to rest (the largest ball "
              f"speed left at the end: {max(r['ball_speed_at_end_max'] for r in rows):.3f} m/s).", "",
              "| foot | stayed up | distance median m | p10 m | min m | angle mean deg | abs max deg | within 10 deg "
-             "| >= 3 m | kicked >= 3 m, within 10 deg, up |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| >= 3 m | kicked >= 3 m, within 10 deg, up | robot turned, mean deg |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['foot']} | {r['stayed_up_rate']:.0%} | {r['distance_median']:.2f} | {r['distance_p10']:.2f} "
                      f"| {r['distance_min']:.2f} | {r['angle_mean_deg']:+.1f} | {r['angle_abs_max_deg']:.1f} "
-                     f"| {r['within_10_deg_rate']:.0%} | {r['at_least_3_m_rate']:.0%} | {r['kicked_and_up_rate']:.0%} |")
+                     f"| {r['within_10_deg_rate']:.0%} | {r['at_least_3_m_rate']:.0%} | {r['kicked_and_up_rate']:.0%} "
+                     f"| {r['robot_turn_mean_deg']:+.1f} |")
     (args.out / f"{machine}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -38,9 +38,25 @@ def test_only_the_contact_pairs_that_matter(mj_model):
     assert (mj_model.geom_contype == 0).all() and (mj_model.geom_conaffinity == 0).all()
     pairs = {frozenset((mj_model.geom(int(a)).name, mj_model.geom(int(b)).name))
              for a, b in zip(mj_model.pair_geom1, mj_model.pair_geom2)}
-    assert pairs == {frozenset(p) for p in [("floor", "l_foot"), ("floor", "r_foot"), ("l_foot", "r_foot"),
-                                            ("floor", "ball"), ("ball", "l_foot"), ("ball", "r_foot"),
-                                            ("ball", "l_shank"), ("ball", "r_shank")]}
+    assert pairs == {frozenset(p) for p in [("floor", "l_foot"), ("floor", "r_foot"), ("floor", "ball"),
+                                            ("ball", "l_foot"), ("ball", "r_foot"), ("ball", "l_shank"),
+                                            ("ball", "r_shank")]}
+
+
+def test_a_rolled_ball_stops_like_a_ball_on_grass(mj_model):
+    """Rolling friction stops the ball: 1 m/s rolls about 1.6 m (0.32 m/s^2). The ball's free joint must
+    not take the robot's joint defaults (armature 0.01 would be 500 times its rotational inertia)."""
+
+    dof = mj_model.jnt_dofadr[mj_model.joint("ball").id]
+    assert np.all(mj_model.dof_armature[dof:dof + 6] == 0) and np.all(mj_model.dof_damping[dof:dof + 6] == 0)
+    data = nao_model.standing_data(mj_model)
+    adr = mj_model.jnt_qposadr[mj_model.joint("ball").id]
+    data.qpos[adr:adr + 2] = (1.0, 0.0)
+    data.qvel[dof], data.qvel[dof + 4] = 1.0, 1.0 / constants.BALL_RADIUS  # rolling along +x
+    for _ in range(round(6.0 / mj_model.opt.timestep)):
+        mujoco.mj_step(mj_model, data)
+    assert abs(data.qvel[dof]) < 0.01
+    assert 1.2 < data.qpos[adr] - 1.0 < 2.2
 
 
 def _set_leg(m, d, side: str, angles):

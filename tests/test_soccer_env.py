@@ -52,11 +52,11 @@ def test_mjx_walks_like_the_c_engine(env, batched, name):
 
     The engines differ in arithmetic (MJX runs float32 here, the C engine float64) and in how their
     solvers converge at the foot impacts, which amplify small differences every step (five and a half
-    steps in 1 s). Measured with the shipped parameters, the torso paths part by up to 2.9 cm (the straight
+    steps in 1 s). Measured with the shipped parameters, the torso paths part by up to 1.2 cm (the straight
     walk, 0.6 m walked) and the headings after 1 s (averaged over the last step, as the torso's yaw wobbles
-    by up to 0.1 rad within each step) by 0.105 rad. The bounds, 4 cm and 0.15 rad, are about a quarter and
-    a half of the planner's kick-zone tolerances (0.15 m, 0.30 rad): close enough to run batches in MJX,
-    not to mix the engines within one effect table (the calibration measures in the engine that executes).
+    by up to 0.1 rad within each step) by 0.04 rad. The bounds, 3 cm and 0.10 rad, are a fifth and a third
+    of the planner's kick-zone tolerances (0.15 m, 0.30 rad): close enough to run batches in MJX, not to
+    mix the engines within one effect table (the calibration measures in the engine that executes).
     """
     reset, step = batched
     state = reset(jax.random.split(jax.random.PRNGKey(1), BATCH))
@@ -75,16 +75,16 @@ def test_mjx_walks_like_the_c_engine(env, batched, name):
     # the heading that a primitive leaves behind is the mean over the last step.
     last_step = round(env.walk_params.step_period / constants.CONTROL_DT)
     heading_gap = abs(mjx_base[-last_step:, 2].mean() - c.base[-last_step:, 2].mean())
-    assert gap <= 0.04 and heading_gap <= 0.15, (name, gap, heading_gap)
+    assert gap <= 0.03 and heading_gap <= 0.10, (name, gap, heading_gap)
 
 
 def test_a_kick_in_mjx_kicks_like_the_c_engine(env, batched):
     """The kick action from standing, with the left foot for a ball on the left and the right foot for
     one on the right, in MJX and in the C engine: the kick begins at once, ends (a kick still asked for
     then begins the next one), and the ball travels as far and in the same direction in both engines.
-    Measured with the shipped parameters: 2.61 m (MJX) and 2.63 m (C) in the 2.3 s simulated, 1 cm
-    apart sideways. The bound, 10 % of the C engine's travel, leaves room for the foot's impact on the
-    ball, which amplifies the engines' small differences in arithmetic and solver convergence."""
+    Measured with the shipped parameters: 2.46 m in both in the 2.1 s simulated, up to 1.3 cm apart
+    sideways. The bound, 5 % of the C engine's travel, leaves room for the foot's impact on the ball,
+    which amplifies the engines' small differences in arithmetic and solver convergence."""
     reset, step = batched
     state = reset(jax.random.split(jax.random.PRNGKey(2), BATCH))
     spots = jnp.stack([kick.ball_spot(env.walk_params, env.kick_params, jnp.array(left)) for left in (True, False)])
@@ -105,5 +105,5 @@ def test_a_kick_in_mjx_kicks_like_the_c_engine(env, batched):
                               walk_params=env.walk_params)
         mjx_travel = balls[-1, member] - np.asarray(spots[member])
         c_travel = c.ball[-1] - c.ball[0]
-        assert np.linalg.norm(mjx_travel - c_travel) <= 0.1 * np.linalg.norm(c_travel), (left, mjx_travel, c_travel)
+        assert np.linalg.norm(mjx_travel - c_travel) <= 0.05 * np.linalg.norm(c_travel), (left, mjx_travel, c_travel)
         assert mjx_travel[0] > 1.0

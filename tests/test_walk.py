@@ -123,3 +123,27 @@ def test_a_fall_is_detected(mj_model):
     """A hard shove topples the robot, and the trajectory says when."""
     trajectory = _walk(mj_model, np.zeros(3), ticks=150, push=(1.0, np.array([0.0, 8.0, 0.0])))
     assert 1.0 < trajectory.fell_at < 3.0
+
+
+@pytest.mark.parametrize("command", [(0.0, 0.0, 5.0), (0.0, 0.0, -5.0), (0.0, 5.0, 0.0), (5.0, 0.0, 5.0),
+                                     (-5.0, 0.0, 0.0)])
+def test_the_feet_never_meet(mj_model, command):
+    """The scene has no feet-feet contact pair (MJX's costliest collision): at the engine's limits of turning,
+    side steps, curves and backward steps the foot boxes stay apart. Measured: 1.6 mm at the turning limits
+    (the toed-in feet pass close), more than 1 cm otherwise; so a foot through the other foot would go
+    unnoticed only beyond what the engine commands."""
+    import mujoco
+
+    data = nao_model.standing_data(mj_model)
+    legs = nao_model.actuator_index(mj_model, constants.LEFT_LEG + constants.RIGHT_LEG)
+    gyro = mj_model.sensor_adr[mj_model.sensor("gyro").id]
+    left, right = mj_model.geom("l_foot").id, mj_model.geom("r_foot").id
+    control = jax.jit(walk.control)
+    state, gap = walk.init(PARAMS), np.inf
+    for _ in range(round(4.0 / constants.CONTROL_DT)):
+        state, targets = control(PARAMS, state, jnp.asarray(command, jnp.float32), data.sensordata[gyro:gyro + 3])
+        data.ctrl[legs] = np.asarray(targets)
+        for _ in range(round(constants.CONTROL_DT / mj_model.opt.timestep)):
+            mujoco.mj_step(mj_model, data)
+        gap = min(gap, mujoco.mj_geomDistance(mj_model, data, left, right, 0.2, None))
+    assert gap > 0.0, gap

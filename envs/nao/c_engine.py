@@ -125,15 +125,19 @@ def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: 
     data.ctrl[legs] = np.asarray(targets)
     mass = model.body_subtreemass[model.body("torso").id]
     times, bases, heights, balls, fell_at = [], [], [], [], math.nan
+    reading = data.sensordata[gyro:gyro + 3].copy()
     for tick in range(ticks):
         t = (tick + 1) * constants.CONTROL_DT
         x, y, yaw, _, _ = torso_pose(model, data)
         seen = np.asarray(motion.ball_in_robot_frame((x, y, yaw), data.qpos[ball_adr:ball_adr + 2]))
-        data.ctrl[legs] = np.asarray(controller(tick, data.sensordata[gyro:gyro + 3], seen))
+        data.ctrl[legs] = np.asarray(controller(tick, reading, seen))
         if push is not None and t - constants.CONTROL_DT < push[0] <= t:
             data.qvel[:3] += np.asarray(push[1]) / mass
+        reading = np.zeros(3)
         for _ in range(substeps):
             mujoco.mj_step(model, data)
+            reading += data.sensordata[gyro:gyro + 3]
+        reading /= substeps  # the IMU's reading: the mean rate over the tick (see constants.CONTROL_DT)
         x, y, yaw, height, _ = torso_pose(model, data)
         times.append(t)
         bases.append((x, y, yaw))

@@ -25,6 +25,9 @@ BALL_RADIUS = 0.042  # m
 TOTAL_MASS = 4.607  # kg, the sum of nao.xml's link masses (SimSpark: about 4.61 kg)
 
 CONTROL_DT = 0.02  # s, the league's server cycle: one walk-engine tick
+# The gyro reading a controller gets at a tick is the mean angular rate over the tick before it, as an
+# IMU with an anti-aliasing filter gives it: one sample per tick would alias the torso's wobble, which
+# repeats every step (a whole number of ticks), into a steady bias of the integrated heading.
 MAX_JOINT_SPEED = 6.14  # rad/s, every joint of the simulated NAO (SimSpark 2011)
 
 # A robot has fallen when its torso centre is this low (m; standing: 0.355) or this tilted (rad).

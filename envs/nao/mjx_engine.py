@@ -54,59 +54,70 @@ class MjxRunner:
         self._standing = mjx.put_data(self.model, nao_model.standing_data(self.model))
 
     def reset(self, params: walk.WalkParams):
-        """The walk state and the MJX data of the standing robot."""
+        """The walk state, the MJX data of the standing robot and its gyro reading [3]."""
         state = walk.init(params)
         data = self._standing.replace(ctrl=self._standing.ctrl.at[self.legs].set(state.targets))
-        return state, data
+        return state, data, data.sensordata[self.gyro]
 
-    def tick(self, params: walk.WalkParams, state: walk.WalkState, data, command, impulse=jnp.zeros(3)):
-        """One 20 ms control tick of the walk; `impulse` [3] (N s) pushes the torso at its start."""
-        state, targets = walk.control(params, state, command, data.sensordata[self.gyro])
-        return state, self._physics(data, targets, impulse)
+    def tick(self, params: walk.WalkParams, state: walk.WalkState, data, gyro, command, impulse=jnp.zeros(3)):
+        """One 20 ms control tick of the walk from the gyro reading [3] of the tick before; `impulse` [3]
+        (N s) pushes the torso at its start. Returns the walk state, the data and the new gyro reading."""
+        state, targets = walk.control(params, state, command, gyro)
+        return (state,) + self._physics(data, targets, impulse)
 
     def _physics(self, data, targets, impulse):
+        """The tick's physics steps: the data after them and the gyro reading, the mean rate over the tick
+        (see `constants.CONTROL_DT`)."""
         data = data.replace(ctrl=data.ctrl.at[self.legs].set(targets),
                             qvel=data.qvel.at[:3].add(impulse / self.mass))
-        return jax.lax.fori_loop(0, self.substeps, lambda _, d: self._mjx.step(self.mx, d), data)
+
+        def substep(_, carry):
+            data, total = carry
+            data = self._mjx.step(self.mx, data)
+            return data, total + data.sensordata[self.gyro]
+
+        data, total = jax.lax.fori_loop(0, self.substeps, substep, (data, jnp.zeros(3)))
+        return data, total / self.substeps
 
     def rollout(self, params: walk.WalkParams, commands, push_tick=-1, impulse=jnp.zeros(3)) -> Rollout:
         """Walk with `commands` [T, 3] from standing; push with `impulse` at tick `push_tick` (-1: never)."""
-        state, data = self.reset(params)
+        state, data, gyro = self.reset(params)
 
-        def control(state, data, tick, command):
-            return self.tick(params, state, data, command, jnp.where(tick == push_tick, impulse, 0.0))
+        def control(state, data, gyro, tick, command):
+            return self.tick(params, state, data, gyro, command, jnp.where(tick == push_tick, impulse, 0.0))
 
-        return self._scan(control, state, data, jnp.asarray(commands, jnp.float32))
+        return self._scan(control, state, data, gyro, jnp.asarray(commands, jnp.float32))
 
     def kick_rollout(self, params: kick.KickParams, walk_params: walk.WalkParams, left, ball_offset,
                      ticks: int) -> Rollout:
         """Kick with the left foot (`left` true) or the right one from standing, the ball at
         `kick.ball_spot` moved by `ball_offset` [2] (m); `ticks` control ticks in all."""
-        _, data = self.reset(walk_params)
+        _, data, gyro = self.reset(walk_params)
         ball = kick.ball_spot(walk_params, params, left) + ball_offset
         data = data.replace(qpos=data.qpos.at[self.ball:self.ball + 2].set(ball))
         state = kick.init(walk_params)
 
-        def control(state, data, tick, _):
-            state, targets = kick.control(params, walk_params, state, left, data.sensordata[self.gyro])
-            return state, self._physics(data, targets, jnp.zeros(3))
+        def control(state, data, gyro, tick, _):
+            state, targets = kick.control(params, walk_params, state, left, gyro)
+            return (state,) + self._physics(data, targets, jnp.zeros(3))
 
-        return self._scan(control, state, data, jnp.zeros((ticks, 0)))
+        return self._scan(control, state, data, gyro, jnp.zeros((ticks, 0)))
 
-    def _scan(self, control, state, data, inputs) -> Rollout:
-        """Run `control(state, data, tick, input) -> (state, data)` over `inputs` [T, ...]."""
+    def _scan(self, control, state, data, gyro, inputs) -> Rollout:
+        """Run `control(state, data, gyro, tick, input) -> (state, data, gyro)` over `inputs` [T, ...]."""
 
         def body(carry, tick_input):
-            state, data, yaw, fell_at = carry
+            state, data, gyro, yaw, fell_at = carry
             tick, value = tick_input
-            state, data = control(state, data, tick, value)
+            state, data, gyro = control(state, data, gyro, tick, value)
             x, y, new_yaw, height, _ = torso_pose(data.qpos)
             yaw = yaw + jnp.arctan2(jnp.sin(new_yaw - yaw), jnp.cos(new_yaw - yaw))
             t = (tick + 1) * constants.CONTROL_DT
             fell_at = jnp.where(fallen(data.qpos) & jnp.isinf(fell_at), t, fell_at)
-            return (state, data, yaw, fell_at), (jnp.stack([x, y, yaw]), height, data.qpos[self.ball:self.ball + 2])
+            return (state, data, gyro, yaw, fell_at), (jnp.stack([x, y, yaw]), height,
+                                                       data.qpos[self.ball:self.ball + 2])
 
         ticks = jnp.arange(inputs.shape[0])
-        carry = (state, data, jnp.zeros(()), jnp.array(jnp.inf))
-        (_, _, _, fell_at), (base, height, ball) = jax.lax.scan(body, carry, (ticks, inputs))
+        carry = (state, data, gyro, jnp.zeros(()), jnp.array(jnp.inf))
+        (_, _, _, _, fell_at), (base, height, ball) = jax.lax.scan(body, carry, (ticks, inputs))
         return Rollout(base=base, height=height, ball=ball, fell_at=fell_at)

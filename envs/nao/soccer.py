@@ -4,7 +4,8 @@ An action [4] is (forward m/s, left m/s, turn rad/s, kick): the twist of a `nao_
 entry and, for the kick, a last component > 0.5 (`primitive_command`). Each `step` is one 20 ms control
 tick of `motion.control` (the walk engine, or the kick primitive: approach the kick spot, then kick),
 which turns the action into leg joint targets, followed by the physics steps of that tick. The motion
-state rides in `state.info["motion"]`.
+state rides in `state.info["motion"]`, the gyro reading for the next tick (the mean rate over the tick,
+see `constants.CONTROL_DT`) in `state.info["gyro"]`.
 
 Observation [17]: torso (x, y, cos yaw, sin yaw, height), the gyro [3], the ball relative to the
 torso in its yaw frame (x, y), the ball's velocity in the world (x, y), the walk phase (cos, sin),
@@ -94,7 +95,7 @@ class NaoSoccer(PipelineEnv):
         motion_state = motion.init(self._walk_params)
         ctrl = self._ctrl0.at[self._legs].set(motion_state.walk.targets)
         pipeline_state = self.pipeline_init(q, jnp.zeros(self.sys.nv), ctrl=ctrl)
-        info = {"motion": motion_state, "time": jnp.zeros(())}
+        info = {"motion": motion_state, "gyro": pipeline_state.sensordata[self._gyro], "time": jnp.zeros(())}
         obs = self._observe(pipeline_state, info)
         zero = jnp.zeros(())
         return State(pipeline_state, obs, zero, zero, {"ball_distance": self._ball_distance(pipeline_state)}, info)
@@ -102,16 +103,28 @@ class NaoSoccer(PipelineEnv):
     def step(self, state: State, action: jax.Array) -> State:
         ball = self._ball_in_robot_frame(state.pipeline_state)
         motion_state, targets = motion.control(self._walk_params, self._kick_params, state.info["motion"], action,
-                                               ball, state.pipeline_state.sensordata[self._gyro])
+                                               ball, state.info["gyro"])
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
-        pipeline_state = self.pipeline_step(state.pipeline_state, ctrl)
+        pipeline_state, gyro = self._physics(state.pipeline_state, ctrl)
         fallen = mjx_engine.fallen(pipeline_state.qpos)
         distance = self._ball_distance(pipeline_state)
         reward = state.metrics["ball_distance"] - distance
-        info = {"motion": motion_state, "time": state.info["time"] + constants.CONTROL_DT}
+        info = {"motion": motion_state, "gyro": gyro, "time": state.info["time"] + constants.CONTROL_DT}
         return state.replace(pipeline_state=pipeline_state, obs=self._observe(pipeline_state, info),
                              reward=reward, done=fallen.astype(jnp.float32), metrics={"ball_distance": distance},
                              info=info)
+
+    def _physics(self, pipeline_state, ctrl):
+        """`pipeline_step` that also returns the gyro reading [3], the mean rate over the tick (see
+        `constants.CONTROL_DT`); `info["gyro"]` carries it to the next tick's control."""
+
+        def substep(carry, _):
+            pipeline_state, total = carry
+            pipeline_state = self._pipeline.step(self.sys, pipeline_state, ctrl, self._debug)
+            return (pipeline_state, total + pipeline_state.sensordata[self._gyro]), None
+
+        (pipeline_state, total), _ = jax.lax.scan(substep, (pipeline_state, jnp.zeros(3)), (), self._n_frames)
+        return pipeline_state, total / self._n_frames
 
     def _ball_distance(self, pipeline_state):
         ball = self.ball_xy(pipeline_state)
@@ -127,7 +140,7 @@ class NaoSoccer(PipelineEnv):
         motion_state = info["motion"]
         phase = 2 * jnp.pi * motion_state.walk.phase
         return jnp.concatenate([
-            jnp.stack([x, y, jnp.cos(yaw), jnp.sin(yaw), height]), pipeline_state.sensordata[self._gyro],
+            jnp.stack([x, y, jnp.cos(yaw), jnp.sin(yaw), height]), info["gyro"],
             self._ball_in_robot_frame(pipeline_state), qd[self._ball_qvel:self._ball_qvel + 2],
             jnp.stack([jnp.cos(phase), jnp.sin(phase), motion_state.walk.left_swings.astype(jnp.float32),
                        motion.kick_progress(self._kick_params, motion_state), info["time"]]),

@@ -3,8 +3,8 @@
   published figures in shared/nao-facts.md. Frame: x forward, y left, z up (the real NAO's; SimSpark's is
   x right, y forward). Joint ranges keep SimSpark's meaning: positive hip, knee and ankle pitch swing the
   limb forward / toes up, positive roll is to the robot's left, negative hip yaw-pitch turns the toes in.
-  Collision geometry is primitive: box feet, capsule legs, a sphere head; only the contact pairs listed at
-  the end exist (feet-floor, feet-feet, ball-floor, ball-feet, ball-shanks), so that MJX runs it fast.
+  Collision geometry is primitive: box feet, capsule legs, a sphere head; only the contact pairs listed in
+  scene.xml exist (feet-floor, ball-floor, ball-feet, ball-shanks), so that MJX runs it fast.
   Total mass 4.607 kg (SimSpark: about 4.61 kg).
 -->
 <mujoco model="nao">
