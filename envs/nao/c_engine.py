@@ -59,7 +59,7 @@ def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjMo
     state = walk.init(params)
     commands = np.asarray(commands, dtype=np.float32)
 
-    def controller(tick, gyro, ball):
+    def controller(tick, gyro, seen_ball):
         nonlocal state
         state, targets = _walk_control(params, state, commands[tick], gyro)
         return targets
@@ -78,7 +78,7 @@ def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, pa
     ball = np.asarray(kick.ball_spot(walk_params, params, left)) + np.asarray(ball_offset)
     left = np.array(left)
 
-    def controller(tick, gyro, ball):
+    def controller(tick, gyro, seen_ball):
         nonlocal state
         state, targets = _kick_control(params, walk_params, state, left, gyro)
         return targets
@@ -99,9 +99,9 @@ def run_actions(actions, ball: tuple[float, float], walk_params: walk.WalkParams
     actions = np.asarray(actions, dtype=np.float32)
     kicking = []
 
-    def controller(tick, gyro, ball):
+    def controller(tick, gyro, seen_ball):
         nonlocal state
-        state, targets = _motion_control(walk_params, kick_params, state, actions[tick], ball, gyro)
+        state, targets = _motion_control(walk_params, kick_params, state, actions[tick], seen_ball, gyro)
         kicking.append(bool(state.kicking))
         return targets
 
@@ -110,8 +110,8 @@ def run_actions(actions, ball: tuple[float, float], walk_params: walk.WalkParams
 
 
 def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: bool) -> Trajectory:
-    """Run `controller(tick, gyro, ball) -> leg targets [12]` for `ticks` control ticks from the standing
-    pose (legs at `targets`), the ball at `ball` (x, y) if given; the controller sees the ball in the
+    """Run `controller(tick, gyro, seen_ball) -> leg targets [12]` for `ticks` control ticks from the
+    standing pose (legs at `targets`), the ball at `ball` (x, y) if given; `seen_ball` is the ball in the
     torso's yaw frame."""
     model = nao_model.load_model() if model is None else model
     data = nao_model.standing_data(model)
