@@ -49,7 +49,7 @@ def main() -> None:
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
-                                                      "first_capacity": PlannerConfig.first_capacity}}
+                                                      "pool": PlannerConfig.pool}}
     planner = nao_plan.Planner()
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
@@ -103,12 +103,14 @@ def main() -> None:
 
     pruning = {}
     part = scenarios.slice(0, 1000)
-    variants = {"all pruning": {}, "no time bound": {"time_bound": False},
-                "no planning-graph bound": {"graphplan_bound": False}, "no duplicate pruning": {"dedup_cell": None},
-                "none": {"time_bound": False, "graphplan_bound": False, "dedup_cell": None}}
+    variants = {"default (bounds, no duplicate pruning)": {},
+                "with duplicate pruning (1 mm x 1 mrad)": {"dedup_cell": (1e-3, 1e-3)},
+                "no cone bound": {"cone_bound": False}, "no time bound": {"time_bound": False},
+                "no planning-graph bound": {"graphplan_bound": False},
+                "none": {"time_bound": False, "graphplan_bound": False}}
     for name, change in variants.items():
-        # One pass at the full capacity, so that the counts show the pruning alone.
-        p = nao_plan.Planner(config=PlannerConfig(first_capacity=None, **change)).plan(part)
+        # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
+        p = nao_plan.Planner(config=PlannerConfig(pool=None, **change)).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),
                          "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),
@@ -132,7 +134,7 @@ def main() -> None:
         ref = results["reference"]
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
                   f"| batch {best_b} / reference | {ref[f'speedup_vs_batch_{best_b}']:.0f}x |"]
-    lines += ["", "| pruning (1000 scenarios, one pass at capacity 256) | nodes generated per scenario | planned | "
+    lines += ["", "| pruning (1000 scenarios, capacity 256, no shared pool) | nodes generated per scenario | planned | "
               "no_plan | truncated |",
               "|---|---|---|---|---|"]
     lines += [f"| {n} | {v['nodes_generated_mean']:.0f} | {v['planned']} | {v['no_plan']} | {v['truncated']} |"

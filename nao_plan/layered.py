@@ -1,35 +1,41 @@
 """Layer-by-layer vectorised iterative deepening (the paper's Fig. 2 and Fig. 7).
 
-Layer d of the tree is a fixed-capacity array of nodes.  Layer d+1 is built in
-one vectorised step: every action is applied to every node of layer d
-(`_expand`, written for one node and one action, vmapped over the flat
-node-by-action axis), the successors that the schema or an obstacle forbids are
-masked, and the rest are written into the next layer.  The first layer that holds a goal is the optimal
-depth, exactly as iterative deepening finds it; among the goals of that layer
-the shortest elapsed time wins, then the smallest predicted distance of the
-ball from the target, then the first in layer order.
+Layer d of the tree is an array of nodes.  Layer d+1 is built in one
+vectorised step: every action is applied to every node of layer d (`_expand`,
+written for one node and one action, vmapped over the nodes and scanned over
+the actions), the successors that the schema or an obstacle forbids are
+masked, and the rest are written into the next layer.  The first layer that
+holds a goal is the optimal depth, exactly as iterative deepening finds it;
+among the goals of that layer the shortest elapsed time wins, then the smallest
+predicted distance of the ball from the target, then the first in pool order
+(slot, then action).
 
 Pruning that keeps optimality:
 
 - preconditions and effects of the schema (the model's semantics);
 - an admissible bound on the actions still needed (`_actions_to_go`): the
   distance to the disc that holds every kick pose and the heading error beyond
-  the tolerance (turned the long way round where every primitive turns one way),
-  combined through the linear programme of `_step_lp_vertices`, plus the kick;
-  and the planning-graph level of the node's propositions.  A node whose depth
-  plus bound exceeds the depth limit cannot lead to a plan within it;
-- duplicates: successors in one layer whose pose falls in the same grid cell
-  (default 1 mm x 1 mrad: the same pose reached by commuting actions, up to
-  rounding) with the same propositions and ball cell; the earliest is kept.
+  the tolerance, combined through the linear programme of `_step_lp_vertices`,
+  plus the kick.  Where every primitive turns one way, the turn is counted the
+  long way round when the short way is the other way, and a full turn more
+  when the directions the robot can travel in while turning less (a cone, as
+  the turn is monotone) miss the disc.  And the planning-graph level of the
+  node's propositions.  A node whose depth plus bound exceeds the depth limit
+  cannot lead to a plan within it;
+- duplicates (optional, `SearchOptions.dedup_cell`): successors of a scenario
+  in one layer whose pose falls in the same grid cell with the same
+  propositions and ball cell; the fastest, then earliest, is kept.
 
-Capacity: a layer keeps at most `capacity` nodes, those with the smallest
-depth-plus-bound first.  Dropping a node can lose a plan only if its bound
-admits a plan no longer than the one returned; the search records the smallest
-bound it dropped and `SearchResult.exact` says whether the answer is still
-provably optimal.
+The batch shares one pool of node slots per layer, the nodes of each scenario
+side by side (`Tree`).  A scenario keeps at most `capacity` nodes per layer and
+the batch at most `pool`, those of smallest depth-plus-bound first.  Dropping a
+node can lose a plan only if its bound admits a plan no longer than the one
+returned; the search records the smallest bound it dropped, and
+`SearchResult.exact` says whether the answer is still provably optimal and
+`SearchResult.pool_exact` whether the shared pool was what cut it.
 
 `search` plans a batch of scenarios (a leading axis on every array of its
-`Problem`).  It is a pure function: jit it (with `depth`, `capacity` and
+`Problem`).  It is a pure function: jit it (with `depth`, `capacity`, `pool` and
 `options` static) where you call it.
 """
 
@@ -50,6 +56,7 @@ from nao_plan.schema import FREE, KEEP, SET_TRUE, Schema
 
 NO_PARENT = -1
 NO_ACTION = -1
+NO_SCENARIO = -1
 MAX_DEPTH = 24  # the layers are static arrays: [depth + 1, capacity] per scenario
 BIG = np.iinfo(np.int32).max // 2  # a bound that admits no plan
 
@@ -67,8 +74,11 @@ class SearchOptions:
 
     tolerances: Tolerances = Tolerances()
     time_bound: bool = True  # prune by the distance to the kick poses and the heading error (`_actions_to_go`)
+    cone_bound: bool = True  # with one-way turning, the full turn more when the travel cone misses the kick poses
     graphplan_bound: bool = True  # prune by the planning-graph level of the propositions
-    dedup_cell: tuple[float, float] | None = (1e-3, 1e-3)  # m, rad; None: no duplicate pruning
+    # Duplicate pruning on a grid of (m, rad), e.g. (1e-3, 1e-3); None: none.  Off by default: on random scenarios
+    # it removes 0.1 % (paper actions) to 1.4 % (full) of the nodes and doubles the time of a layer.
+    dedup_cell: tuple[float, float] | None = None
 
 
 @_dataclass
@@ -89,6 +99,7 @@ class SearchModel:
     step_dual: jax.Array  # [V, 2] vertices of the dual of the step LP (see `_step_lp_vertices`)
     can_move: jax.Array  # [] bool: some primitive that is not a kick translates
     turn_sign: jax.Array  # [] float: +1 or -1 if every primitive turns one way only, else 0
+    travel_cone: jax.Array  # [2] the least and the largest direction of travel from the heading, in the turn sign
     kick_needs_ball: jax.Array  # [] bool: the schema's kick requires HaBall
     kick_needs_heading: jax.Array  # [] bool: the schema's kick requires BallDir
 
@@ -107,6 +118,10 @@ def make_model(effects: EffectModel, schema: Schema) -> SearchModel:
         turn_sign = 1.0
     elif np.all(turns <= 0) and np.any(turns < 0):
         turn_sign = -1.0
+    # Each translating primitive moves along its chord, at a fixed angle from the heading it starts with.
+    moving = walking & (np.hypot(effects.mean[:, 0], effects.mean[:, 1]) > 0)
+    chord = turn_sign * np.arctan2(effects.mean[moving, 1], effects.mean[moving, 0])
+    travel_cone = (chord.min(), chord.max()) if len(chord) else (0.0, 2 * np.pi)
     # The distance and heading bounds hold only if the kick needs the ball in the zone and the heading aligned.
     kick_pre = dict(schema.row("kick").pre)  # every effect table holds a kick
     f32 = lambda a: jnp.asarray(a, jnp.float32)
@@ -118,7 +133,8 @@ def make_model(effects: EffectModel, schema: Schema) -> SearchModel:
         pre_value=jnp.asarray(compiled.pre_value), eff_code=jnp.asarray(compiled.eff_code),
         goal_level=jnp.asarray(graphplan.goal_levels(schema, set(effects.kinds)), jnp.int32),
         step_dual=f32(_step_lp_vertices(step, np.abs(turns))), can_move=jnp.asarray(bool(np.any(step > 0))),
-        turn_sign=f32(turn_sign), kick_needs_ball=jnp.asarray(kick_pre.get("HaBall") is True),
+        turn_sign=f32(turn_sign), travel_cone=f32(travel_cone),
+        kick_needs_ball=jnp.asarray(kick_pre.get("HaBall") is True),
         kick_needs_heading=jnp.asarray(kick_pre.get("BallDir") is True))
 
 
@@ -148,7 +164,7 @@ def _step_lp_vertices(step: np.ndarray, turn: np.ndarray) -> np.ndarray:
 
 @_dataclass
 class Problem:
-    """One scenario as arrays."""
+    """One scenario as arrays (a batch: a leading axis B on each)."""
 
     robot: jax.Array  # [3]
     ball: jax.Array  # [2]
@@ -158,31 +174,44 @@ class Problem:
 
 @_dataclass
 class Tree:
-    """The explored tree, one row per layer.  Slots past a layer's count are invalid."""
+    """The explored trees of a batch, one row per layer, in one pool of N slots per layer.
 
-    pose: jax.Array  # [D+1, C, 3]
-    ball: jax.Array  # [D+1, C, 2]
-    props: jax.Array  # [D+1, C, P] bool
-    elapsed: jax.Array  # [D+1, C]
-    parent: jax.Array  # [D+1, C] int32, slot in the layer above; NO_PARENT at the root
-    action: jax.Array  # [D+1, C] int32; NO_ACTION at the root
-    valid: jax.Array  # [D+1, C] bool
+    The nodes of scenario b occupy consecutive slots of each layer, in scenario
+    order; slots past a layer's nodes are invalid (scenario NO_SCENARIO).
+    """
+
+    scenario: jax.Array  # [D+1, N] int32, the scenario of each slot; NO_SCENARIO where invalid
+    pose: jax.Array  # [D+1, N, 3]
+    ball: jax.Array  # [D+1, N, 2]
+    props: jax.Array  # [D+1, N, P] bool
+    elapsed: jax.Array  # [D+1, N]
+    parent: jax.Array  # [D+1, N] int32, slot in the layer above; NO_PARENT at the root and where invalid
+    action: jax.Array  # [D+1, N] int32; NO_ACTION at the root and where invalid
+    valid: jax.Array  # [D+1, N] bool
 
 
 @_dataclass
 class SearchResult:
+    """B scenarios' answers and their explored trees."""
+
     tree: Tree
-    found: jax.Array  # [] bool
-    exact: jax.Array  # [] bool: nothing dropped for capacity could have given a shorter or faster plan
-    depth: jax.Array  # [] int32: actions in the plan; the deepest layer searched if none
-    actions: jax.Array  # [D] int32, NO_ACTION past the plan
-    poses: jax.Array  # [D+1, 3] predicted pose after each action (index 0: the start)
-    ball: jax.Array  # [D+1, 2]
-    props: jax.Array  # [D+1, P] bool
-    elapsed: jax.Array  # [D+1]
-    min_dropped_bound: jax.Array  # [] int32: smallest depth-plus-bound dropped for capacity; BIG if none
-    nodes_expanded: jax.Array  # [] int32: nodes whose successors were generated
-    nodes_generated: jax.Array  # [] int32: successors that passed preconditions, effects and obstacles
+    found: jax.Array  # [B] bool
+    exact: jax.Array  # [B] bool: nothing dropped (capacity or pool) could have given a shorter or faster plan
+    pool_exact: jax.Array  # [B] bool: nothing dropped for lack of pool room could have (see `search`)
+    depth: jax.Array  # [B] int32: actions in the plan; the deepest layer searched if none
+    actions: jax.Array  # [B, D] int32, NO_ACTION past the plan
+    poses: jax.Array  # [B, D+1, 3] predicted pose after each action (index 0: the start)
+    ball: jax.Array  # [B, D+1, 2]
+    props: jax.Array  # [B, D+1, P] bool
+    elapsed: jax.Array  # [B, D+1]
+    min_dropped_bound: jax.Array  # [B] int32: smallest depth-plus-bound dropped (capacity or pool); BIG if none
+    nodes_expanded: jax.Array  # [B] int32: nodes whose successors were generated
+    nodes_generated: jax.Array  # [B] int32: successors that passed preconditions, effects and obstacles
+
+
+def _turns_mod(angle):
+    """`angle` modulo 2 pi, in [0, 2 pi), by a floor (XLA's remainder costs several times more on a CPU)."""
+    return angle - (2 * jnp.pi) * jnp.floor(angle * (0.5 / jnp.pi))
 
 
 def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, by, ha, dr, tg, tx, ty):
@@ -191,16 +220,39 @@ def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, b
     h = jnp.int32(0)
     if options.time_bound:
         _, ux, uy = propositions.ball_to_target(bx, by, tx, ty)
-        # Every kick pose lies in a disc of radius `kick_disc` around a centre behind the ball.
-        gap = jnp.hypot(bx - tol.kick_centre * ux - x, by - tol.kick_centre * uy - y)
+        # Every kick pose lies in a disc of radius `kick_disc` around a centre k behind the ball.
+        kx, ky = bx - tol.kick_centre * ux, by - tol.kick_centre * uy
+        gap = jnp.hypot(kx - x, ky - y)
         distance = jnp.maximum(gap - tol.kick_disc - _EPS_M, 0.0) * model.kick_needs_ball
-        error = jnp.arctan2(c * uy - s * ux, c * ux + s * uy)  # the aligning turn, counter-clockwise
-        # One-way primitives must turn the long way round when the short way is the other way.
-        one_way = jnp.mod(model.turn_sign * error, 2 * jnp.pi)
-        turn = jnp.where(model.turn_sign == 0, jnp.abs(error), jnp.where(one_way > 2 * jnp.pi - tol.heading, 0.0,
-                                                                          one_way))
-        turn = jnp.maximum(turn - tol.heading - _EPS_RAD, 0.0) * model.kick_needs_heading
-        lp = jnp.max(model.step_dual[:, 0] * distance + model.step_dual[:, 1] * turn)
+        # The aligning turn, counter-clockwise (the approximation's error is inside the slack _EPS_RAD).
+        error = geometry.atan2_fast(c * uy - s * ux, c * ux + s * uy)
+        two_way = jnp.maximum(jnp.abs(error) - tol.heading - _EPS_RAD, 0.0)
+        # Primitives that turn one way only must turn the long way round when the short way is the other way: the
+        # total turn R of a plan lies in [e - tol, e + tol] + 2 pi k (e: this way's error in [0, 2 pi)).  The
+        # first such window is [low, high]; the next starts at `later`.
+        one_way = _turns_mod(model.turn_sign * error)
+        wrapped = one_way > 2 * jnp.pi - tol.heading  # aligned already, from the far side
+        low = jnp.where(wrapped, 0.0, jnp.maximum(one_way - tol.heading, 0.0))
+        high = jnp.where(wrapped, one_way + tol.heading - 2 * jnp.pi, one_way + tol.heading)
+        later = jnp.where(wrapped, one_way - tol.heading, one_way - tol.heading + 2 * jnp.pi)
+        # With a turn of at most `high`, turned monotonically, every step travels within the cone of directions
+        # [cone_0, high + cone_1] from the start heading; if that cone misses the disc of kick poses, the plan
+        # must take the next window.
+        dx, dy = kx - x, ky - y
+        bearing = _turns_mod(model.turn_sign * geometry.atan2_fast(c * dy - s * dx, c * dx + s * dy))
+        half_angle = geometry.atan2_fast(jnp.float32(tol.kick_disc), jnp.sqrt(
+            jnp.maximum(gap * gap - tol.kick_disc ** 2, 0.0))) + _EPS_RAD  # the disc as seen from here
+        start = model.travel_cone[0] - half_angle
+        width = high + model.travel_cone[1] + half_angle - start
+        in_cone = _turns_mod(bearing - start) <= width
+        reachable = (distance == 0) | (width >= jnp.pi) | in_cone | ~model.kick_needs_ball
+        reachable = reachable | (not options.cone_bound)
+        one_way_turn = jnp.maximum(jnp.where(reachable, low, later) - _EPS_RAD, 0.0)
+        turn = jnp.where(model.turn_sign == 0, two_way, one_way_turn) * model.kick_needs_heading
+        # The largest of a few terms, as a chain of maximums: XLA on a CPU runs a tiny reduction per element
+        # about ten times slower.
+        lp = functools.reduce(jnp.maximum, [model.step_dual[v, 0] * distance + model.step_dual[v, 1] * turn
+                                            for v in range(model.step_dual.shape[0])])
         stuck = ((distance > 0) & ~model.can_move) | ((turn > 0) & ~jnp.any(model.step_dual[:, 1] > 0))
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
     if options.graphplan_bound:
@@ -229,8 +281,9 @@ def _action_rows(model: SearchModel) -> dict:
     return rows
 
 
-def _expand(model: SearchModel, options: SearchOptions, problem: Problem, node: dict, act: dict):
-    """Apply one action (`act`: its scalars from `_action_rows`) to one node (`node`: scalars).
+def _expand(model: SearchModel, options: SearchOptions, target, obstacles, node: dict, act: dict):
+    """Apply one action (`act`: its scalars from `_action_rows`) to one node (`node`: scalars) of a scenario
+    with `target` [2] and `obstacles` [K, 3].
 
     Returns the successor's scalars, whether the model allows it, and its bound.
     The node's heading (c, s) is computed once per node; the successor's comes
@@ -238,10 +291,10 @@ def _expand(model: SearchModel, options: SearchOptions, problem: Problem, node: 
     arctangent.
     """
     tol = options.tolerances
-    tx, ty = problem.target[0], problem.target[1]
+    tx, ty = target[0], target[1]
     x, y, c, s = node["x"], node["y"], node["c"], node["s"]
     nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
-    nth = geometry.wrap_angle(node["th"] + act["dth"])
+    nth = geometry.wrap_near(node["th"] + act["dth"])
     nc, ns = c * act["turn_c"] - s * act["turn_s"], s * act["turn_c"] + c * act["turn_s"]
     kbx, kby = propositions.kicked_ball(node["bx"], node["by"], c * act["kick_c"] - s * act["kick_s"],
                                         s * act["kick_c"] + c * act["kick_s"], act["kick_distance"], tx, ty, tol)
@@ -255,112 +308,237 @@ def _expand(model: SearchModel, options: SearchOptions, problem: Problem, node: 
         # KEEP: unchanged; SET_*: the guaranteed value; FREE: the geometry decides.
         allowed &= (code == FREE) | (new == jnp.where(code == KEEP, old, code == SET_TRUE))
 
-    ox, oy, radius = problem.obstacles[:, 0], problem.obstacles[:, 1], problem.obstacles[:, 2]
+    ox, oy, radius = obstacles[:, 0], obstacles[:, 1], obstacles[:, 2]
     active = radius > 0  # radius 0 pads a batch to a common obstacle count
     px = x + c * act["path_x"] - s * act["path_y"]  # [S] points along the primitive
     py = y + s * act["path_x"] + c * act["path_y"]
     gaps = jnp.hypot(px[:, None] - ox[None, :], py[:, None] - oy[None, :])
     allowed &= jnp.all(~active[None, :] | (gaps > radius[None, :] + tol.robot_radius))
     start, end = jnp.stack([node["bx"], node["by"]]), jnp.stack([nbx, nby])
-    ball_gaps = jax.vmap(lambda o: geometry.segment_distance(start, end, o))(problem.obstacles[:, :2])
+    ball_gaps = jax.vmap(lambda o: geometry.segment_distance(start, end, o))(obstacles[:, :2])
     allowed &= ~act["is_kick"] | jnp.all(~active | (ball_gaps > radius + tol.ball_radius))
     bound = _actions_to_go(model, options, nx, ny, nc, ns, nbx, nby, *new_props, tx, ty)
     return dict(x=nx, y=ny, th=nth, bx=nbx, by=nby, ha=new_props[0], dr=new_props[1], tg=new_props[2],
                 allowed=allowed, bound=bound)
 
 
-def _root_layer(problem: Problem, options: SearchOptions, capacity: int):
-    x, y, th = problem.robot[0], problem.robot[1], geometry.wrap_angle(problem.robot[2])
-    props = jnp.stack(propositions.evaluate(x, y, jnp.cos(th), jnp.sin(th), problem.ball[0], problem.ball[1],
-                                            problem.target[0], problem.target[1], options.tolerances))
-    first = jnp.arange(capacity) == 0
-    return dict(
-        pose=jnp.zeros((capacity, 3)).at[0].set(jnp.stack([x, y, th])),
-        ball=jnp.zeros((capacity, 2)).at[0].set(problem.ball),
-        props=jnp.zeros((capacity, props.shape[0]), bool).at[0].set(props), elapsed=jnp.zeros(capacity),
-        parent=jnp.full(capacity, NO_PARENT, jnp.int32), action=jnp.full(capacity, NO_ACTION, jnp.int32),
-        valid=first)
+def _prefix_sum(mask):
+    """Inclusive prefix sum (int32) of a 1-D mask.  A scan of adds: XLA's cumsum (a reduce-window) costs
+    about three times as much on a CPU."""
+    return jax.lax.associative_scan(jnp.add, mask.astype(jnp.int32))
 
 
-def _duplicates(options: SearchOptions, succ: dict, elapsed, keep):
-    """[N] bool: successors that an earlier-or-faster one in the same grid cell makes redundant."""
+def _fill(counts, limit):
+    """For each row of `counts` [S, L] (items per priority level) and its `limit` ([S] or one for all): the level at
+    which the limit runs out (every item below it fits; L if all fit) and the room left for that level, both [S]."""
+    cum = jnp.cumsum(counts, axis=1)  # [S, L], L small
+    limit = jnp.broadcast_to(limit, counts.shape[:1])
+    threshold = jnp.sum(cum <= limit[:, None], axis=1)
+    used = jnp.where(threshold > 0, jnp.take_along_axis(cum, jnp.maximum(threshold - 1, 0)[:, None], 1)[:, 0], 0)
+    return threshold, limit - used
+
+
+def _root_layer(problems: Problem, options: SearchOptions, pool: int):
+    """Layer 0: scenario b's start in slot b."""
+    batch = problems.robot.shape[0]
+
+    def one(problem):
+        x, y, th = problem.robot[0], problem.robot[1], geometry.wrap_angle(problem.robot[2])
+        props = propositions.evaluate(x, y, jnp.cos(th), jnp.sin(th), problem.ball[0], problem.ball[1],
+                                      problem.target[0], problem.target[1], options.tolerances)
+        return jnp.stack([x, y, th]), jnp.stack(props)
+
+    pose, props = jax.vmap(one)(problems)
+    pad = lambda v, fill: jnp.concatenate([v, jnp.full((pool - batch,) + v.shape[1:], fill, v.dtype)])
+    return dict(scenario=pad(jnp.arange(batch, dtype=jnp.int32), NO_SCENARIO), pose=pad(pose, 0),
+                ball=pad(problems.ball, 0), props=pad(props, False), elapsed=jnp.zeros(pool),
+                parent=jnp.full(pool, NO_PARENT, jnp.int32), action=jnp.full(pool, NO_ACTION, jnp.int32),
+                valid=jnp.arange(pool) < batch)
+
+
+def _duplicates(options: SearchOptions, succ: dict, owner, elapsed, keep):
+    """[M] bool (flat, node-major): kept successors of which another of the same scenario, in the same grid cell
+    with the same propositions and ball cell, is faster, or as fast and earlier.
+
+    By hashing the cells into a table of >= 2M slots.  A slot's winner (its
+    fastest, then earliest, successor) settles its own cell exactly; the
+    successors of other cells in that slot are hashed again, with another
+    seed, until none is left.  Every round settles at least the winner's cell,
+    so the loop ends, and the answer does not depend on what else is in the
+    table (it would if a collision simply kept both, as a single round must).
+    """
     cell_xy, cell_th = options.dedup_cell
     n = elapsed.shape[0]
-    cells = [jnp.floor(succ[k] / cell).astype(jnp.int32)
-             for k, cell in (("x", cell_xy), ("y", cell_xy), ("th", cell_th), ("bx", cell_xy), ("by", cell_xy))]
-    cells += [succ[k].astype(jnp.int32) for k in ("ha", "dr", "tg")]
-    size = 1 << max(1, (2 * n - 1).bit_length())  # a power of two >= 2N: few collisions
-    primes = (73856093, 19349663, 83492791, 49979687, 97623451, 1, 2, 4)
-    digest = jnp.zeros(n, jnp.uint32)
-    for cell, prime in zip(cells, primes):
-        digest = digest ^ (cell.astype(jnp.uint32) * jnp.uint32(prime))  # wraps modulo 2**32
-    slot = jnp.where(keep, (digest % size).astype(jnp.int32), size)  # masked successors take no part
-    fastest = jnp.full(size + 1, jnp.inf).at[slot].min(elapsed)
-    tied = keep & (elapsed == fastest[slot])
-    winner = jnp.full(size + 1, n, jnp.int32).at[jnp.where(tied, slot, size)].min(jnp.arange(n, dtype=jnp.int32))
-    w = winner[slot]
-    same_cell = functools.reduce(jnp.logical_and, [cell[jnp.minimum(w, n - 1)] == cell for cell in cells])
-    # A hash collision between different cells keeps both: never prune what is not a duplicate.
-    return keep & (w != jnp.arange(n)) & (w < n) & same_cell
+    cells = [owner] + [jnp.floor(succ[k] / cell).astype(jnp.int32) for k, cell in (
+        ("x", cell_xy), ("y", cell_xy), ("th", cell_th), ("bx", cell_xy), ("by", cell_xy))]
+    cells.append(succ["ha"].astype(jnp.int32) + 2 * succ["dr"].astype(jnp.int32) + 4 * succ["tg"].astype(jnp.int32))
+    size = 1 << max(1, (2 * n - 1).bit_length())
+    index = jnp.arange(n, dtype=jnp.int32)
+
+    def digest(seed):
+        h = jnp.full(n, seed, jnp.uint32) * jnp.uint32(0x9E3779B9)
+        for cell in cells:  # boost::hash_combine, then murmur3's finaliser
+            h = h ^ (cell.astype(jnp.uint32) + jnp.uint32(0x9E3779B9) + (h << 6) + (h >> 2))
+        h = (h ^ (h >> 16)) * jnp.uint32(0x85EBCA6B)
+        h = (h ^ (h >> 13)) * jnp.uint32(0xC2B2AE35)
+        return h ^ (h >> 16)
+
+    def one_round(carry):
+        seed, pending, duplicate = carry
+        slot = jnp.where(pending, (digest(seed) & jnp.uint32(size - 1)).astype(jnp.int32), size)
+        at = jnp.minimum(slot, size - 1)
+        fastest = jnp.full(size, jnp.inf).at[slot].min(elapsed, mode="drop")
+        tied = pending & (elapsed == fastest[at])
+        winner = jnp.full(size, n, jnp.int32).at[jnp.where(tied, slot, size)].min(index, mode="drop")[at]
+        w = jnp.minimum(winner, n - 1)
+        settled = pending & functools.reduce(jnp.logical_and, [cell[w] == cell for cell in cells])
+        return seed + 1, pending & ~settled, duplicate | (settled & (winner != index))
+
+    _, _, duplicate = jax.lax.while_loop(lambda c: jnp.any(c[1]), one_round, (jnp.uint32(1), keep, jnp.zeros(n, bool)))
+    return duplicate
 
 
-def _select(priority, keep, capacity: int, levels: int):
-    """Slots in the next layer (layer order) for the kept successors of smallest priority; `capacity`: dropped.
+def _cap_per_scenario(priority, keep, owner, limit, levels: int):
+    """At most `limit[b]` of scenario b's kept successors, smallest priority first, then in pool order.
 
-    Priorities are small integers in [0, levels).  All successors below a
-    threshold priority fit; those at the threshold fill the rest in layer order.
+    Flat node-major arrays [M], grouped by scenario.  Returns the chosen ones and, per scenario, the smallest
+    priority dropped (BIG if none).
     """
-    per_level = jnp.sum(keep[:, None] & (priority[:, None] == jnp.arange(levels)[None, :]), axis=0)
-    fits = jnp.cumsum(per_level) <= capacity  # [levels], tiny
-    threshold = jnp.sum(fits)  # every priority below it fits whole
-    below = keep & (priority < threshold)
-    room = capacity - jnp.sum(below)
-    at = keep & (priority == threshold)
-    selected = below | (at & (jnp.cumsum(at) <= room))
-    dropped_priority = jnp.min(jnp.where(keep & ~selected, priority, BIG))
-    return jnp.where(selected, jnp.cumsum(selected) - 1, capacity), dropped_priority
+    batch = limit.shape[0]
+    counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, owner, batch) * levels + priority].add(
+        1, mode="drop").reshape(batch, levels)
+    threshold, room = _fill(counts, limit)  # [B]
+    of = jnp.minimum(owner, batch - 1)
+    at = keep & (priority == threshold[of])
+    at_counts = jnp.where(threshold < levels, jnp.take_along_axis(
+        counts, jnp.minimum(threshold, levels - 1)[:, None], 1)[:, 0], 0)
+    rank = _prefix_sum(at) - (jnp.cumsum(at_counts) - at_counts)[of]  # 1-based, within the scenario
+    chosen = keep & ((priority < threshold[of]) | (at & (rank <= room[of])))
+    dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(keep & ~chosen, owner, batch)].min(priority, mode="drop")
+    return chosen, dropped
 
 
-def _next_layer(model: SearchModel, options: SearchOptions, problem: Problem, layer: dict, d, *, depth: int,
-                capacity: int):
-    """Layer d+1 of one scenario from its layer d (d is shared by the batch, so it is not vmapped)."""
-    num_actions = model.delta.shape[0]
-    parents = jnp.repeat(jnp.arange(capacity, dtype=jnp.int32), num_actions)
-    action_of = jnp.tile(jnp.arange(num_actions, dtype=jnp.int32), capacity)
+def _cap_pool(priority, chosen, owner, limit, batch: int, levels: int):
+    """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
+    first).  Flat arrays [M]; returns the selected ones and the smallest priority dropped per scenario."""
+    counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
+    threshold, room = _fill(counts[None], limit)
+    at = chosen & (priority == threshold[0])
+    selected = chosen & ((priority < threshold[0]) | (at & (_prefix_sum(at) <= room[0])))
+    dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(chosen & ~selected, owner, batch)].min(priority,
+                                                                                                 mode="drop")
+    return selected, dropped
+
+
+def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, layer: dict, searching, d, *,
+                depth: int, capacity: int):
+    """Layer d+1 of every scenario of the batch from layer d, in one vectorised step over the pool's N x A
+    successors (`_expand`, written for one successor, vmapped over the pool and scanned over the actions).
+
+    The successors are [A, N] arrays; "pool order" is node-major (slot, then
+    action), which keeps each scenario's successors together, as its slots are.
+    The work on all M = N * A successors is a few elementwise passes: what is
+    reduced per scenario is reduced per node first, in the scan, and the rare
+    cases (a scenario over its capacity, the pool overflowing) run in
+    `lax.cond` branches only when they occur.
+    """
+    batch, pool, num_actions = problems.robot.shape[0], layer["valid"].shape[0], model.delta.shape[0]
+    levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
+    slot_owner = jnp.where(layer["valid"], layer["scenario"], batch)  # [N]; batch: no scenario
+    of = jnp.minimum(slot_owner, batch - 1)  # a gather index for every slot
+    expanding = layer["valid"] & jnp.append(searching, False)[slot_owner]  # [N]
     th = layer["pose"][:, 2]
     node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=th, c=jnp.cos(th), s=jnp.sin(th),
                 bx=layer["ball"][:, 0], by=layer["ball"][:, 1], ha=layer["props"][:, 0], dr=layer["props"][:, 1],
-                tg=layer["props"][:, 2], valid=layer["valid"])
-    # One vmap over the flat [C * A] successor axis (node-major), so that every array is born in the layout the
-    # selection below reads.
-    flat_nodes = {k: jnp.repeat(v, num_actions) for k, v in node.items()}
-    flat_rows = {k: jnp.tile(v, (capacity,) + (1,) * (v.ndim - 1)) for k, v in _action_rows(model).items()}
-    succ = jax.vmap(functools.partial(_expand, model, options, problem))(flat_nodes, flat_rows)
-    allowed = succ["allowed"]
-    elapsed = layer["elapsed"][parents] + model.duration[action_of]
-    bound = d + 1 + succ["bound"]
-    keep = allowed & (bound <= depth)
+                tg=layer["props"][:, 2], valid=expanding)
+    target, obstacles = problems.target[of], problems.obstacles[of]  # [N, 2], [N, K, 3]
+    per_node = jax.vmap(functools.partial(_expand, model, options), in_axes=(0, 0, 0, None))
+
+    def one_action(_, act):
+        """The successors of every node by one action.
+
+        A scan over the actions, because its outputs are arrays in memory: XLA on a
+        CPU otherwise fuses each successor's arithmetic into every consumer of its
+        results and recomputes it there (about four times the work).
+        """
+        succ = per_node(target, obstacles, node, act)
+        priority = d + 1 + succ["bound"]  # depth plus bound
+        out = {k: succ[k] for k in ("x", "y", "th", "bx", "by", "ha", "dr", "tg", "allowed")}
+        return None, dict(out, keep=succ["allowed"] & (priority <= depth), priority=priority)
+
+    _, succ = jax.lax.scan(one_action, None, _action_rows(model))  # each [A, N]
+    elapsed = layer["elapsed"][None, :] + model.duration[:, None]  # [A, N]
+    rows = range(num_actions)
+    # Each node's best goal: shortest elapsed time, then the ball nearest the target, then the lowest action.
+    is_goal = succ["keep"] & succ["tg"]
+    goal_time = jnp.where(is_goal, elapsed, jnp.inf)  # [A, N]
+    node_time = functools.reduce(jnp.minimum, [goal_time[a] for a in rows])
+    goal_miss = jnp.where(goal_time == node_time[None, :], jnp.hypot(succ["bx"] - target[None, :, 0],
+                                                                    succ["by"] - target[None, :, 1]), jnp.inf)
+    node_miss = functools.reduce(jnp.minimum, [goal_miss[a] for a in rows])
+    node_action = jnp.zeros(pool, jnp.int32)
+    for a in reversed(rows):  # the lowest action that attains both
+        node_action = jnp.where(goal_miss[a] == node_miss, a, node_action)
+    node_kept = functools.reduce(jnp.add, [succ["keep"][a].astype(jnp.int32) for a in rows])
+    node_generated = functools.reduce(jnp.add, [succ["allowed"][a].astype(jnp.int32) for a in rows])
+    keep = succ["keep"]
+    flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
+    owner = jnp.repeat(slot_owner, num_actions)  # [M]
     if options.dedup_cell is not None:
-        keep = keep & ~_duplicates(options, succ, elapsed, keep)
-    is_goal = keep & succ["tg"]
-    # Best goal: shortest elapsed time, then ball nearest the target, then layer order.
-    miss = jnp.hypot(succ["bx"] - problem.target[0], succ["by"] - problem.target[1])
-    best_time = jnp.where(is_goal, elapsed, jnp.inf).min()
-    best = jnp.argmin(jnp.where(is_goal & (elapsed == best_time), miss, jnp.inf))
-    found = is_goal.any()
-    # In a goal layer the best goal comes first and the other goals next, so that the plan is always stored.
-    order = jnp.where(jnp.arange(bound.shape[0]) == best, 0, jnp.where(is_goal, 1, bound + 1))
-    slots, dropped_bound = _select(jnp.where(found, order, bound), keep, capacity, depth + 2)
-    new_layer = dict(pose=jnp.stack([succ["x"], succ["y"], succ["th"]], -1),
-                     ball=jnp.stack([succ["bx"], succ["by"]], -1),
-                     props=jnp.stack([succ["ha"], succ["dr"], succ["tg"]], -1), elapsed=elapsed, parent=parents,
-                     action=action_of, valid=keep)
-    # Empty slots stay zero here; `search` marks their parent and action as none.
-    written = {k: jnp.zeros((capacity,) + v.shape[1:], v.dtype).at[slots].set(v, mode="drop")
-               for k, v in new_layer.items()}
-    # Dropping non-goal nodes of a goal layer loses nothing: the answer's depth is this layer's.
-    dropped_bound = jnp.where(found, BIG, dropped_bound)
-    return written, found, slots[best], dropped_bound, layer["valid"].sum(), allowed.sum()
+        duplicate = _duplicates(options, {k: flat(v) for k, v in succ.items()}, owner, flat(elapsed), flat(keep))
+        # Goals are never expanded, so only the others need it (and the best goal above stays the best).
+        keep = keep & ~(duplicate.reshape(pool, num_actions).T & ~succ["tg"])
+
+    # Each scenario's best goal: its nodes' best goals reduced by time, then miss, then pool order.
+    has_goal = node_time < jnp.inf
+    per_scenario_min = lambda mask, value, fill: jnp.full(batch, fill, value.dtype).at[
+        jnp.where(mask, slot_owner, batch)].min(value, mode="drop")
+    timely = has_goal & (node_time == per_scenario_min(has_goal, node_time, jnp.inf)[of])
+    nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
+    best_node = per_scenario_min(nearest, jnp.arange(pool, dtype=jnp.int32), pool)  # [B]
+    found = best_node < pool
+    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, pool - 1)], -1)  # [B] flat
+
+    # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
+    # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
+    # selection, in a slot held back for it.
+    in_goal_layer = jnp.append(found, False)[slot_owner]  # [N]
+    priority = jnp.where(keep, jnp.where(in_goal_layer[None, :], levels - 1, succ["priority"]), 0)
+    kept = jnp.zeros(batch, jnp.int32).at[slot_owner].add(node_kept, mode="drop")  # before duplicates: a bound
+    limit = capacity - found.astype(jnp.int32)  # [B]
+    room = pool - jnp.sum(found)
+    no_drops = jnp.full(batch, BIG, jnp.int32)
+    chosen, dropped = jax.lax.cond(
+        jnp.any(kept > limit), lambda: _cap_per_scenario(flat(priority), flat(keep), owner, limit, levels),
+        lambda: (flat(keep), no_drops))
+    selected, pool_dropped = jax.lax.cond(
+        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(flat(priority), chosen, owner, room, batch, levels),
+        lambda: (chosen, no_drops))
+    selected = selected.at[best].set(True, mode="drop")  # -1: no goal, dropped
+
+    # Compaction: slot j of the next layer takes the (j + 1)-th selected successor.
+    position = _prefix_sum(selected)  # [M]
+    source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(
+        jnp.arange(position.shape[0], dtype=jnp.int32), mode="drop")
+    filled = jnp.arange(pool) < position[-1]
+    src_action, src_node = source % num_actions, source // num_actions
+    gather = lambda keys, fill: jnp.where(filled[:, None], jnp.stack([succ[k][src_action, src_node] for k in keys],
+                                                                     -1), fill)
+    written = dict(scenario=jnp.where(filled, slot_owner[src_node], NO_SCENARIO),
+                   pose=gather(("x", "y", "th"), 0.0), ball=gather(("bx", "by"), 0.0),
+                   props=gather(("ha", "dr", "tg"), False),
+                   elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
+                   parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
+                   valid=filled)
+    goal_slot = jnp.where(found, position[jnp.maximum(best, 0)] - 1, 0)
+    # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
+    dropped = jnp.where(found, BIG, dropped)
+    pool_dropped = jnp.where(found, BIG, pool_dropped)
+    count = lambda mask, owners, weight=1: jnp.zeros(batch, jnp.int32).at[jnp.where(mask, owners, batch)].add(
+        weight, mode="drop")
+    alive = count(filled, written["scenario"]) > 0
+    return (written, found, goal_slot, dropped, pool_dropped, count(expanding, slot_owner),
+            count(expanding, slot_owner, node_generated), alive)
 
 
 def _read_plan(tree: Tree, found, depth_found, goal_slot, max_depth: int):
@@ -384,61 +562,63 @@ def _read_plan(tree: Tree, found, depth_found, goal_slot, max_depth: int):
     return acts, rows
 
 
-def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int,
+def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int, pool: int | None = None,
            options: SearchOptions = SearchOptions()) -> SearchResult:
     """Plan a batch of scenarios (every array of `problems` has a leading axis B).
 
-    `depth`, `capacity` and `options` are static.  Each scenario's layer step is
-    written for one scenario and vmapped; the loop over layers runs outside that
-    vmap, so the layer index is one scalar for the batch and every layer is
-    written into the tree in place (a per-scenario loop under vmap would turn
-    each write into a scatter over the whole tree).  A scenario whose goal layer
-    is found stops changing; the loop ends when none is still searching.
+    `depth`, `capacity`, `pool` and `options` are static.  Each layer keeps at
+    most `capacity` nodes of a scenario and `pool` nodes of the whole batch
+    (default B * capacity: the capacity alone limits).  The batch shares one pool
+    because searches differ in width: a layer's work is the pool's, so a shared
+    pool of a few dozen slots per scenario does the work of the nodes that exist,
+    where a fixed `capacity` per scenario would pay for its widest search in
+    every scenario (MJX's scan groups a tree by depth the same way).  A scenario
+    whose answer the pool may have cut has `pool_exact` false; searching it again
+    with more pool gives the answer of the capacity alone.
+
+    The loop over layers is one `while_loop` for the batch; a scenario stops at
+    its goal layer and the loop when none is still searching.
     """
+    batch = problems.robot.shape[0]
+    pool = batch * capacity if pool is None else pool
     if not 1 <= depth <= MAX_DEPTH:
         raise ValueError(f"depth: must be in [1, {MAX_DEPTH}] (got {depth})")
     if capacity < 1:
         raise ValueError(f"capacity: must be >= 1 (got {capacity})")
-    root = jax.vmap(lambda p: _root_layer(p, options, capacity))(problems)
-    batch = problems.robot.shape[0]
-    tree = {k: jnp.zeros((batch, depth + 1) + v.shape[1:], v.dtype).at[:, 0].set(v) for k, v in root.items()}
-    tree["parent"] = tree["parent"].at[:, 1:].set(NO_PARENT)
-    tree["action"] = tree["action"].at[:, 1:].set(NO_ACTION)
-    next_layer = jax.vmap(functools.partial(_next_layer, model, options, depth=depth, capacity=capacity),
-                          in_axes=(0, 0, None))
+    if pool < batch:
+        raise ValueError(f"pool: must be >= the batch size {batch}, one slot per scenario's start (got {pool})")
+    root = _root_layer(problems, options, pool)
+    empty = dict(scenario=NO_SCENARIO, parent=NO_PARENT, action=NO_ACTION)
+    tree = {k: jnp.full((depth + 1,) + v.shape, empty.get(k, 0), v.dtype).at[0].set(v) for k, v in root.items()}
+    next_layer = functools.partial(_next_layer, model, options, problems, depth=depth, capacity=capacity)
 
     def step(carry):
-        d, tree, searching, found, found_at, goal_slot, dropped, expanded, generated = carry
-        layer = {k: v[:, d] for k, v in tree.items()}
-        written, layer_found, layer_goal, layer_dropped, layer_expanded, layer_generated = next_layer(
-            problems, layer, d)
-        # Scenarios that are done keep an empty layer; their counts stop.  Empty slots have no parent or action.
-        mask = lambda x: jnp.where(searching.reshape((-1,) + (1,) * (x.ndim - 1)), x, jnp.zeros_like(x))
-        written = {k: mask(v) for k, v in written.items()}
-        written["parent"] = jnp.where(written["valid"], written["parent"], NO_PARENT)
-        written["action"] = jnp.where(written["valid"], written["action"], NO_ACTION)
-        tree = {k: jax.lax.dynamic_update_index_in_dim(tree[k], written[k], d + 1, 1) for k in tree}
-        newly = searching & layer_found
-        found = found | newly
-        found_at = jnp.where(newly, d + 1, found_at)
-        goal_slot = jnp.where(newly, layer_goal, goal_slot)
-        dropped = jnp.where(searching, jnp.minimum(dropped, layer_dropped), dropped)
-        expanded = expanded + mask(layer_expanded)
-        generated = generated + mask(layer_generated)
-        searching = searching & ~layer_found & written["valid"].any(axis=1) & (d + 1 < depth)
-        return d + 1, tree, searching, found, found_at, goal_slot, dropped, expanded, generated
+        d, tree, searching, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = carry
+        (written, layer_found, layer_goal, layer_dropped, layer_pool_dropped, layer_expanded, layer_generated,
+         alive) = next_layer({k: v[d] for k, v in tree.items()}, searching, d)
+        tree = {k: jax.lax.dynamic_update_index_in_dim(tree[k], written[k], d + 1, 0) for k in tree}
+        found_at = jnp.where(layer_found, d + 1, found_at)  # only a searching scenario finds a goal
+        goal_slot = jnp.where(layer_found, layer_goal, goal_slot)
+        dropped = jnp.minimum(dropped, layer_dropped)
+        pool_dropped = jnp.minimum(pool_dropped, layer_pool_dropped)
+        deepest = jnp.where(alive, d + 1, deepest)
+        searching = searching & ~layer_found & alive & (d + 1 < depth)
+        return (d + 1, tree, searching, found | layer_found, found_at, goal_slot, dropped, pool_dropped,
+                expanded + layer_expanded, generated + layer_generated, deepest)
 
-    root_goal = root["props"][:, 0, BALL_TARG]
-    zeros = jnp.zeros(batch, jnp.int32)
-    init = (jnp.int32(0), tree, ~root_goal, root_goal, zeros, zeros, jnp.full(batch, BIG, jnp.int32), zeros, zeros)
-    d, tree, _, found, found_at, goal_slot, dropped, expanded, generated = jax.lax.while_loop(
+    root_goal = root["props"][:batch, BALL_TARG]
+    zeros, none = jnp.zeros(batch, jnp.int32), jnp.full(batch, BIG, jnp.int32)
+    init = (jnp.int32(0), tree, ~root_goal, root_goal, zeros, jnp.arange(batch, dtype=jnp.int32), none, none, zeros,
+            zeros, zeros)
+    _, tree, _, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = jax.lax.while_loop(
         lambda c: (c[0] < depth) & c[2].any(), step, init)
     tree = Tree(**tree)
-    # The deepest layer that holds a node, for scenarios without a plan.
-    deepest = jnp.max(jnp.where(tree.valid.any(axis=2), jnp.arange(depth + 1)[None, :], 0), axis=1)
     result_depth = jnp.where(found, found_at, deepest)
-    acts, rows = jax.vmap(functools.partial(_read_plan, max_depth=depth))(tree, found, result_depth, goal_slot)
-    exact = jnp.where(found, dropped > result_depth, dropped > depth)
-    return SearchResult(tree=tree, found=found, exact=exact, depth=result_depth.astype(jnp.int32), actions=acts,
-                        poses=rows["pose"], ball=rows["ball"], props=rows["props"], elapsed=rows["elapsed"],
-                        min_dropped_bound=dropped, nodes_expanded=expanded, nodes_generated=generated)
+    acts, rows = jax.vmap(functools.partial(_read_plan, max_depth=depth), in_axes=(None, 0, 0, 0))(
+        tree, found, result_depth, goal_slot)
+    dropped = jnp.minimum(dropped, pool_dropped)
+    proven = lambda drop: jnp.where(found, drop > result_depth, drop > depth)
+    return SearchResult(tree=tree, found=found, exact=proven(dropped), pool_exact=proven(pool_dropped),
+                        depth=result_depth.astype(jnp.int32), actions=acts, poses=rows["pose"], ball=rows["ball"],
+                        props=rows["props"], elapsed=rows["elapsed"], min_dropped_bound=dropped,
+                        nodes_expanded=expanded, nodes_generated=generated)

@@ -30,17 +30,19 @@ MAX_CAPACITY = 1 << 16
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
-    capacity: int = 256  # nodes kept per layer; see `nao_plan.layered`
-    # Plan at this capacity first and re-plan at `capacity` only the answers it cannot prove optimal
-    # (`truncated`); None: one pass at `capacity`.  The answers are as exact as one pass at `capacity`.
-    first_capacity: int | None = 64
+    capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
+    # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
+    # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
+    # whole capacity, so the answers are those of `capacity` alone.  None: that room for all in one pass.
+    pool: int | None = 32
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     schema: str | schema_lib.Schema = "relaxed"
     tolerances: Tolerances = Tolerances()
     field: Field = Field()
     time_bound: bool = True
+    cone_bound: bool = True  # see `nao_plan.SearchOptions`
     graphplan_bound: bool = True
-    dedup_cell: tuple[float, float] | None = (1e-3, 1e-3)
+    dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
     chunk: int = 1024  # scenarios per compiled call when planning a batch
 
     def __post_init__(self):
@@ -52,8 +54,8 @@ class PlannerConfig:
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         integer("chunk", 1, 1 << 20)
-        if self.first_capacity is not None:
-            integer("first_capacity", 1, MAX_CAPACITY)
+        if self.pool is not None:
+            integer("pool", 1, MAX_CAPACITY)
         if self.dedup_cell is not None:
             cell = tuple(self.dedup_cell)
             if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
@@ -178,18 +180,21 @@ class Planner:
         self.config = config
         self.schema = schema_lib.get(config.schema)
         self.options = layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
+                                             cone_bound=config.cone_bound,
                                              graphplan_bound=config.graphplan_bound, dedup_cell=config.dedup_cell)
         self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
         self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
-        first = config.first_capacity
-        self.capacities = (first, config.capacity) if first is not None and first < config.capacity else (
+        shared = config.pool
+        # Slots per scenario of each pass: the shared pool first, then room for the whole capacity.
+        self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
-        self._batched = {c: jax.jit(functools.partial(self._search_batch, capacity=c)) for c in self.capacities}
+        self._batched = {n: jax.jit(functools.partial(self._search_batch, pool=n)) for n in self.pools}
         self._tree = jax.jit(functools.partial(layered.search, depth=config.depth, capacity=config.capacity,
                                                options=self.options))
 
-    def _search_batch(self, model, problems, capacity: int):
-        run = functools.partial(layered.search, depth=self.config.depth, capacity=capacity, options=self.options)
+    def _search_batch(self, model, problems, pool: int):
+        run = functools.partial(layered.search, depth=self.config.depth, capacity=self.config.capacity,
+                                pool=pool * problems.robot.shape[0], options=self.options)
         result = run(model, problems)
         survival = jnp.where(result.actions >= 0, self._log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
         status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
@@ -197,18 +202,19 @@ class Planner:
         duration = jnp.where(result.found, jnp.take_along_axis(result.elapsed, result.depth[:, None], 1)[:, 0],
                              jnp.inf)
         # The tree stays on the device; a batch returns only the plans.
-        return dict(status=status, found=result.found, depth=result.depth, duration=duration,
-                    actions=result.actions, poses=result.poses, ball=result.ball, props=result.props,
-                    elapsed=result.elapsed, success_probability=jnp.exp(survival),
-                    nodes_expanded=result.nodes_expanded, nodes_generated=result.nodes_generated)
+        plans = dict(status=status, found=result.found, depth=result.depth, duration=duration,
+                     actions=result.actions, poses=result.poses, ball=result.ball, props=result.props,
+                     elapsed=result.elapsed, success_probability=jnp.exp(survival),
+                     nodes_expanded=result.nodes_expanded, nodes_generated=result.nodes_generated)
+        return plans, ~result.pool_exact
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
         (the wide pass otherwise compiles the first time a scenario needs it)."""
         chunk = min(self.config.chunk, 1 << (batch_size - 1).bit_length())
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))).pad_to(chunk)
-        for capacity in self.capacities:
-            jax.block_until_ready(self._batched[capacity](self.model, self.problems(probe)))
+        for pool in self.pools:
+            jax.block_until_ready(self._batched[pool](self.model, self.problems(probe)))
 
     def check(self, scenarios) -> ScenarioBatch:
         batch = as_batch(scenarios)
@@ -221,31 +227,30 @@ class Planner:
         return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
 
-    def _plan_at(self, batch: ScenarioBatch, capacity: int, progress) -> PlanBatch:
-        """One pass over `batch` at one capacity, in chunks; `progress(n)` gets the proven answers of each chunk."""
+    def _plan_at(self, batch: ScenarioBatch, pool: int, progress) -> tuple[PlanBatch, np.ndarray]:
+        """One pass over `batch` with `pool` slots per scenario, in chunks: the plans, and [B] whether the pool
+        may have cut each answer.  `progress(n)` gets the settled answers of each chunk."""
         # Chunks of a power-of-two size (at most `chunk`): few distinct shapes, so few compiles.
         chunk = min(self.config.chunk, 1 << (len(batch) - 1).bit_length())
-        parts = []
+        parts, cut = [], []
         for start in range(0, len(batch), chunk):
             part = batch.slice(start, start + chunk)
-            out = jax.device_get(self._batched[capacity](self.model, self.problems(part.pad_to(chunk))))
-            plans = PlanBatch(self.effects.names, start=part.robot,
-                              **{k: np.asarray(v)[:len(part)] for k, v in out.items()})
-            parts.append(plans)
+            out, pool_cut = jax.device_get(self._batched[pool](self.model, self.problems(part.pad_to(chunk))))
+            parts.append(PlanBatch(self.effects.names, start=part.robot,
+                                   **{k: np.asarray(v)[:len(part)] for k, v in out.items()}))
+            cut.append(np.asarray(pool_cut)[:len(part)])
             if progress is not None:
-                last = capacity == self.capacities[-1]
-                progress(len(part) if last else int((plans.status != PlanBatch.TRUNCATED).sum()))
-        return PlanBatch.concatenate(parts)
+                progress(int((~cut[-1]).sum()))
+        return PlanBatch.concatenate(parts), np.concatenate(cut)
 
     def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
         """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled."""
         batch = self.check(scenarios)
-        plans = self._plan_at(batch, self.capacities[0], progress)
-        for capacity in self.capacities[1:]:
-            again = np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
-            if not len(again):
-                break
-            wider = self._plan_at(batch.take(again), capacity, progress)
+        plans, cut = self._plan_at(batch, self.pools[0], progress)
+        if len(self.pools) > 1 and cut.any():
+            again = np.flatnonzero(cut)
+            # With room for every scenario's capacity nothing is cut.
+            wider, _ = self._plan_at(batch.take(again), self.pools[1], progress)
             plans = plans.replace_rows(again, wider)
         return plans
 
@@ -258,7 +263,10 @@ class Planner:
     def explore(self, scenario: Scenario) -> layered.SearchResult:
         """The whole search of one scenario, explored tree included (for plots and inspection)."""
         batch = self.check(scenario)
-        return jax.tree.map(lambda x: x[0], jax.device_get(self._tree(self.model, self.problems(batch))))
+        result = jax.device_get(self._tree(self.model, self.problems(batch)))
+        # The tree is the pool of a batch of one; the answers lose their batch axis.
+        answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
+        return dataclasses.replace(answers, tree=result.tree)
 
 
 def default_effects() -> EffectModel:

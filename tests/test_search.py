@@ -1,5 +1,6 @@
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -62,13 +63,13 @@ def _assert_agrees(planner, scenarios, depth: int, min_each: int):
 
 def test_pruning_keeps_the_optimum():
     scenarios = near_ball_scenarios(21, 64)
-    full = _planner().plan(scenarios)
-    for off in (dict(time_bound=False), dict(graphplan_bound=False), dict(dedup_cell=None)):
+    full = _planner(dedup_cell=(1e-3, 1e-3)).plan(scenarios)
+    for off in (dict(cone_bound=False), dict(time_bound=False), dict(graphplan_bound=False), dict(dedup_cell=None)):
         other = _planner(**off).plan(scenarios)
         np.testing.assert_array_equal(other.found, full.found)
         np.testing.assert_array_equal(np.where(full.found, other.depth, 0), np.where(full.found, full.depth, 0))
         np.testing.assert_allclose(np.where(full.found, other.duration, 0), np.where(full.found, full.duration, 0))
-    bounded = _planner().plan(scenarios)
+    bounded = full
     unbounded = _planner(time_bound=False, graphplan_bound=False, dedup_cell=None).plan(scenarios)
     assert bounded.nodes_generated.sum() < unbounded.nodes_generated.sum()
 
@@ -152,22 +153,47 @@ def test_predicted_poses_follow_the_effect_table():
     assert "| 1 | straight |" in plan.table()
 
 
-def test_planning_narrow_first_changes_no_answer():
-    """Capacity 8 first, 4096 for what it cannot prove: the same statuses, depths and durations as 4096 alone."""
-    scenarios = near_ball_scenarios(61, 48)
-    one_pass = _planner(first_capacity=None).plan(scenarios)
-    two_pass = _planner(first_capacity=8).plan(scenarios)
-    narrow = _planner(capacity=8, first_capacity=None).plan(scenarios)
-    assert (narrow.status == narrow.TRUNCATED).any()  # the narrow pass alone cannot prove everything
-    np.testing.assert_array_equal(two_pass.status, one_pass.status)
-    np.testing.assert_array_equal(two_pass.depth, one_pass.depth)
-    np.testing.assert_allclose(two_pass.duration, one_pass.duration)
+def test_a_small_shared_pool_changes_no_answer():
+    """Two slots per scenario shared by the batch, then room for the capacity where that cut: the statuses, depths,
+    durations and plans of the capacity alone."""
+    scenarios = nao_plan.random_scenarios(jax.random.key(61), 48)
+    alone = nao_plan.Planner(config=PlannerConfig(pool=None)).plan(scenarios)
+    shared = nao_plan.Planner(config=PlannerConfig(pool=2))
+    first = search(shared.model, shared.problems(scenarios), depth=shared.config.depth, capacity=shared.config.capacity,
+                   pool=2 * 48, options=shared.options)
+    assert not bool(first.pool_exact.all())  # the small pool alone cannot prove everything
+    again = shared.plan(scenarios)
+    for field in ("status", "depth", "duration", "actions"):
+        np.testing.assert_array_equal(getattr(again, field), getattr(alone, field), err_msg=field)
+
+
+@pytest.mark.parametrize("dedup_cell", [None, (1e-3, 1e-3)])
+def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
+    """Not on the pool it shares, nor on the duplicate pruning's hash table, which the batch fills."""
+    scenarios = nao_plan.random_scenarios(jax.random.key(62), 24)
+    planner = nao_plan.Planner(config=PlannerConfig(pool=2, dedup_cell=dedup_cell))
+    batch = planner.plan(scenarios)
+    for i in range(0, 24, 6):
+        one = planner.plan(scenarios[i])
+        assert (one.status, one.actions, one.duration) == (batch[i].status, batch[i].actions, batch[i].duration), i
 
 
 def test_warm_up_compiles_every_pass():
-    planner = _planner(first_capacity=8, capacity=64)
+    planner = _planner(pool=8, capacity=64)
     planner.warm_up(1)
     sizes = {c: f._cache_size() for c, f in planner._batched.items()}
     assert all(n == 1 for n in sizes.values()), sizes
     planner.plan(near_ball_scenarios(71, 1)[0])  # whichever passes it takes, nothing new compiles
     assert {c: f._cache_size() for c, f in planner._batched.items()} == sizes
+
+
+def test_the_fast_arctangent_keeps_the_bound_admissible():
+    """Its error, float32 rounding included, stays below the documented bound and inside the bound's slack."""
+    from nao_plan import geometry, layered
+
+    angle = np.linspace(-np.pi, np.pi, 100_001)
+    for radius in (1e-3, 1.0, 30.0):
+        y, x = (radius * np.sin(angle)).astype(np.float32), (radius * np.cos(angle)).astype(np.float32)
+        error = np.abs(np.asarray(geometry.atan2_fast(jnp.asarray(y), jnp.asarray(x))) - np.arctan2(y, x))
+        assert np.minimum(error, 2 * np.pi - error).max() < geometry.ATAN2_ERROR
+    assert geometry.ATAN2_ERROR < layered._EPS_RAD / 10
