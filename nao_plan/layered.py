@@ -497,7 +497,9 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
     best_node = per_scenario_min(nearest, jnp.arange(pool, dtype=jnp.int32), pool)  # [B]
     found = best_node < pool
-    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, pool - 1)], -1)  # [B] flat
+    successors = pool * num_actions
+    # [B]: the best goal's flat index; past the end (dropped by the scatter below) where there is none.
+    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, pool - 1)], successors)
 
     # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
     # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
@@ -514,12 +516,12 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     selected, pool_dropped = jax.lax.cond(
         jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(flat(priority), chosen, owner, room, batch, levels),
         lambda: (chosen, no_drops))
-    selected = selected.at[best].set(True, mode="drop")  # -1: no goal, dropped
+    selected = selected.at[best].set(True, mode="drop")
 
     # Compaction: slot j of the next layer takes the (j + 1)-th selected successor.
     position = _prefix_sum(selected)  # [M]
     source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(
-        jnp.arange(position.shape[0], dtype=jnp.int32), mode="drop")
+        jnp.arange(successors, dtype=jnp.int32), mode="drop")
     filled = jnp.arange(pool) < position[-1]
     src_action, src_node = source % num_actions, source // num_actions
     gather = lambda keys, fill: jnp.where(filled[:, None], jnp.stack([succ[k][src_action, src_node] for k in keys],
@@ -530,7 +532,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
                    elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
                    parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
                    valid=filled)
-    goal_slot = jnp.where(found, position[jnp.maximum(best, 0)] - 1, 0)
+    goal_slot = jnp.where(found, position[jnp.minimum(best, successors - 1)] - 1, 0)
     # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
     dropped = jnp.where(found, BIG, dropped)
     pool_dropped = jnp.where(found, BIG, pool_dropped)

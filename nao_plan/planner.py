@@ -33,7 +33,8 @@ class PlannerConfig:
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
-    # whole capacity, so the answers are those of `capacity` alone.  None: that room for all in one pass.
+    # whole capacity, so the answers are those of `capacity` alone.  None: that room for all in one pass, as a
+    # single scenario always has (it shares with nobody, and one pass keeps its latency predictable).
     pool: int | None = 32
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     schema: str | schema_lib.Schema = "relaxed"
@@ -213,7 +214,7 @@ class Planner:
         (the wide pass otherwise compiles the first time a scenario needs it)."""
         chunk = min(self.config.chunk, 1 << (batch_size - 1).bit_length())
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))).pad_to(chunk)
-        for pool in self.pools:
+        for pool in self._passes(batch_size):
             jax.block_until_ready(self._batched[pool](self.model, self.problems(probe)))
 
     def check(self, scenarios) -> ScenarioBatch:
@@ -246,13 +247,18 @@ class Planner:
     def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
         """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled."""
         batch = self.check(scenarios)
-        plans, cut = self._plan_at(batch, self.pools[0], progress)
-        if len(self.pools) > 1 and cut.any():
+        passes = self._passes(len(batch))
+        plans, cut = self._plan_at(batch, passes[0], progress)
+        if len(passes) > 1 and cut.any():
             again = np.flatnonzero(cut)
             # With room for every scenario's capacity nothing is cut.
-            wider, _ = self._plan_at(batch.take(again), self.pools[1], progress)
+            wider, _ = self._plan_at(batch.take(again), passes[1], progress)
             plans = plans.replace_rows(again, wider)
         return plans
+
+    def _passes(self, batch_size: int) -> tuple[int, ...]:
+        """Slots per scenario of each pass: a single scenario shares no pool."""
+        return self.pools[-1:] if batch_size == 1 else self.pools
 
     def plan(self, scenario):
         """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them."""

@@ -180,11 +180,14 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     planner = _planner(pool=8, capacity=64)
-    planner.warm_up(1)
-    sizes = {c: f._cache_size() for c, f in planner._batched.items()}
-    assert all(n == 1 for n in sizes.values()), sizes
-    planner.plan(near_ball_scenarios(71, 1)[0])  # whichever passes it takes, nothing new compiles
-    assert {c: f._cache_size() for c, f in planner._batched.items()} == sizes
+    for size in (1, 4):
+        planner.warm_up(size)
+        sizes = {c: f._cache_size() for c, f in planner._batched.items()}
+        scenarios = near_ball_scenarios(71, size)
+        planner.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
+        assert {c: f._cache_size() for c, f in planner._batched.items()} == sizes, size
+    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario the wide one only.
+    assert {c: f._cache_size() for c, f in planner._batched.items()} == {8: 1, 64: 2}
 
 
 def test_the_fast_arctangent_keeps_the_bound_admissible():
@@ -197,3 +200,33 @@ def test_the_fast_arctangent_keeps_the_bound_admissible():
         error = np.abs(np.asarray(geometry.atan2_fast(jnp.asarray(y), jnp.asarray(x))) - np.arctan2(y, x))
         assert np.minimum(error, 2 * np.pi - error).max() < geometry.ATAN2_ERROR
     assert geometry.ATAN2_ERROR < layered._EPS_RAD / 10
+
+
+def test_the_pooled_tree_is_well_formed():
+    """Each layer: valid slots first, grouped by scenario in order, none over its capacity; every node's parent is a
+    node of the same scenario one layer up, and its pose that parent's moved by its action."""
+    from nao_plan import layered
+
+    planner = nao_plan.Planner(config=PlannerConfig(capacity=16))
+    batch = 64
+    result = jax.device_get(search(planner.model, planner.problems(nao_plan.random_scenarios(jax.random.key(5), batch)),
+                                   depth=10, capacity=16, pool=2 * batch, options=planner.options))
+    tree = result.tree
+    assert not result.pool_exact.all() and not result.exact.all()  # both limits bind somewhere
+    delta = np.asarray(planner.effects.mean)
+    for d in range(tree.valid.shape[0]):
+        valid, owner = tree.valid[d], tree.scenario[d]
+        n = int(valid.sum())
+        assert valid[:n].all() and not valid[n:].any(), d
+        assert (owner[n:] == layered.NO_SCENARIO).all() and (tree.parent[d, n:] == layered.NO_PARENT).all()
+        assert ((owner[:n] >= 0) & (owner[:n] < batch)).all() and (np.diff(owner[:n]) >= 0).all(), d
+        assert np.bincount(owner[:n], minlength=batch).max() <= 16, d
+        if d == 0 or not n:
+            continue
+        parent = tree.parent[d, :n]
+        assert tree.valid[d - 1, parent].all() and (tree.scenario[d - 1, parent] == owner[:n]).all(), d
+        x, y, th = tree.pose[d - 1, parent].T
+        move = delta[tree.action[d, :n]]
+        expected = np.stack([x + np.cos(th) * move[:, 0] - np.sin(th) * move[:, 1],
+                             y + np.sin(th) * move[:, 0] + np.cos(th) * move[:, 1]], 1)
+        np.testing.assert_allclose(tree.pose[d, :n, :2], expected, atol=1e-4)
