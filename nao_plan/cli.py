@@ -45,11 +45,18 @@ def _common(p: argparse.ArgumentParser, actions: bool = True) -> None:
         p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
     p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer")
-    p.add_argument("--effects", type=Path, help="an effect table (JSON) instead of the default")
+    p.add_argument("--effects", help="an effect table (JSON file), or 'nao': the table calibrated in physics for the "
+                   "shipped NAO (default: the analytic table)")
 
 
 def _planner(args) -> Planner:
-    effects = EffectModel.load(args.effects) if args.effects else None
+    effects = None
+    if args.effects == "nao":
+        from nao_plan.envs.nao import calibrate  # the physics package holds its calibrated table
+
+        effects = calibrate.default_effects()
+    elif args.effects:
+        effects = EffectModel.load(args.effects)
     config = PlannerConfig(depth=args.depth, actions=args.actions, schema=args.schema, capacity=args.capacity,
                            **({"chunk": args.chunk} if getattr(args, "chunk", None) else {}))
     return Planner(effects, config)

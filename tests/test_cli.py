@@ -16,6 +16,17 @@ def test_plan_table(capsys):
     assert "| 4 | kick |" in capsys.readouterr().out
 
 
+def test_plan_with_the_calibrated_table(capsys):
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "nao",
+                     "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    actions = [s["action"] for s in out["steps"]]
+    # The calibrated straight walk covers less than the analytic 0.6 m and the kick takes its approach's time.
+    assert out["status"] == "planned" and actions[-1] == "kick" and actions.count("straight") >= 4
+    assert out["duration"] > len(actions) - 1 + 2.0
+    assert cli.main(["plan", "--robot", "-2,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "nope.json"]) == 2
+
+
 def test_bad_input_is_one_line_and_exit_2(capsys):
     assert cli.main(["plan", "--robot", "-2,0,0", "--ball", "0,0", "--target", "0.3,0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

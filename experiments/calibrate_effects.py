@@ -1,0 +1,84 @@
+"""Calibrate the planner's effect table from physics: every primitive of an action set rolled out in MuJoCo's
+C engine (`nao_plan.envs.nao.calibrate`), written in the `nao_plan.effects` format with its provenance.
+
+    python experiments/calibrate_effects.py [--actions full] [--rollouts 100] [--seed 0] [--out FILE]
+
+Writes the table (default envs/nao/effects.json, the table that ships: `calibrate.default_effects()`, the
+command line's `--effects nao`) and experiments/results/calibrate_effects/effects.md: each primitive's
+calibrated effect against the analytic table's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from nao_plan.effects import action_set, analytic_effects
+from nao_plan.envs.nao import calibrate, kick, walk
+
+OUT = Path(__file__).parent / "results" / "calibrate_effects"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--actions", default="full", help="an action set of nao_plan.effects.ACTION_SETS")
+    ap.add_argument("--rollouts", type=int, default=100, help="rollouts per primitive")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=calibrate.EFFECTS_FILE)
+    args = ap.parse_args(argv)
+    if args.rollouts < 2:
+        ap.error(f"--rollouts: must be >= 2 (got {args.rollouts})")
+    names = action_set(args.actions)
+
+    jobs = calibrate.jobs(names, args.rollouts, args.seed)
+    start = time.time()
+    with multiprocessing.get_context("spawn").Pool(os.cpu_count()) as pool:
+        results = list(tqdm(pool.imap(calibrate.run, jobs, chunksize=2), total=len(jobs), desc="rollouts"))
+    by_name = {n: [r for j, r in zip(jobs, results) if j.name == n] for n in names}
+    provenance = {
+        "source": "experiments/calibrate_effects.py: MuJoCo C engine rollouts (nao_plan.envs.nao.calibrate)",
+        "rollouts_per_primitive": args.rollouts, "seed": args.seed, "action_set": args.actions,
+        "lead_in_s": list(calibrate.LEAD_IN), "walk_params": json.dumps(walk.default_params()._asdict()),
+        "kick_params": json.dumps(kick.default_params()._asdict()),
+        "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "date": time.strftime("%Y-%m-%d"),
+        "seconds": f"{time.time() - start:.0f}"}
+    effects = calibrate.effect_model(names, by_name, provenance)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    effects.save(args.out)
+
+    analytic = analytic_effects(names)
+    lines = [f"# Calibrated effects ({args.rollouts} rollouts per primitive, MuJoCo C engine, "
+             f"{provenance['machine']}, {provenance['date']})", "",
+             "Mean displacement over the primitive in the robot frame at its start (analytic table in brackets), "
+             "its standard deviations, the fall rate and the duration; for the kick the ball's travel and "
+             "direction from the heading.", "",
+             "| primitive | dx m | dy m | dtheta rad | sd (dx, dy, dtheta) | fall rate | duration s | ball m | "
+             "ball dir rad |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for i, name in enumerate(names):
+        m, a, sd = effects.mean[i], analytic.mean[i], np.sqrt(np.diag(effects.cov[i]))
+        kick_cells = ["", ""]
+        if effects.kinds[i] == "kick":
+            ksd = np.sqrt(np.diag(effects.kick_cov[i]))
+            missed = sum(r.get("missed", False) for r in by_name[name])
+            kick_cells = [f"{effects.kick[i, 0]:.2f} ± {ksd[0]:.2f} ({analytic.kick[i, 0]:.1f}; {missed} missed)",
+                          f"{effects.kick[i, 1]:+.3f} ± {ksd[1]:.3f}"]
+        lines.append(f"| {name} | {m[0]:+.3f} ({a[0]:+.3f}) | {m[1]:+.3f} ({a[1]:+.3f}) | {m[2]:+.3f} ({a[2]:+.3f}) | "
+                     f"{sd[0]:.3f}, {sd[1]:.3f}, {sd[2]:.3f} | {effects.fall_rate[i]:.0%} | "
+                     f"{effects.duration[i]:.2f} ({analytic.duration[i]:.2f}) | " + " | ".join(kick_cells) + " |")
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "effects.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
