@@ -141,8 +141,13 @@ def main(argv=None) -> None:
         steps = args.population * len(OFFSETS) * ticks * substeps
         return total, parts, {"seconds": elapsed, "physics_steps_per_s": steps / elapsed}
 
-    best = cem.cross_entropy(evaluate, SEARCH, base._asdict(), rng, args.population, args.generations,
-                             args.elite, args.std)
+    try:
+        best = cem.cross_entropy(evaluate, SEARCH, base._asdict(), rng, args.population, args.generations,
+                                 args.elite, args.std)
+    finally:
+        if args.engine == "c":
+            pool.close()
+            pool.join()
     values = {f: round(best.values.get(f, v), 5) for f, v in base._asdict().items()}
     provenance = {
         "script": "experiments/tune_kick.py", "date": datetime.date.today().isoformat(),

@@ -166,8 +166,13 @@ def main(argv=None) -> None:
         total, parts = score(final_base, fell, args.seconds, args.seeds)
         return total, parts, {"seconds": elapsed, "physics_steps_per_s": n * ticks * substeps / elapsed}
 
-    best = cem.cross_entropy(evaluate, SEARCH, base._asdict(), rng, args.population, args.generations,
-                             args.elite, args.std)
+    try:
+        best = cem.cross_entropy(evaluate, SEARCH, base._asdict(), rng, args.population, args.generations,
+                                 args.elite, args.std)
+    finally:
+        if args.engine == "c":
+            pool.close()
+            pool.join()
     values = {f: round(float(np.asarray(v)[0]), 5)
               for f, v in to_params({k: [v] for k, v in best.values.items()}, base)._asdict().items()}
     provenance = {

@@ -1,0 +1,45 @@
+"""The tuning machinery: the cross-entropy method, and the kick's tuning script end to end on a tiny budget."""
+
+import importlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nao_plan.envs import cem
+from nao_plan.envs.nao import kick
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+
+
+def _script(name: str, monkeypatch):
+    """An experiment script as a module, importable by name (the C engine's worker processes import it)."""
+    monkeypatch.syspath_prepend(str(EXPERIMENTS))
+    return importlib.import_module(name)
+
+
+def _quadratic(values, generation):
+    scores = -((values["a"] - 0.3) ** 2 + (values["b"] + 0.5) ** 2)
+    return scores, {"a": values["a"]}, {}
+
+
+def test_the_cross_entropy_method_finds_an_optimum_and_repeats_itself():
+    search = {"a": (0.0, 1.0), "b": (-1.0, 1.0)}
+    runs = [cem.cross_entropy(_quadratic, search, {"a": 0.9, "b": 0.9}, np.random.default_rng(7), population=32,
+                              generations=15) for _ in range(2)]
+    assert abs(runs[0].values["a"] - 0.3) < 0.03 and abs(runs[0].values["b"] + 0.5) < 0.03
+    assert runs[0].values == runs[1].values and len(runs[0].history) == 15
+    with pytest.raises(ValueError, match="population >= 2"):
+        cem.cross_entropy(_quadratic, search, {"a": 0.5, "b": 0.0}, np.random.default_rng(0), 1, 1)
+
+
+@pytest.mark.parametrize("engine", ["c", pytest.param("mjx", marks=pytest.mark.slow)])
+def test_tune_kick_writes_loadable_parameters_with_provenance(engine, tmp_path, monkeypatch):
+    out = tmp_path / "kick_params.json"
+    _script("tune_kick", monkeypatch).main(["--engine", engine, "--population", "2", "--generations", "1", "--seconds", "1.5",
+                               "--out", str(out)])
+    params = kick.load_params(out)
+    kick.check(params)
+    provenance = json.loads(out.read_text())["provenance"]
+    assert provenance and engine in json.dumps(provenance)
