@@ -61,6 +61,7 @@ MAX_DEPTH = 24  # the layers are static arrays: [depth + 1, capacity] per scenar
 BIG = np.iinfo(np.int32).max // 2  # a bound that admits no plan
 
 _PATH_SAMPLES = 4  # points along each primitive's path checked against obstacles
+_SHRINK = 4  # a layer whose nodes fit into 1 / _SHRINK of the pool is expanded from that part alone
 _EPS_M, _EPS_RAD = 1e-4, 1e-4  # slack that keeps the float32 bound below the float64 truth
 
 
@@ -431,9 +432,10 @@ def _cap_pool(priority, chosen, owner, limit, batch: int, levels: int):
 
 
 def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, layer: dict, searching, d, *,
-                depth: int, capacity: int):
-    """Layer d+1 of every scenario of the batch from layer d, in one vectorised step over the pool's N x A
-    successors (`_expand`, written for one successor, vmapped over the pool and scanned over the actions).
+                depth: int, capacity: int, pool: int):
+    """Layer d+1 of every scenario of the batch (`pool` slots) from layer d (N slots, its nodes first), in
+    one vectorised step over the N x A successors (`_expand`, written for one successor, vmapped over the
+    slots and scanned over the actions).
 
     The successors are [A, N] arrays; "pool order" is node-major (slot, then
     action), which keeps each scenario's successors together, as its slots are.
@@ -442,7 +444,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     cases (a scenario over its capacity, the pool overflowing) run in
     `lax.cond` branches only when they occur.
     """
-    batch, pool, num_actions = problems.robot.shape[0], layer["valid"].shape[0], model.delta.shape[0]
+    batch, slots, num_actions = problems.robot.shape[0], layer["valid"].shape[0], model.delta.shape[0]
     levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
     slot_owner = jnp.where(layer["valid"], layer["scenario"], batch)  # [N]; batch: no scenario
     of = jnp.minimum(slot_owner, batch - 1)  # a gather index for every slot
@@ -476,7 +478,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     goal_miss = jnp.where(goal_time == node_time[None, :], jnp.hypot(succ["bx"] - target[None, :, 0],
                                                                     succ["by"] - target[None, :, 1]), jnp.inf)
     node_miss = functools.reduce(jnp.minimum, [goal_miss[a] for a in rows])
-    node_action = jnp.zeros(pool, jnp.int32)
+    node_action = jnp.zeros(slots, jnp.int32)
     for a in reversed(rows):  # the lowest action that attains both
         node_action = jnp.where(goal_miss[a] == node_miss, a, node_action)
     node_kept = functools.reduce(jnp.add, [succ["keep"][a].astype(jnp.int32) for a in rows])
@@ -487,7 +489,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     if options.dedup_cell is not None:
         duplicate = _duplicates(options, {k: flat(v) for k, v in succ.items()}, owner, flat(elapsed), flat(keep))
         # Goals are never expanded, so only the others need it (and the best goal above stays the best).
-        keep = keep & ~(duplicate.reshape(pool, num_actions).T & ~succ["tg"])
+        keep = keep & ~(duplicate.reshape(slots, num_actions).T & ~succ["tg"])
 
     # Each scenario's best goal: its nodes' best goals reduced by time, then miss, then pool order.
     has_goal = node_time < jnp.inf
@@ -495,11 +497,11 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
         jnp.where(mask, slot_owner, batch)].min(value, mode="drop")
     timely = has_goal & (node_time == per_scenario_min(has_goal, node_time, jnp.inf)[of])
     nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
-    best_node = per_scenario_min(nearest, jnp.arange(pool, dtype=jnp.int32), pool)  # [B]
-    found = best_node < pool
-    successors = pool * num_actions
+    best_node = per_scenario_min(nearest, jnp.arange(slots, dtype=jnp.int32), slots)  # [B]
+    found = best_node < slots
+    successors = slots * num_actions
     # [B]: the best goal's flat index; past the end (dropped by the scatter below) where there is none.
-    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, pool - 1)], successors)
+    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, slots - 1)], successors)
 
     # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
     # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
@@ -592,12 +594,22 @@ def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int, 
     root = _root_layer(problems, options, pool)
     empty = dict(scenario=NO_SCENARIO, parent=NO_PARENT, action=NO_ACTION)
     tree = {k: jnp.full((depth + 1,) + v.shape, empty.get(k, 0), v.dtype).at[0].set(v) for k, v in root.items()}
-    next_layer = functools.partial(_next_layer, model, options, problems, depth=depth, capacity=capacity)
+    next_layer = functools.partial(_next_layer, model, options, problems, depth=depth, capacity=capacity, pool=pool)
+    # A layer whose nodes fit into its first quarter is expanded from that quarter alone: the same successors
+    # and answer, a quarter of the work (the first and last layers of a batch's search are nearly empty).
+    part = pool // _SHRINK if pool // _SHRINK >= batch else pool
+
+    def expand(layer, searching, d):
+        if part == pool:
+            return next_layer(layer, searching, d)
+        return jax.lax.cond(jnp.sum(layer["valid"]) <= part,
+                            lambda: next_layer({k: v[:part] for k, v in layer.items()}, searching, d),
+                            lambda: next_layer(layer, searching, d))
 
     def step(carry):
         d, tree, searching, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = carry
         (written, layer_found, layer_goal, layer_dropped, layer_pool_dropped, layer_expanded, layer_generated,
-         alive) = next_layer({k: v[d] for k, v in tree.items()}, searching, d)
+         alive) = expand({k: v[d] for k, v in tree.items()}, searching, d)
         tree = {k: jax.lax.dynamic_update_index_in_dim(tree[k], written[k], d + 1, 0) for k in tree}
         found_at = jnp.where(layer_found, d + 1, found_at)  # only a searching scenario finds a goal
         goal_slot = jnp.where(layer_found, layer_goal, goal_slot)
