@@ -78,7 +78,7 @@ class SearchOptions:
     cone_bound: bool = True  # with one-way turning, the full turn more when the travel cone misses the kick poses
     graphplan_bound: bool = True  # prune by the planning-graph level of the propositions
     # Duplicate pruning on a grid of (m, rad), e.g. (1e-3, 1e-3); None: none.  Off by default: on random scenarios
-    # it removes 0.1 % (paper actions) to 1.4 % (full) of the nodes and doubles the time of a layer.
+    # it removes 0.2 % (paper actions) to 1.3 % (full) of the nodes and doubles the time of a layer.
     dedup_cell: tuple[float, float] | None = None
 
 
@@ -266,11 +266,10 @@ def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, b
 
 
 def _action_rows(model: SearchModel) -> dict:
-    """Per-action scalars of the model, [A] each: `_expand` is vmapped over them (in_axes 0).
+    """Per-action scalars of the model, [A] each: the layer step scans `_expand` over them.
 
-    Vmapping over rows, rather than indexing the model's tables with a vmapped
-    action index, keeps XLA from element-wise gathers; splitting every small axis
-    keeps each array [nodes, actions].
+    Each action's numbers are then scalars of the scan's step (no per-element
+    gathers), and splitting every small axis keeps each array [nodes].
     """
     rows = dict(dx=model.delta[:, 0], dy=model.delta[:, 1], dth=model.delta[:, 2], turn_c=model.turn_cs[:, 0],
                 turn_s=model.turn_cs[:, 1], kick_c=model.kick_cs[:, 0], kick_s=model.kick_cs[:, 1],
@@ -288,8 +287,8 @@ def _expand(model: SearchModel, options: SearchOptions, target, obstacles, node:
 
     Returns the successor's scalars, whether the model allows it, and its bound.
     The node's heading (c, s) is computed once per node; the successor's comes
-    by rotation, so a successor costs no trigonometric call but the bound's one
-    arctangent.
+    by rotation, so a successor costs no trigonometric call but the bound's three
+    arctangents (`geometry.atan2_fast`).
     """
     tol = options.tolerances
     tx, ty = target[0], target[1]
