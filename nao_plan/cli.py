@@ -44,7 +44,9 @@ def _common(p: argparse.ArgumentParser, actions: bool = True) -> None:
     if actions:
         p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
-    p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer")
+    p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer and scenario")
+    p.add_argument("--pool", type=int, default=PlannerConfig.pool,
+                   help=f"node slots per layer and scenario that a batch shares (default {PlannerConfig.pool})")
     p.add_argument("--effects", help="an effect table (JSON file), or 'nao': the table calibrated in physics for the "
                    "shipped NAO (default: the analytic table)")
 
@@ -58,7 +60,7 @@ def _planner(args) -> Planner:
     elif args.effects:
         effects = EffectModel.load(args.effects)
     config = PlannerConfig(depth=args.depth, actions=args.actions, schema=args.schema, capacity=args.capacity,
-                           **({"chunk": args.chunk} if getattr(args, "chunk", None) else {}))
+                           pool=args.pool, **({"chunk": args.chunk} if getattr(args, "chunk", None) else {}))
     return Planner(effects, config)
 
 
@@ -111,7 +113,7 @@ def cmd_sweep(args) -> int:
     durations = plans.duration[found]
     summary = {
         "scenarios": args.n, "seed": args.seed, "actions": args.actions, "schema": args.schema,
-        "depth": args.depth, "capacity": args.capacity, "status": counts, "solved_rate": float(found.mean()),
+        "depth": args.depth, "capacity": args.capacity, "pool": args.pool, "status": counts, "solved_rate": float(found.mean()),
         "depth_histogram": np.bincount(plans.depth[found], minlength=args.depth + 1).tolist(),
         "duration_s": ({"mean": float(durations.mean()), "p50": float(np.median(durations)),
                         "p95": float(np.percentile(durations, 95)), "max": float(durations.max())}

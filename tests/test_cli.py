@@ -40,9 +40,10 @@ def test_bad_input_is_one_line_and_exit_2(capsys):
 
 def test_sweep_writes_a_summary(tmp_path, capsys):
     out = tmp_path / "sweep"
-    assert cli.main(["sweep", "--n", "40", "--seed", "1", "--out", str(out), "--depth", "6", "--quiet"]) == 0
+    assert cli.main(["sweep", "--n", "40", "--seed", "1", "--out", str(out), "--depth", "6", "--pool", "8",
+                     "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["scenarios"] == 40 and sum(summary["status"].values()) == 40
+    assert summary["scenarios"] == 40 and sum(summary["status"].values()) == 40 and summary["pool"] == 8
     assert sum(summary["depth_histogram"]) == summary["status"]["planned"] + sum(
         1 for line in (out / "plans.csv").read_text().splitlines()[1:] if ",truncated," in line and line.split(",")[-1])
     assert (out / "sweep.png").stat().st_size > 0 and "| planned |" in (out / "summary.md").read_text()
