@@ -101,8 +101,7 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"--n: must be >= 1 (got {args.n})")
     planner = _planner(args)
     scenarios = random_scenarios(jax.random.key(args.seed), args.n)
-    # Compile the passes at the sweep's chunk size outside the timing.  A second pass over fewer scenarios
-    # than a chunk compiles its own shape, inside the timing.
+    # Compile both passes outside the timing.
     planner.warm_up(args.n)
     start = time.perf_counter()
     with tqdm(total=args.n, unit="scenario", disable=args.quiet) as bar:

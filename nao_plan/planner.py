@@ -25,6 +25,9 @@ from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
 
 MAX_CAPACITY = 1 << 16
+# Scenarios per call of the second pass (the few the shared pool cut), always this many padded: one compiled
+# shape, which `warm_up` compiles, rather than one per power of two of however many were cut.
+SECOND_PASS_CHUNK = 64
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,10 +215,10 @@ class Planner:
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
         (the wide pass otherwise compiles the first time a scenario needs it)."""
-        chunk = min(self.config.chunk, 1 << (batch_size - 1).bit_length())
-        probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))).pad_to(chunk)
-        for pool in self._passes(batch_size):
-            jax.block_until_ready(self._batched[pool](self.model, self.problems(probe)))
+        probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
+        for k, pool in enumerate(self._passes(batch_size)):
+            chunk = self._chunk(batch_size, second=k > 0)
+            jax.block_until_ready(self._batched[pool](self.model, self.problems(probe.pad_to(chunk))))
 
     def check(self, scenarios) -> ScenarioBatch:
         batch = as_batch(scenarios)
@@ -228,11 +231,16 @@ class Planner:
         return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
 
-    def _plan_at(self, batch: ScenarioBatch, pool: int, progress) -> tuple[PlanBatch, np.ndarray]:
+    def _chunk(self, batch_size: int, second: bool) -> int:
+        """Scenarios per compiled call: a power of two (at most `chunk`), so that few shapes compile; the
+        second pass's `SECOND_PASS_CHUNK`."""
+        return min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (batch_size - 1).bit_length())
+
+    def _plan_at(self, batch: ScenarioBatch, pool: int, progress, second: bool = False) -> tuple[PlanBatch,
+                                                                                                 np.ndarray]:
         """One pass over `batch` with `pool` slots per scenario, in chunks: the plans, and [B] whether the pool
         may have cut each answer.  `progress(n)` gets the settled answers of each chunk."""
-        # Chunks of a power-of-two size (at most `chunk`): few distinct shapes, so few compiles.
-        chunk = min(self.config.chunk, 1 << (len(batch) - 1).bit_length())
+        chunk = self._chunk(len(batch), second)
         parts, cut = [], []
         for start in range(0, len(batch), chunk):
             part = batch.slice(start, start + chunk)
@@ -252,7 +260,7 @@ class Planner:
         if len(passes) > 1 and cut.any():
             again = np.flatnonzero(cut)
             # With room for every scenario's capacity nothing is cut.
-            wider, _ = self._plan_at(batch.take(again), passes[1], progress)
+            wider, _ = self._plan_at(batch.take(again), passes[1], progress, second=True)
             plans = plans.replace_rows(again, wider)
         return plans
 
