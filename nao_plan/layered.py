@@ -398,11 +398,22 @@ def _duplicates(options: SearchOptions, succ: dict, owner, elapsed, keep):
     return duplicate
 
 
+def _rank_in_pool_order(mask):
+    """[A, N] int32: each True entry's 1-based rank among the True entries of `mask` [A, N] in pool order
+    (node-major: slot, then action).  A prefix sum over the N slots and a running sum over the A actions,
+    not a prefix sum over all N * A successors."""
+    rows = [mask[0].astype(jnp.int32)]
+    for a in range(1, mask.shape[0]):
+        rows.append(rows[-1] + mask[a])
+    within = jnp.stack(rows)  # [A, N]: up to and including this action, in this slot
+    return (_prefix_sum(within[-1]) - within[-1])[None, :] + within
+
+
 def _cap_per_scenario(priority, keep, owner, limit, levels: int):
     """At most `limit[b]` of scenario b's kept successors, smallest priority first, then in pool order.
 
-    Flat node-major arrays [M], grouped by scenario.  Returns the chosen ones and, per scenario, the smallest
-    priority dropped (BIG if none).
+    [A, N] arrays (`owner`: each successor's scenario, the batch size where none); the slots are grouped by
+    scenario.  Returns the chosen ones and, per scenario, the smallest priority dropped (BIG if none).
     """
     batch = limit.shape[0]
     counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, owner, batch) * levels + priority].add(
@@ -412,7 +423,7 @@ def _cap_per_scenario(priority, keep, owner, limit, levels: int):
     at = keep & (priority == threshold[of])
     at_counts = jnp.where(threshold < levels, jnp.take_along_axis(
         counts, jnp.minimum(threshold, levels - 1)[:, None], 1)[:, 0], 0)
-    rank = _prefix_sum(at) - (jnp.cumsum(at_counts) - at_counts)[of]  # 1-based, within the scenario
+    rank = _rank_in_pool_order(at) - (jnp.cumsum(at_counts) - at_counts)[of]  # 1-based, within the scenario
     chosen = keep & ((priority < threshold[of]) | (at & (rank <= room[of])))
     dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(keep & ~chosen, owner, batch)].min(priority, mode="drop")
     return chosen, dropped
@@ -420,11 +431,11 @@ def _cap_per_scenario(priority, keep, owner, limit, levels: int):
 
 def _cap_pool(priority, chosen, owner, limit, batch: int, levels: int):
     """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
-    first).  Flat arrays [M]; returns the selected ones and the smallest priority dropped per scenario."""
+    first).  [A, N] arrays; returns the selected ones and the smallest priority dropped per scenario."""
     counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
     threshold, room = _fill(counts[None], limit)
     at = chosen & (priority == threshold[0])
-    selected = chosen & ((priority < threshold[0]) | (at & (_prefix_sum(at) <= room[0])))
+    selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
     dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(chosen & ~selected, owner, batch)].min(priority,
                                                                                                  mode="drop")
     return selected, dropped
@@ -483,10 +494,11 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     node_kept = functools.reduce(jnp.add, [succ["keep"][a].astype(jnp.int32) for a in rows])
     node_generated = functools.reduce(jnp.add, [succ["allowed"][a].astype(jnp.int32) for a in rows])
     keep = succ["keep"]
-    flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
-    owner = jnp.repeat(slot_owner, num_actions)  # [M]
+    owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [A, N]
     if options.dedup_cell is not None:
-        duplicate = _duplicates(options, {k: flat(v) for k, v in succ.items()}, owner, flat(elapsed), flat(keep))
+        flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
+        duplicate = _duplicates(options, {k: flat(v) for k, v in succ.items()}, flat(owner), flat(elapsed),
+                                flat(keep))
         # Goals are never expanded, so only the others need it (and the best goal above stays the best).
         keep = keep & ~(duplicate.reshape(slots, num_actions).T & ~succ["tg"])
 
@@ -498,9 +510,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
     best_node = per_scenario_min(nearest, jnp.arange(slots, dtype=jnp.int32), slots)  # [B]
     found = best_node < slots
-    successors = slots * num_actions
-    # [B]: the best goal's flat index; past the end (dropped by the scatter below) where there is none.
-    best = jnp.where(found, best_node * num_actions + node_action[jnp.minimum(best_node, slots - 1)], successors)
+    best_action = node_action[jnp.minimum(best_node, slots - 1)]  # [B]; its slot: best_node (`slots`: none)
 
     # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
     # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
@@ -512,18 +522,19 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     room = pool - jnp.sum(found)
     no_drops = jnp.full(batch, BIG, jnp.int32)
     chosen, dropped = jax.lax.cond(
-        jnp.any(kept > limit), lambda: _cap_per_scenario(flat(priority), flat(keep), owner, limit, levels),
-        lambda: (flat(keep), no_drops))
+        jnp.any(kept > limit), lambda: _cap_per_scenario(priority, keep, owner, limit, levels),
+        lambda: (keep, no_drops))
     selected, pool_dropped = jax.lax.cond(
-        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(flat(priority), chosen, owner, room, batch, levels),
+        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, owner, room, batch, levels),
         lambda: (chosen, no_drops))
-    selected = selected.at[best].set(True, mode="drop")
+    selected = selected.at[best_action, best_node].set(True, mode="drop")
 
-    # Compaction: slot j of the next layer takes the (j + 1)-th selected successor.
-    position = _prefix_sum(selected)  # [M]
-    source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(
-        jnp.arange(successors, dtype=jnp.int32), mode="drop")
-    filled = jnp.arange(pool) < position[-1]
+    # Compaction: slot j of the next layer takes the (j + 1)-th selected successor in pool order.
+    position = _rank_in_pool_order(selected)  # [A, N]
+    index = (jnp.arange(slots, dtype=jnp.int32)[None, :] * num_actions
+             + jnp.arange(num_actions, dtype=jnp.int32)[:, None])  # [A, N]: the node-major flat index
+    source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(index, mode="drop")
+    filled = jnp.arange(pool) < jnp.sum(selected)
     src_action, src_node = source % num_actions, source // num_actions
     gather = lambda keys, fill: jnp.where(filled[:, None], jnp.stack([succ[k][src_action, src_node] for k in keys],
                                                                      -1), fill)
@@ -533,7 +544,7 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
                    elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
                    parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
                    valid=filled)
-    goal_slot = jnp.where(found, position[jnp.minimum(best, successors - 1)] - 1, 0)
+    goal_slot = jnp.where(found, position[best_action, jnp.minimum(best_node, slots - 1)] - 1, 0)
     # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
     dropped = jnp.where(found, BIG, dropped)
     pool_dropped = jnp.where(found, BIG, pool_dropped)
