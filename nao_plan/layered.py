@@ -450,9 +450,10 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     The successors are [A, N] arrays; "pool order" is node-major (slot, then
     action), which keeps each scenario's successors together, as its slots are.
     The work on all M = N * A successors is a few elementwise passes: what is
-    reduced per scenario is reduced per node first, in the scan, and the rare
-    cases (a scenario over its capacity, the pool overflowing) run in
-    `lax.cond` branches only when they occur.
+    reduced per scenario is reduced over each slot's actions first, ranks in
+    pool order come from a prefix sum over the slots, and the rare cases (a
+    scenario over its capacity, the pool overflowing) run in `lax.cond`
+    branches only when they occur.
     """
     batch, slots, num_actions = problems.robot.shape[0], layer["valid"].shape[0], model.delta.shape[0]
     levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
