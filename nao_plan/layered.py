@@ -7,8 +7,9 @@ the actions), the successors that the schema or an obstacle forbids are
 masked, and the rest are written into the next layer.  The first layer that
 holds a goal is the optimal depth, exactly as iterative deepening finds it;
 among the goals of that layer the shortest elapsed time wins, then the smallest
-predicted distance of the ball from the target, then the first in pool order
-(slot, then action).
+predicted distance of the ball from the target (times to the millisecond and
+distances to the millimetre, `TIE_SECONDS` and `TIE_METRES`), then the first in
+pool order (slot, then action), which is the order of the action sequences.
 
 Pruning that keeps optimality:
 
@@ -63,6 +64,10 @@ BIG = np.iinfo(np.int32).max // 2  # a bound that admits no plan
 _PATH_SAMPLES = 4  # points along each primitive's path checked against obstacles
 _SHRINK = 4  # a layer whose nodes fit into 1 / _SHRINK of the pool is expanded from that part alone
 _EPS_M, _EPS_RAD = 1e-4, 1e-4  # slack that keeps the float32 bound below the float64 truth
+# Goals whose elapsed times round to the same millisecond, and then whose misses round to the same millimetre, tie
+# (and go by pool order).  Plans that differ only in the order of the same primitives often end in the same pose:
+# compared exactly, float32 rounding would pick among them (4 % of random scenarios).
+TIE_SECONDS, TIE_METRES = 1e-3, 1e-3
 
 
 def _dataclass(cls):
@@ -409,35 +414,43 @@ def _rank_in_pool_order(mask):
     return (_prefix_sum(within[-1]) - within[-1])[None, :] + within
 
 
-def _cap_per_scenario(priority, keep, owner, limit, levels: int):
+def _slot_min(value, mask):
+    """[N]: the least `value` [A, N] over each slot's actions where `mask`; BIG where none."""
+    return functools.reduce(jnp.minimum, [jnp.where(mask[a], value[a], BIG) for a in range(value.shape[0])])
+
+
+def _cap_per_scenario(priority, keep, slot_owner, limit, levels: int):
     """At most `limit[b]` of scenario b's kept successors, smallest priority first, then in pool order.
 
-    [A, N] arrays (`owner`: each successor's scenario, the batch size where none); the slots are grouped by
-    scenario.  Returns the chosen ones and, per scenario, the smallest priority dropped (BIG if none).
+    [A, N] arrays, `slot_owner` [N]: each slot's scenario (the batch size where none); the slots are grouped
+    by scenario.  Returns the chosen ones and, per scenario, the smallest priority dropped (BIG if none).
+    What depends on the scenario is gathered per slot ([N]), not per successor.
     """
     batch = limit.shape[0]
-    counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, owner, batch) * levels + priority].add(
-        1, mode="drop").reshape(batch, levels)
+    counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, slot_owner[None, :], batch) * levels
+                                                     + priority].add(1, mode="drop").reshape(batch, levels)
     threshold, room = _fill(counts, limit)  # [B]
-    of = jnp.minimum(owner, batch - 1)
-    at = keep & (priority == threshold[of])
     at_counts = jnp.where(threshold < levels, jnp.take_along_axis(
         counts, jnp.minimum(threshold, levels - 1)[:, None], 1)[:, 0], 0)
-    rank = _rank_in_pool_order(at) - (jnp.cumsum(at_counts) - at_counts)[of]  # 1-based, within the scenario
-    chosen = keep & ((priority < threshold[of]) | (at & (rank <= room[of])))
-    dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(keep & ~chosen, owner, batch)].min(priority, mode="drop")
+    of = jnp.minimum(slot_owner, batch - 1)
+    slot_threshold, slot_room = threshold[of][None, :], room[of][None, :]  # [1, N]
+    slot_before = (jnp.cumsum(at_counts) - at_counts)[of][None, :]  # at-threshold successors of earlier scenarios
+    at = keep & (priority == slot_threshold)
+    rank = _rank_in_pool_order(at) - slot_before  # 1-based, within the scenario
+    chosen = keep & ((priority < slot_threshold) | (at & (rank <= slot_room)))
+    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, keep & ~chosen), mode="drop")
     return chosen, dropped
 
 
-def _cap_pool(priority, chosen, owner, limit, batch: int, levels: int):
+def _cap_pool(priority, chosen, slot_owner, limit, batch: int, levels: int):
     """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
     first).  [A, N] arrays; returns the selected ones and the smallest priority dropped per scenario."""
     counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
     threshold, room = _fill(counts[None], limit)
     at = chosen & (priority == threshold[0])
     selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
-    dropped = jnp.full(batch, BIG, jnp.int32).at[jnp.where(chosen & ~selected, owner, batch)].min(priority,
-                                                                                                 mode="drop")
+    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, chosen & ~selected),
+                                                                 mode="drop")
     return selected, dropped
 
 
@@ -460,8 +473,8 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     slot_owner = jnp.where(layer["valid"], layer["scenario"], batch)  # [N]; batch: no scenario
     of = jnp.minimum(slot_owner, batch - 1)  # a gather index for every slot
     expanding = layer["valid"] & jnp.append(searching, False)[slot_owner]  # [N]
-    th = layer["pose"][:, 2]
-    node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=th, c=jnp.cos(th), s=jnp.sin(th),
+    node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=layer["pose"][:, 2], c=layer["heading"][:, 0],
+                s=layer["heading"][:, 1],
                 bx=layer["ball"][:, 0], by=layer["ball"][:, 1], ha=layer["props"][:, 0], dr=layer["props"][:, 1],
                 tg=layer["props"][:, 2], valid=expanding)
     target, obstacles = problems.target[of], problems.obstacles[of]  # [N, 2], [N, K, 3]
@@ -475,19 +488,23 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
         results and recomputes it there (about four times the work).
         """
         succ = per_node(target, obstacles, node, act)
-        priority = d + 1 + succ["bound"]  # depth plus bound
         out = {k: succ[k] for k in ("x", "y", "th", "bx", "by", "ha", "dr", "tg", "allowed")}
-        return None, dict(out, keep=succ["allowed"] & (priority <= depth), priority=priority)
+        # Depth plus bound; BIG where the model forbids the successor.  The scan's only output that needs the bound:
+        # a second one (whether it is kept) would have XLA compute the bound twice.
+        return None, dict(out, priority=jnp.where(succ["allowed"], d + 1 + succ["bound"], BIG))
 
     _, succ = jax.lax.scan(one_action, None, _action_rows(model))  # each [A, N]
+    succ["keep"] = succ["priority"] <= depth
     elapsed = layer["elapsed"][None, :] + model.duration[:, None]  # [A, N]
     rows = range(num_actions)
-    # Each node's best goal: shortest elapsed time, then the ball nearest the target, then the lowest action.
+    # Each node's best goal: shortest elapsed time, then the ball nearest the target (both at the resolution of
+    # TIE_SECONDS and TIE_METRES), then the lowest action.
     is_goal = succ["keep"] & succ["tg"]
-    goal_time = jnp.where(is_goal, elapsed, jnp.inf)  # [A, N]
+    goal_time = jnp.where(is_goal, jnp.round(elapsed * (1 / TIE_SECONDS)), jnp.inf)  # [A, N]
     node_time = functools.reduce(jnp.minimum, [goal_time[a] for a in rows])
-    goal_miss = jnp.where(goal_time == node_time[None, :], jnp.hypot(succ["bx"] - target[None, :, 0],
-                                                                    succ["by"] - target[None, :, 1]), jnp.inf)
+    goal_miss = jnp.where(goal_time == node_time[None, :], jnp.round(jnp.sqrt(
+        jnp.square(succ["bx"] - target[None, :, 0]) + jnp.square(succ["by"] - target[None, :, 1])) * (
+        1 / TIE_METRES)), jnp.inf)
     node_miss = functools.reduce(jnp.minimum, [goal_miss[a] for a in rows])
     node_action = jnp.zeros(slots, jnp.int32)
     for a in reversed(rows):  # the lowest action that attains both
@@ -495,9 +512,9 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     node_kept = functools.reduce(jnp.add, [succ["keep"][a].astype(jnp.int32) for a in rows])
     node_generated = functools.reduce(jnp.add, [succ["allowed"][a].astype(jnp.int32) for a in rows])
     keep = succ["keep"]
-    owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [A, N]
     if options.dedup_cell is not None:
         flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
+        owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [A, N]
         duplicate = _duplicates(options, {k: flat(v) for k, v in succ.items()}, flat(owner), flat(elapsed),
                                 flat(keep))
         # Goals are never expanded, so only the others need it (and the best goal above stays the best).
@@ -523,10 +540,10 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     room = pool - jnp.sum(found)
     no_drops = jnp.full(batch, BIG, jnp.int32)
     chosen, dropped = jax.lax.cond(
-        jnp.any(kept > limit), lambda: _cap_per_scenario(priority, keep, owner, limit, levels),
+        jnp.any(kept > limit), lambda: _cap_per_scenario(priority, keep, slot_owner, limit, levels),
         lambda: (keep, no_drops))
     selected, pool_dropped = jax.lax.cond(
-        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, owner, room, batch, levels),
+        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, slot_owner, room, batch, levels),
         lambda: (chosen, no_drops))
     selected = selected.at[best_action, best_node].set(True, mode="drop")
 
@@ -545,6 +562,12 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
                    elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
                    parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
                    valid=filled)
+    # The successors' cosines and sines of heading, by rotation (no trigonometric call per node).
+    turn = model.turn_cs[src_action]  # [pool, 2]
+    parent_c, parent_s = layer["heading"][src_node, 0], layer["heading"][src_node, 1]
+    written["heading"] = jnp.where(filled[:, None], jnp.stack([parent_c * turn[:, 0] - parent_s * turn[:, 1],
+                                                                parent_s * turn[:, 0] + parent_c * turn[:, 1]], -1),
+                                   jnp.array([1.0, 0.0]))
     goal_slot = jnp.where(found, position[best_action, jnp.minimum(best_node, slots - 1)] - 1, 0)
     # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
     dropped = jnp.where(found, BIG, dropped)
@@ -618,9 +641,10 @@ def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int, 
                             lambda: next_layer(layer, searching, d))
 
     def step(carry):
-        d, tree, searching, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = carry
+        (d, tree, heading, searching, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated,
+         deepest) = carry
         (written, layer_found, layer_goal, layer_dropped, layer_pool_dropped, layer_expanded, layer_generated,
-         alive) = expand({k: v[d] for k, v in tree.items()}, searching, d)
+         alive) = expand(dict({k: v[d] for k, v in tree.items()}, heading=heading), searching, d)
         tree = {k: jax.lax.dynamic_update_index_in_dim(tree[k], written[k], d + 1, 0) for k in tree}
         found_at = jnp.where(layer_found, d + 1, found_at)  # only a searching scenario finds a goal
         goal_slot = jnp.where(layer_found, layer_goal, goal_slot)
@@ -628,15 +652,17 @@ def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int, 
         pool_dropped = jnp.minimum(pool_dropped, layer_pool_dropped)
         deepest = jnp.where(alive, d + 1, deepest)
         searching = searching & ~layer_found & alive & (d + 1 < depth)
-        return (d + 1, tree, searching, found | layer_found, found_at, goal_slot, dropped, pool_dropped,
-                expanded + layer_expanded, generated + layer_generated, deepest)
+        return (d + 1, tree, written["heading"], searching, found | layer_found, found_at, goal_slot, dropped,
+                pool_dropped, expanded + layer_expanded, generated + layer_generated, deepest)
 
     root_goal = root["props"][:batch, BALL_TARG]
     zeros, none = jnp.zeros(batch, jnp.int32), jnp.full(batch, BIG, jnp.int32)
-    init = (jnp.int32(0), tree, ~root_goal, root_goal, zeros, jnp.arange(batch, dtype=jnp.int32), none, none, zeros,
-            zeros, zeros)
-    _, tree, _, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = jax.lax.while_loop(
-        lambda c: (c[0] < depth) & c[2].any(), step, init)
+    # The current layer's headings as cosine and sine [N, 2], carried beside the tree.
+    heading = jnp.stack([jnp.cos(root["pose"][:, 2]), jnp.sin(root["pose"][:, 2])], -1)
+    init = (jnp.int32(0), tree, heading, ~root_goal, root_goal, zeros, jnp.arange(batch, dtype=jnp.int32), none, none,
+            zeros, zeros, zeros)
+    _, tree, _, _, found, found_at, goal_slot, dropped, pool_dropped, expanded, generated, deepest = (
+        jax.lax.while_loop(lambda c: (c[0] < depth) & c[3].any(), step, init))
     tree = Tree(**tree)
     result_depth = jnp.where(found, found_at, deepest)
     acts, rows = jax.vmap(functools.partial(_read_plan, max_depth=depth), in_axes=(None, 0, 0, 0))(

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from nao_plan import layered
 from nao_plan.effects import EffectModel, displacement_twist, twist_displacement
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario
@@ -122,11 +123,14 @@ class Reference:
             return math.hypot(state.ball[0] - target[0], state.ball[1] - target[1])
 
         def depth_limited(state, limit, path):
-            """The best goal at exactly `limit` actions below `state`: (elapsed, miss, actions) or None."""
+            """The best goal at exactly `limit` actions below `state`: (time key, miss key, actions, elapsed, miss)
+            or None."""
             nonlocal nodes
             nodes += 1
             if state.props["BallTarg"]:
-                return (state.elapsed, miss(state), tuple(path))
+                # The search's tie-break: time, then miss, at its resolution; then the first found.
+                key = (round(state.elapsed / layered.TIE_SECONDS), round(miss(state) / layered.TIE_METRES))
+                return key + (tuple(path), state.elapsed, miss(state))
             if limit == 0:
                 return None
             best = None
@@ -142,7 +146,7 @@ class Reference:
         for limit in range(max_depth + 1):
             best = depth_limited(root, limit, [])
             if best is not None:
-                return ReferencePlan(True, len(best[2]), best[0], best[1], best[2], nodes)
+                return ReferencePlan(True, len(best[2]), best[3], best[4], best[2], nodes)
         return ReferencePlan(False, max_depth, math.inf, math.inf, (), nodes)
 
 

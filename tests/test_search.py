@@ -54,6 +54,9 @@ def _assert_agrees(planner, scenarios, depth: int, min_each: int):
         if want.found:
             assert got.depth == want.depth, (i, got.actions, want.actions)
             assert math.isclose(got.duration, want.duration, abs_tol=1e-4), i
+            # And the same plan among equally good ones (the tie-break at TIE_SECONDS and TIE_METRES, then the
+            # order of the action sequences), although one computes in float32 and the other in float64.
+            assert got.actions == want.actions, (i, got.actions, want.actions)
             # The vectorised plan is a plan of the reference model: replaying it in float64 scores.
             states = reference.replay(scenarios[i], got.actions)
             assert states is not None and states[-1].props["BallTarg"], (i, got.actions)
