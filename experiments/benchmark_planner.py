@@ -2,6 +2,8 @@
 
 Every figure is measured in this run, on this machine, and written with the
 machine's description to experiments/results/benchmark_planner/<device>.md and .json.
+On a CPU it asks JAX for one device per core (`nao_plan.use_cpu_cores`), as
+`nao-plan` does, and measures the largest batch on one device as well.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000]
 """
@@ -28,7 +30,7 @@ OUT = Path(__file__).parent / "results" / "benchmark_planner"
 def machine() -> dict:
     return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "cpus": os.cpu_count(), "python": platform.python_version(), "jax": jax.__version__,
-            "device": str(jax.devices()[0]), "date": time.strftime("%Y-%m-%d")}
+            "devices": [str(d) for d in jax.devices()], "date": time.strftime("%Y-%m-%d")}
 
 
 def timed(fn, repeat: int) -> np.ndarray:
@@ -45,11 +47,13 @@ def main() -> None:
     ap.add_argument("--batches", default="1,1000,10000")
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
     ap.add_argument("--latency-calls", type=int, default=200)
+    ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
     args = ap.parse_args()
+    nao_plan.use_cpu_cores()
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
-                                                      "pool": PlannerConfig.pool}}
+                                                      "pool": PlannerConfig.pool, "chunk": args.chunk}}
     planner = nao_plan.Planner()
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
@@ -73,19 +77,22 @@ def main() -> None:
           f"p95 {results['one_plan_each']['p95_ms']:.2f} ms, max {results['one_plan_each']['max_ms']:.2f} ms")
 
     throughput = {}
-    for b in batches:
+    every, first = jax.devices(), jax.devices()[:1]
+    runs = [(b, every) for b in batches] + ([(max(batches), first)] if len(every) > 1 else [])
+    for b, devices in runs:
         part = scenarios.slice(0, b)
-        bench = nao_plan.Planner(config=PlannerConfig(chunk=min(b, PlannerConfig.chunk)))
-        bench.plan(part.slice(0, min(b, bench.config.chunk)))  # compile
-        seconds = float(np.min(timed(functools.partial(bench.plan, part), 2 if b >= 1000 else 20)))
-        throughput[b] = {"seconds": seconds, "scenarios_per_s": b / seconds}
-        print(f"batch {b}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s)")
+        bench = nao_plan.Planner(config=PlannerConfig(chunk=min(b, args.chunk)), devices=devices)
+        bench.warm_up(b)
+        seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))
+        key = f"{b}" if devices is every else f"{b} on one device"
+        throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": len(devices)}
+        print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {len(devices)} device(s))")
     results["throughput"] = throughput
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
     reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances)
     k = args.reference
-    best_b = max(throughput)
+    best_b = str(max(batches))
     if k:
         start = time.perf_counter()
         ref_plans = [reference.plan(scenarios[i], 10) for i in range(k)]
@@ -122,14 +129,16 @@ def main() -> None:
     name = jax.devices()[0].device_kind.replace(" ", "_").lower()
     (OUT / f"{name}.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     m = results["machine"]
-    lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, {m['device']}, jax {m['jax']}.", "",
+    lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, JAX devices {', '.join(m['devices'])}, "
+             f"jax {m['jax']}.", "",
              "| measurement | value |", "|---|---|",
              f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
              f"{results['one_plan']['p95_ms']:.2f} ms |",
              f"| one plan each of {results['one_plan_each']['scenarios']} scenarios, p50 / p95 / max | "
              f"{results['one_plan_each']['p50_ms']:.2f} / {results['one_plan_each']['p95_ms']:.2f} / "
              f"{results['one_plan_each']['max_ms']:.2f} ms |"]
-    lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s |" for b, v in throughput.items()]
+    lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s ({v['devices']} device(s)) |"
+              for b, v in throughput.items()]
     if k:
         ref = results["reference"]
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",

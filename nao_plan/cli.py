@@ -13,7 +13,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import EffectModel
-from nao_plan.planner import Plan, Planner, PlannerConfig
+from nao_plan.planner import Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -112,12 +112,14 @@ def cmd_sweep(args) -> int:
     durations = plans.duration[found]
     summary = {
         "scenarios": args.n, "seed": args.seed, "actions": args.actions, "schema": args.schema,
-        "depth": args.depth, "capacity": args.capacity, "pool": args.pool, "status": counts, "solved_rate": float(found.mean()),
+        "depth": args.depth, "capacity": args.capacity, "pool": args.pool, "status": counts,
+        "solved_rate": float(found.mean()),
         "depth_histogram": np.bincount(plans.depth[found], minlength=args.depth + 1).tolist(),
         "duration_s": ({"mean": float(durations.mean()), "p50": float(np.median(durations)),
                         "p95": float(np.percentile(durations, 95)), "max": float(durations.max())}
                        if found.any() else None),
         "planning_time_s": seconds, "scenarios_per_s": args.n / seconds,
+        "devices": [str(d) for d in planner.devices],
         "nodes_expanded_mean": float(plans.nodes_expanded.mean()),
         "effects": dict(planner.effects.provenance),
     }
@@ -132,7 +134,8 @@ def cmd_sweep(args) -> int:
         d = summary["duration_s"]
         rows.append(f"| plan duration mean / p50 / p95 | {d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s |")
     rows.append(f"| depth histogram (0..{args.depth}) | {summary['depth_histogram']} |")
-    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.0f} scenarios/s) |")
+    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.0f} scenarios/s on "
+                f"{len(planner.devices)} {planner.devices[0].platform} device(s)) |")
     (out / "summary.md").write_text("\n".join(rows) + "\n")
     with open(out / "plans.csv", "w") as f:
         f.write("robot_x,robot_y,robot_theta,ball_x,ball_y,target_x,target_y,status,depth,duration,actions\n")
@@ -191,7 +194,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--n", type=int, default=10_000)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="nao-plan-out/sweep")
-    s.add_argument("--chunk", type=int, help="scenarios per compiled call")
+    s.add_argument("--chunk", type=int, help="scenarios per device and compiled call")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(s)
     s.set_defaults(run=cmd_sweep)
@@ -219,8 +222,19 @@ def _join_points(argv: list[str]) -> list[str]:
     return out
 
 
+def _use_cpu_cores() -> None:
+    """On a CPU, one JAX device per core, so that a batch runs on all of them (`nao_plan.use_cpu_cores`).  Where
+    JAX has started already (`main` called from a program that uses it), its devices stay as they are; a sweep's
+    summary says which it ran on."""
+    try:
+        use_cpu_cores()
+    except RuntimeError:
+        pass
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(_join_points(list(sys.argv[1:] if argv is None else argv)))
+    _use_cpu_cores()
     try:
         return args.run(args)
     except (ValueError, OSError) as err:

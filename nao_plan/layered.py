@@ -627,7 +627,8 @@ def search(model: SearchModel, problems: Problem, *, depth: int, capacity: int, 
         raise ValueError(f"pool: must be >= the batch size {batch}, one slot per scenario's start (got {pool})")
     root = _root_layer(problems, options, pool)
     empty = dict(scenario=NO_SCENARIO, parent=NO_PARENT, action=NO_ACTION)
-    tree = {k: jnp.full((depth + 1,) + v.shape, empty.get(k, 0), v.dtype).at[0].set(v) for k, v in root.items()}
+    tree = {k: jnp.concatenate([v[None], jnp.full((depth,) + v.shape, empty.get(k, 0), v.dtype)])
+            for k, v in root.items()}
     next_layer = functools.partial(_next_layer, model, options, problems, depth=depth, capacity=capacity, pool=pool)
     # A layer whose nodes fit into its first quarter is expanded from that quarter alone: the same successors
     # and answer, a quarter of the work (the first and last layers of a batch's search are nearly empty).

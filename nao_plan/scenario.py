@@ -111,12 +111,14 @@ class ScenarioBatch:
         return ScenarioBatch(self.robot[rows], self.ball[rows], self.target[rows], self.obstacles[rows])
 
     def pad_to(self, size: int) -> "ScenarioBatch":
-        """The batch padded to `size` by repeating its last scenario (for a fixed compiled shape)."""
+        """The batch padded to `size` (for a fixed compiled shape) by copies of its last scenario with the ball
+        on the target: solved at the start, they cost a search nothing and take no room from the others."""
         extra = size - len(self)
         if extra <= 0:
             return self
         rep = lambda a: np.concatenate([a, np.repeat(a[-1:], extra, axis=0)])
-        return ScenarioBatch(rep(self.robot), rep(self.ball), rep(self.target), rep(self.obstacles))
+        return ScenarioBatch(rep(self.robot), np.concatenate([self.ball, np.repeat(self.target[-1:], extra, axis=0)]),
+                             rep(self.target), rep(self.obstacles))
 
 
 def as_batch(scenarios) -> ScenarioBatch:

@@ -183,14 +183,55 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     planner = _planner(pool=8, capacity=64)
+    compiled = lambda: {**{c: f._cache_size() for c, f in planner._batched.items()},
+                        "single": planner._single._cache_size()}
     for size in (1, 4):
         planner.warm_up(size)
-        sizes = {c: f._cache_size() for c, f in planner._batched.items()}
+        sizes = compiled()
         scenarios = near_ball_scenarios(71, size)
         planner.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
-        assert {c: f._cache_size() for c, f in planner._batched.items()} == sizes, size
-    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario the wide one only.
-    assert {c: f._cache_size() for c, f in planner._batched.items()} == {8: 1, 64: 2}
+        assert compiled() == sizes, size
+    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
+    assert compiled() == {8: 1, 64: 1, "single": 1}
+
+
+_TWO_DEVICES = """
+import sys
+import jax
+import numpy as np
+import nao_plan
+nao_plan.use_cpu_cores(2)
+planner = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=6, pool=8, chunk=64))
+assert len(planner.devices) == 2, planner.devices
+scenarios = nao_plan.random_scenarios(jax.random.key(81), 300, robot_distance=(0.2, 2.5), target_distance=(1.5, 7.0))
+plans = planner.plan(scenarios)
+np.savez(sys.argv[1], status=plans.status, actions=plans.actions, duration=plans.duration, poses=plans.poses)
+"""
+
+
+def test_a_batch_spread_over_two_cpu_devices_gives_the_same_plans(tmp_path):
+    """Each call of a batch runs a chunk on every device (`use_cpu_cores`); the plans are those of one device.
+    In a fresh process, as JAX fixes its devices when it starts."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "plans.npz"
+    subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], check=True, timeout=600)
+    spread = np.load(out)
+    planner = nao_plan.Planner(config=PlannerConfig(depth=6, pool=8, chunk=64))
+    plans = planner.plan(nao_plan.random_scenarios(jax.random.key(81), 300, robot_distance=(0.2, 2.5),
+                                                   target_distance=(1.5, 7.0)))
+    assert (plans.status == plans.TRUNCATED).sum() < 300 and plans.found.any()
+    for field in ("status", "actions", "duration", "poses"):
+        np.testing.assert_array_equal(spread[field], getattr(plans, field), err_msg=field)
+
+
+def test_use_cpu_cores_refuses_once_jax_has_started():
+    jax.devices()
+    with pytest.raises(RuntimeError, match="use_cpu_cores: JAX has started"):
+        nao_plan.use_cpu_cores(2)
+    with pytest.raises(ValueError, match="count"):
+        nao_plan.use_cpu_cores(0)
 
 
 def test_the_fast_arctangent_keeps_the_bound_admissible():
