@@ -18,12 +18,18 @@ def wrap_near(angle):
     return jnp.where(angle >= math.pi, angle - 2 * math.pi, jnp.where(angle < -math.pi, angle + 2 * math.pi, angle))
 
 
+def norm(x, y):
+    """The length of (x, y) as sqrt(x^2 + y^2): jnp.hypot guards against overflow, at several times the cost on
+    a CPU, and the plane here spans tens of metres."""
+    return jnp.sqrt(x * x + y * y)
+
+
 def segment_distance(start, end, point):
     """Distance from `point` [2] to the segment start-end."""
     d = end - start
     t = jnp.clip(jnp.dot(point - start, d) / jnp.maximum(jnp.dot(d, d), 1e-12), 0.0, 1.0)
     gap = start + t * d - point
-    return jnp.hypot(gap[0], gap[1])
+    return norm(gap[0], gap[1])
 
 
 def _fit_atan() -> tuple[float, ...]:

@@ -220,15 +220,15 @@ def _turns_mod(angle):
     return angle - (2 * jnp.pi) * jnp.floor(angle * (0.5 / jnp.pi))
 
 
-def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, by, ha, dr, tg, tx, ty):
-    """Admissible lower bound (int32 scalar) on the actions, kick included, from this node to a goal."""
+def _actions_to_go(model: SearchModel, options: SearchOptions, x, y, c, s, bx, by, ux, uy, ha, dr, tg):
+    """Admissible lower bound (int32 scalar) on the actions, kick included, from this node to a goal; (ux, uy):
+    the unit vector from the ball to the target."""
     tol = options.tolerances
     h = jnp.int32(0)
     if options.time_bound:
-        _, ux, uy = propositions.ball_to_target(bx, by, tx, ty)
         # Every kick pose lies in a disc of radius `kick_disc` around a centre k behind the ball.
         kx, ky = bx - tol.kick_centre * ux, by - tol.kick_centre * uy
-        gap = jnp.hypot(kx - x, ky - y)
+        gap = geometry.norm(kx - x, ky - y)
         distance = jnp.maximum(gap - tol.kick_disc - _EPS_M, 0.0) * model.kick_needs_ball
         # The aligning turn, counter-clockwise (the approximation's error is inside the slack _EPS_RAD).
         error = geometry.atan2_fast(c * uy - s * ux, c * ux + s * uy)
@@ -291,20 +291,31 @@ def _expand(model: SearchModel, options: SearchOptions, target, obstacles, node:
     with `target` [2] and `obstacles` [K, 3].
 
     Returns the successor's scalars, whether the model allows it, and its bound.
-    The node's heading (c, s) is computed once per node; the successor's comes
-    by rotation, so a successor costs no trigonometric call but the bound's three
-    arctangents (`geometry.atan2_fast`).
+    The node's heading (c, s) is given; the successor's comes by rotation, so a
+    successor costs no trigonometric call but the bound's three arctangents
+    (`geometry.atan2_fast`).  A walk leaves the ball where it is, so its
+    successors take the node's ball terms (`node["to_target"]`); a kick's compute
+    their own (`lax.cond` on the action: one branch runs per action).
     """
+    return jax.lax.cond(act["is_kick"], lambda: _successor(model, options, target, obstacles, node, act, True),
+                        lambda: _successor(model, options, target, obstacles, node, act, False))
+
+
+def _successor(model: SearchModel, options: SearchOptions, target, obstacles, node: dict, act: dict, kick: bool):
+    """`_expand` for a kick (`kick`: the ball moves) or a walk."""
     tol = options.tolerances
     tx, ty = target[0], target[1]
     x, y, c, s = node["x"], node["y"], node["c"], node["s"]
     nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
     nth = geometry.wrap_near(node["th"] + act["dth"])
     nc, ns = c * act["turn_c"] - s * act["turn_s"], s * act["turn_c"] + c * act["turn_s"]
-    kbx, kby = propositions.kicked_ball(node["bx"], node["by"], c * act["kick_c"] - s * act["kick_s"],
-                                        s * act["kick_c"] + c * act["kick_s"], act["kick_distance"], tx, ty, tol)
-    nbx, nby = jnp.where(act["is_kick"], kbx, node["bx"]), jnp.where(act["is_kick"], kby, node["by"])
-    new_props = propositions.evaluate(nx, ny, nc, ns, nbx, nby, tx, ty, tol)
+    if kick:
+        nbx, nby = propositions.kicked_ball(node["bx"], node["by"], c * act["kick_c"] - s * act["kick_s"],
+                                            s * act["kick_c"] + c * act["kick_s"], act["kick_distance"], tx, ty, tol)
+        to_target = propositions.ball_to_target(nbx, nby, tx, ty)
+    else:
+        nbx, nby, to_target = node["bx"], node["by"], node["to_target"]
+    new_props = propositions.evaluate(nx, ny, nc, ns, nbx, nby, tx, ty, tol, to_target)
 
     allowed = node["valid"]
     for p, (old, new) in enumerate(zip((node["ha"], node["dr"], node["tg"]), new_props)):
@@ -317,12 +328,13 @@ def _expand(model: SearchModel, options: SearchOptions, target, obstacles, node:
     active = radius > 0  # radius 0 pads a batch to a common obstacle count
     px = x + c * act["path_x"] - s * act["path_y"]  # [S] points along the primitive
     py = y + s * act["path_x"] + c * act["path_y"]
-    gaps = jnp.hypot(px[:, None] - ox[None, :], py[:, None] - oy[None, :])
-    allowed &= jnp.all(~active[None, :] | (gaps > radius[None, :] + tol.robot_radius))
-    start, end = jnp.stack([node["bx"], node["by"]]), jnp.stack([nbx, nby])
-    ball_gaps = jax.vmap(lambda o: geometry.segment_distance(start, end, o))(obstacles[:, :2])
-    allowed &= ~act["is_kick"] | jnp.all(~active | (ball_gaps > radius + tol.ball_radius))
-    bound = _actions_to_go(model, options, nx, ny, nc, ns, nbx, nby, *new_props, tx, ty)
+    gaps_sq = jnp.square(px[:, None] - ox[None, :]) + jnp.square(py[:, None] - oy[None, :])
+    allowed &= jnp.all(~active[None, :] | (gaps_sq > jnp.square(radius[None, :] + tol.robot_radius)))
+    if kick:  # and the ball's path
+        start, end = jnp.stack([node["bx"], node["by"]]), jnp.stack([nbx, nby])
+        ball_gaps = jax.vmap(lambda o: geometry.segment_distance(start, end, o))(obstacles[:, :2])
+        allowed &= jnp.all(~active | (ball_gaps > radius + tol.ball_radius))
+    bound = _actions_to_go(model, options, nx, ny, nc, ns, nbx, nby, *to_target[1:], *new_props)
     return dict(x=nx, y=ny, th=nth, bx=nbx, by=nby, ha=new_props[0], dr=new_props[1], tg=new_props[2],
                 allowed=allowed, bound=bound)
 
@@ -473,11 +485,12 @@ def _next_layer(model: SearchModel, options: SearchOptions, problems: Problem, l
     slot_owner = jnp.where(layer["valid"], layer["scenario"], batch)  # [N]; batch: no scenario
     of = jnp.minimum(slot_owner, batch - 1)  # a gather index for every slot
     expanding = layer["valid"] & jnp.append(searching, False)[slot_owner]  # [N]
-    node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=layer["pose"][:, 2], c=layer["heading"][:, 0],
-                s=layer["heading"][:, 1],
-                bx=layer["ball"][:, 0], by=layer["ball"][:, 1], ha=layer["props"][:, 0], dr=layer["props"][:, 1],
-                tg=layer["props"][:, 2], valid=expanding)
     target, obstacles = problems.target[of], problems.obstacles[of]  # [N, 2], [N, K, 3]
+    bx, by = layer["ball"][:, 0], layer["ball"][:, 1]
+    node = dict(x=layer["pose"][:, 0], y=layer["pose"][:, 1], th=layer["pose"][:, 2], c=layer["heading"][:, 0],
+                s=layer["heading"][:, 1], bx=bx, by=by, ha=layer["props"][:, 0], dr=layer["props"][:, 1],
+                tg=layer["props"][:, 2], valid=expanding,
+                to_target=propositions.ball_to_target(bx, by, target[:, 0], target[:, 1]))
     per_node = jax.vmap(functools.partial(_expand, model, options), in_axes=(0, 0, 0, None))
 
     def one_action(_, act):

@@ -21,6 +21,8 @@ import math
 
 import jax.numpy as jnp
 
+from nao_plan import geometry
+
 
 NAMES = ("HaBall", "BallDir", "BallTarg")  # index order of the proposition axis
 BALL_TARG = NAMES.index("BallTarg")
@@ -68,9 +70,9 @@ class Tolerances:
         return math.hypot(half_depth, self.kick_half_width) + 2 * self.kick_centre * math.sin(self.heading / 2)
 
 
-def evaluate(x, y, c, s, bx, by, tx, ty, tol: Tolerances):
+def evaluate(x, y, c, s, bx, by, tx, ty, tol: Tolerances, to_target=None):
     """HaBall, BallDir, BallTarg of one state, from scalars: the robot at (x, y) with heading (c, s) = (cos, sin),
-    the ball at (bx, by), the target at (tx, ty).
+    the ball at (bx, by), the target at (tx, ty); `to_target`: `ball_to_target` of these if known already.
 
     Scalars in, scalars out, so that vmapped over nodes and actions every array
     is [nodes, actions] with no small trailing axis (XLA on a CPU vectorises those
@@ -79,7 +81,7 @@ def evaluate(x, y, c, s, bx, by, tx, ty, tol: Tolerances):
     dx, dy = bx - x, by - y
     ahead, left = c * dx + s * dy, -s * dx + c * dy
     ha_ball = (ahead >= tol.kick_near) & (ahead <= tol.kick_far) & (jnp.abs(left) <= tol.kick_half_width)
-    distance, ux, uy = ball_to_target(bx, by, tx, ty)
+    distance, ux, uy = ball_to_target(bx, by, tx, ty) if to_target is None else to_target
     ball_targ = distance <= tol.target_radius
     ball_dir = ball_targ | (c * ux + s * uy >= math.cos(tol.heading))
     return ha_ball, ball_dir, ball_targ
@@ -88,7 +90,7 @@ def evaluate(x, y, c, s, bx, by, tx, ty, tol: Tolerances):
 def ball_to_target(bx, by, tx, ty):
     """The distance from the ball to the target and the unit vector (ux, uy) of that direction (zero if none)."""
     gx, gy = tx - bx, ty - by
-    distance = jnp.hypot(gx, gy)
+    distance = geometry.norm(gx, gy)
     inv = 1.0 / jnp.maximum(distance, 1e-9)
     return distance, gx * inv, gy * inv
 
@@ -97,5 +99,5 @@ def kicked_ball(bx, by, ux, uy, distance, tx, ty, tol: Tolerances):
     """Where a ball at (bx, by) kicked along the unit vector (ux, uy) for `distance` (m) comes to rest."""
     along = jnp.clip((tx - bx) * ux + (ty - by) * uy, 0.0, distance)
     cx, cy = bx + along * ux, by + along * uy
-    caught = jnp.hypot(cx - tx, cy - ty) <= tol.target_radius
+    caught = jnp.square(cx - tx) + jnp.square(cy - ty) <= tol.target_radius ** 2
     return jnp.where(caught, cx, bx + distance * ux), jnp.where(caught, cy, by + distance * uy)
