@@ -85,8 +85,9 @@ def main() -> None:
         bench.warm_up(b)
         seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))
         key = f"{b}" if devices is every else f"{b} on one device"
-        throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": len(devices)}
-        print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {len(devices)} device(s))")
+        used = 1 if b == 1 else len(devices)  # a single scenario runs on the first device
+        throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": used}
+        print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {used} device(s))")
     results["throughput"] = throughput
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
