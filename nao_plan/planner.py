@@ -200,6 +200,8 @@ class Planner:
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
+        if not self.devices:
+            raise ValueError("devices: must hold at least one device (got none)")
         # A batch's call runs one chunk on each device (the searches of different chunks share nothing, so each
         # device searches its own in its own pool): a single compiled program for all of them.
         mesh = Mesh(np.array(self.devices), ("chunk",))
@@ -328,7 +330,8 @@ def use_cpu_cores(count: int | None = None) -> int:
 
     JAX's CPU backend is one device unless asked; a `Planner` runs a batch's
     chunks on every device at once, so on a CPU this spreads a batch over the
-    cores (1.9x the scenarios per second on 2 cores; a single plan is unchanged).
+    cores (1.2-1.9x the scenarios per second in repeated runs on 2 cores; a
+    single plan is unchanged).
     JAX fixes its devices when it first computes: call this right after
     importing jax, before anything else uses it.
     """
