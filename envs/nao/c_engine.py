@@ -109,41 +109,89 @@ def run_actions(actions, ball: tuple[float, float], walk_params: walk.WalkParams
     return trajectory, np.array(kicking[:len(trajectory.time)])
 
 
+class Simulation:
+    """The robot and the ball in the C engine, advanced one 20 ms control tick at a time.
+
+    The robot starts standing (`model.standing_data`), its torso at `pose` (x, y, yaw; default the origin,
+    facing +x), the ball at `ball` (x, y; default where the scene puts it), the legs' servos at `targets`.
+    """
+
+    def __init__(self, targets, model: mujoco.MjModel | None = None, ball: tuple[float, float] | None = None,
+                 pose: tuple[float, float, float] | None = None):
+        self.model = nao_model.load_model() if model is None else model
+        self.data = nao_model.standing_data(self.model)
+        self._ball = self.model.jnt_qposadr[self.model.joint("ball").id]
+        if pose is not None:
+            self.data.qpos[:2] = pose[:2]
+            self.data.qpos[3:7] = (math.cos(pose[2] / 2), 0.0, 0.0, math.sin(pose[2] / 2))  # about the vertical
+        if ball is not None:
+            self.data.qpos[self._ball:self._ball + 2] = ball
+        if pose is not None or ball is not None:
+            mujoco.mj_forward(self.model, self.data)
+        self._legs = nao_model.actuator_index(self.model, constants.LEFT_LEG + constants.RIGHT_LEG)
+        self._gyro = self.model.sensor_adr[self.model.sensor("gyro").id]
+        self._substeps = round(constants.CONTROL_DT / self.model.opt.timestep)
+        self._mass = self.model.body_subtreemass[self.model.body("torso").id]
+        self.data.ctrl[self._legs] = np.asarray(targets)
+        self.gyro = self.data.sensordata[self._gyro:self._gyro + 3].copy()  # the reading a controller gets
+        self.ticks = 0
+
+    @property
+    def time(self) -> float:
+        return self.ticks * constants.CONTROL_DT
+
+    @property
+    def ball(self) -> np.ndarray:
+        """The ball's centre (x, y) on the field."""
+        return self.data.qpos[self._ball:self._ball + 2].copy()
+
+    def place_ball(self, ball: tuple[float, float]) -> None:
+        """Put the ball at rest at (x, y)."""
+        self.data.qpos[self._ball:self._ball + 2] = ball
+        dof = self.model.jnt_dofadr[self.model.joint("ball").id]
+        self.data.qvel[dof:dof + 6] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def torso(self) -> tuple[float, float, float]:
+        """The torso's (x, y, yaw)."""
+        return torso_pose(self.model, self.data)[:3]
+
+    def seen_ball(self) -> np.ndarray:
+        """The ball in the torso's yaw frame, as the motion controller takes it."""
+        return np.asarray(motion.ball_in_robot_frame(self.torso(), self.ball))
+
+    def fallen(self) -> bool:
+        return fallen(self.model, self.data)
+
+    def tick(self, targets, push=None) -> None:
+        """Hold the leg `targets` [12] for one control tick; `push` [3] N s: an impulse on the torso first."""
+        self.data.ctrl[self._legs] = np.asarray(targets)
+        if push is not None:
+            self.data.qvel[:3] += np.asarray(push) / self._mass
+        reading = np.zeros(3)
+        for _ in range(self._substeps):
+            mujoco.mj_step(self.model, self.data)
+            reading += self.data.sensordata[self._gyro:self._gyro + 3]
+        self.gyro = reading / self._substeps  # the IMU's reading: the mean rate over the tick (constants.CONTROL_DT)
+        self.ticks += 1
+
+
 def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: bool) -> Trajectory:
     """Run `controller(tick, gyro, seen_ball) -> leg targets [12]` for `ticks` control ticks from the
     standing pose (legs at `targets`), the ball at `ball` (x, y) if given; `seen_ball` is the ball in the
     torso's yaw frame."""
-    model = nao_model.load_model() if model is None else model
-    data = nao_model.standing_data(model)
-    ball_adr = model.jnt_qposadr[model.joint("ball").id]
-    if ball is not None:
-        data.qpos[ball_adr:ball_adr + 2] = ball
-        mujoco.mj_forward(model, data)
-    legs = nao_model.actuator_index(model, constants.LEFT_LEG + constants.RIGHT_LEG)
-    gyro = model.sensor_adr[model.sensor("gyro").id]
-    substeps = round(constants.CONTROL_DT / model.opt.timestep)
-    data.ctrl[legs] = np.asarray(targets)
-    mass = model.body_subtreemass[model.body("torso").id]
+    sim = Simulation(targets, model, ball)
     times, bases, heights, balls, fell_at = [], [], [], [], math.nan
-    reading = data.sensordata[gyro:gyro + 3].copy()
     for tick in range(ticks):
         t = (tick + 1) * constants.CONTROL_DT
-        x, y, yaw, _, _ = torso_pose(model, data)
-        seen = np.asarray(motion.ball_in_robot_frame((x, y, yaw), data.qpos[ball_adr:ball_adr + 2]))
-        data.ctrl[legs] = np.asarray(controller(tick, reading, seen))
-        if push is not None and t - constants.CONTROL_DT < push[0] <= t:
-            data.qvel[:3] += np.asarray(push[1]) / mass
-        reading = np.zeros(3)
-        for _ in range(substeps):
-            mujoco.mj_step(model, data)
-            reading += data.sensordata[gyro:gyro + 3]
-        reading /= substeps  # the IMU's reading: the mean rate over the tick (see constants.CONTROL_DT)
-        x, y, yaw, height, _ = torso_pose(model, data)
+        targets = controller(tick, sim.gyro, sim.seen_ball())
+        sim.tick(targets, push[1] if push is not None and t - constants.CONTROL_DT < push[0] <= t else None)
+        x, y, yaw, height, _ = torso_pose(sim.model, sim.data)
         times.append(t)
         bases.append((x, y, yaw))
         heights.append(height)
-        balls.append(data.qpos[ball_adr:ball_adr + 2].copy())
-        if math.isnan(fell_at) and fallen(model, data):
+        balls.append(sim.ball)
+        if math.isnan(fell_at) and sim.fallen():
             fell_at = t
             if stop_on_fall:
                 break

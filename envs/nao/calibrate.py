@@ -64,11 +64,6 @@ def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances())
     return out
 
 
-def _action(name: str) -> np.ndarray:
-    spec = PRIMITIVES[name]
-    return np.array([spec.forward, spec.lateral, spec.turn, 1.0 if spec.kind == "kick" else 0.0], np.float32)
-
-
 def _in_frame(pose, point) -> np.ndarray:
     """`point` (x, y[, yaw]) in the frame of `pose` (x, y, yaw)."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -80,14 +75,14 @@ def _in_frame(pose, point) -> np.ndarray:
 def run(job: Job) -> dict:
     """One rollout in the C engine: {"fell"} and, if it stayed up, {"delta" [3]} and for a kick
     {"duration", "kick" [2]}."""
-    from nao_plan.envs.nao import c_engine
+    from nao_plan.envs.nao import c_engine, motion
 
     dt = constants.CONTROL_DT
     spec = PRIMITIVES[job.name]
     if spec.kind != "kick":
         lead, ticks = job.lead_ticks, round(spec.duration / dt)
-        actions = np.concatenate([np.repeat(_action(job.lead_in)[None], lead, 0),
-                                  np.repeat(_action(job.name)[None], ticks, 0)])
+        actions = np.concatenate([np.repeat(motion.primitive_action(job.lead_in)[None], lead, 0),
+                                  np.repeat(motion.primitive_action(job.name)[None], ticks, 0)])
         trajectory, _ = c_engine.run_actions(actions, ball=(5.0, 5.0))  # the ball out of the way
         if math.isfinite(trajectory.fell_at):
             return {"fell": True}
@@ -96,7 +91,7 @@ def run(job: Job) -> dict:
     # Standing at the origin facing +x (the torso of `model.standing_data`), so the robot frame is the world's.
     # The kick is asked for until it begins, as an executor does (asked for after it ended, it would begin
     # another); the C engine is deterministic, so a first run finds the tick at which it begins.
-    ask = np.repeat(_action(job.name)[None], round(APPROACH_SECONDS / dt), 0)
+    ask = np.repeat(motion.primitive_action(job.name)[None], round(APPROACH_SECONDS / dt), 0)
     trajectory, kicking = c_engine.run_actions(ask, ball=job.ball)
     if math.isfinite(trajectory.fell_at) or not kicking.any():
         return {"fell": math.isfinite(trajectory.fell_at), "missed": not kicking.any()}

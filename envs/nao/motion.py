@@ -19,7 +19,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import kick, walk
 
 SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at which a kick begins (tuned for 2 cm)
@@ -34,6 +36,12 @@ class MotionState(NamedTuple):
     kicking: jax.Array  # [] bool, a kick is under way
     approaching: jax.Array  # [] bool, a kick was asked for and has not begun
     kick_left: jax.Array  # [] bool, the kick (asked for, or under way) is with the left foot
+
+
+def primitive_action(name: str) -> np.ndarray:
+    """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.PRIMITIVES`)."""
+    spec = PRIMITIVES[name]
+    return np.array([spec.forward, spec.lateral, spec.turn, 1.0 if spec.kind == "kick" else 0.0], np.float32)
 
 
 def init(walk_params: walk.WalkParams) -> MotionState:

@@ -1,0 +1,78 @@
+"""Plans checked in full physics: random scenarios planned with the calibrated table, each executed in
+MuJoCo's C engine with the monitor (`nao_plan.envs.execute`), with both action sets.
+
+    python experiments/execute_plans.py [--n 100] [--seed 3]
+
+Scenarios: the ball uniform on the field, the robot 0.3-2 m from it, the target 2-6 m from the ball;
+the first `--n` that the planner plans with the full set, executed with both sets (a set that has no
+plan for a scenario counts as `no_plan`).  Writes experiments/results/execute_plans/{results.md,.json}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+from tqdm import tqdm
+
+import nao_plan
+from nao_plan import PlannerConfig
+from nao_plan.envs import execute
+from nao_plan.envs.nao import calibrate
+
+OUT = Path(__file__).parent / "results" / "execute_plans"
+OUTCOMES = ("scored", "missed", "fell", "no_plan", "gave_up")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=3)
+    args = ap.parse_args()
+    effects = calibrate.default_effects()
+    planners = {name: nao_plan.Planner(effects, PlannerConfig(actions=name)) for name in ("full", "paper")}
+    pool = nao_plan.random_scenarios(jax.random.key(args.seed), 20 * args.n, robot_distance=(0.3, 2.0),
+                                     target_distance=(2.0, 6.0))
+    planned = planners["full"].plan(pool)
+    chosen = np.flatnonzero(planned.found)[:args.n]
+    results = {}
+    for name, planner in planners.items():
+        runs = []
+        start = time.perf_counter()
+        for i in tqdm(chosen, desc=name, unit="run"):
+            run = execute(pool[int(i)], planner=planner)
+            runs.append({"scenario": int(i), "outcome": run.outcome, "kicked_to_target": run.kicked_to_target,
+                         "planned_s": float(run.plans[0].duration), "time_to_kick_s": run.time_to_kick,
+                         "replans": run.replans, "reasons": list(run.reasons)})
+        counts = collections.Counter(r["outcome"] for r in runs)
+        scored = [r for r in runs if r["outcome"] == "scored" and r["kicked_to_target"]]
+        results[name] = {"runs": runs, "outcomes": {o: counts.get(o, 0) for o in OUTCOMES},
+                         "replans_mean": float(np.mean([r["replans"] for r in runs])),
+                         "time_over_plan_median": (float(np.median([r["time_to_kick_s"] / r["planned_s"]
+                                                                    for r in scored])) if scored else None),
+                         "seconds": time.perf_counter() - start}
+    OUT.mkdir(parents=True, exist_ok=True)
+    meta = {"n": len(chosen), "seed": args.seed, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+            "date": time.strftime("%Y-%m-%d"), "effects": dict(effects.provenance)}
+    (OUT / "results.json").write_text(json.dumps({"meta": meta, **results}, indent=1) + "\n")
+    lines = [f"{len(chosen)} random scenarios (seed {args.seed}) that the full set plans, executed in MuJoCo's C "
+             f"engine with the monitor; {meta['date']}, {meta['machine']}.", "",
+             "| action set | " + " | ".join(OUTCOMES) + " | re-plans per run | time to kick / planned (median, "
+             "scored) |", "|---" * (len(OUTCOMES) + 3) + "|"]
+    for name, r in results.items():
+        ratio = r["time_over_plan_median"]
+        lines.append(f"| {name} | " + " | ".join(str(r["outcomes"][o]) for o in OUTCOMES)
+                     + f" | {r['replans_mean']:.1f} | {'-' if ratio is None else f'{ratio:.2f}'} |")
+    (OUT / "results.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
