@@ -1,5 +1,6 @@
 """Plans checked in full physics: random scenarios planned with the calibrated table, each executed in
-MuJoCo's C engine with the monitor (`nao_plan.envs.execute`), with both action sets.
+MuJoCo's C engine with the monitor (`nao_plan.envs.execute`), with both action sets (otherwise
+`execute.EXECUTION_CONFIG`).
 
     python experiments/execute_plans.py [--n 100] [--seed 3]
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import dataclasses
 import json
 import os
 import platform
@@ -23,9 +25,9 @@ import numpy as np
 from tqdm import tqdm
 
 import nao_plan
-from nao_plan import PlannerConfig
 from nao_plan.envs import execute
 from nao_plan.envs.nao import calibrate
+from nao_plan.envs.nao.execute import EXECUTION_CONFIG
 
 OUT = Path(__file__).parent / "results" / "execute_plans"
 OUTCOMES = ("scored", "missed", "fell", "no_plan", "gave_up")
@@ -37,7 +39,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=3)
     args = ap.parse_args()
     effects = calibrate.default_effects()
-    planners = {name: nao_plan.Planner(effects, PlannerConfig(actions=name)) for name in ("full", "paper")}
+    planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name))
+                for name in ("full", "paper")}
     pool = nao_plan.random_scenarios(jax.random.key(args.seed), 20 * args.n, robot_distance=(0.3, 2.0),
                                      target_distance=(2.0, 6.0))
     planned = planners["full"].plan(pool)

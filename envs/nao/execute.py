@@ -29,8 +29,16 @@ import numpy as np
 from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import c_engine, calibrate, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
+from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario
 
+# How `execute` plans unless given a planner.  The full action set: the paper's six primitives turn left only,
+# so a robot that drifted past its heading must turn nearly a full circle, beyond the depth, and re-planning in
+# physics with them mostly finds no plan (`experiments/execute_plans.py`).  Room for 1 024 nodes per layer: the
+# full set overflows 256 in half of the random scenarios.  The kick zone's near edge at 0.15 m: a ball nearer
+# than 0.13 m touches the feet while the robot walks up to it (the kick primitive's approach).  Together these
+# took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.
+EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024, tolerances=Tolerances(kick_near=0.15))
 ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
 REST_SPEED = 0.01  # m/s: the ball is at rest below this speed
 
@@ -75,11 +83,8 @@ class Execution:
 
 @functools.lru_cache(maxsize=1)
 def calibrated_planner() -> Planner:
-    """The planner `execute` uses unless given one: the physics-calibrated effect table and the `full` action
-    set.  The paper's six primitives turn left only: a robot that drifted past its heading must turn nearly a
-    full circle, beyond the depth, so re-planning in physics with them often finds no plan (8 of 12 random
-    scenarios in a trial, against 1 of 12 with the full set)."""
-    return Planner(calibrate.default_effects(), PlannerConfig(actions="full"))
+    """The planner `execute` uses unless given one: the physics-calibrated effect table, `EXECUTION_CONFIG`."""
+    return Planner(calibrate.default_effects(), EXECUTION_CONFIG)
 
 
 def execute(scenario: Scenario, plan: Plan | None = None, planner: Planner | None = None,
