@@ -153,15 +153,15 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner: Planner | Non
                 if advance(np.zeros(4, np.float32)):
                     return finish("fell")
             ended = sim.time
-            while True:
-                path = np.array(balls[began:])
-                if np.min(np.linalg.norm(path - target, axis=1)) <= radius:
-                    return finish("scored", True, ended)
-                resting = np.linalg.norm(path[-1] - path[-2]) / dt < REST_SPEED
+            closest = float(np.min(np.linalg.norm(np.array(balls[began:]) - target, axis=1)))  # since the kick began
+            while closest > radius:
+                resting = np.linalg.norm(balls[-1] - balls[-2]) / dt < REST_SPEED
                 if resting or sim.time - ended >= ROLL_SECONDS:
                     return finish("missed", False, ended)
                 if advance(np.zeros(4, np.float32)):
                     return finish("fell")
+                closest = min(closest, float(np.linalg.norm(balls[-1] - target)))
+            return finish("scored", True, ended)
         if reason is None:  # a plan whose kick did not end the run: cannot happen for a plan that ends in a kick
             reason = "the plan ended without a kick"
         reasons.append(reason)
