@@ -330,7 +330,7 @@ def use_cpu_cores(count: int | None = None) -> int:
 
     JAX's CPU backend is one device unless asked; a `Planner` runs a batch's
     chunks on every device at once, so on a CPU this spreads a batch over the
-    cores (1.2-1.9x the scenarios per second in repeated runs on 2 cores; a
+    cores (1.1-1.9x the scenarios per second in repeated runs on 2 cores; a
     single plan is unchanged).
     JAX fixes its devices when it first computes: call this right after
     importing jax, before anything else uses it.
