@@ -263,10 +263,7 @@ class Planner:
     def _arguments(self, batch: ScenarioBatch, single: bool) -> tuple:
         if single:
             return self.model, self.problems(batch)
-        problems = layered.Problem(robot=batch.robot.astype(np.float32), ball=batch.ball.astype(np.float32),
-                                   target=batch.target.astype(np.float32),
-                                   obstacles=batch.obstacles.astype(np.float32))
-        return self._model_everywhere, jax.device_put(problems, self._spread)
+        return self._model_everywhere, jax.device_put(self.problems(batch), self._spread)
 
     def _plan_at(self, batch: ScenarioBatch, pool: int, progress, second: bool = False) -> tuple[PlanBatch,
                                                                                                  np.ndarray]:

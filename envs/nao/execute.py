@@ -40,7 +40,6 @@ from nao_plan.scenario import Scenario
 # took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.
 EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024, tolerances=Tolerances(kick_near=0.15))
 ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
-REST_SPEED = 0.01  # m/s: the ball is at rest below this speed
 
 _control = jax.jit(motion.control)
 
@@ -52,7 +51,7 @@ class Monitor:
     ball_moved: float = 0.15  # m
     position_drift: float = 0.30  # m
     heading_drift: float = 0.30  # rad: the planner's BallDir tolerance
-    approach_seconds: float = 4.0  # s (`calibrate.APPROACH_SECONDS`: the calibration's kicks began within it)
+    approach_seconds: float = calibrate.APPROACH_SECONDS  # s: the calibration's kicks began within it
     max_replans: int = 20
     max_seconds: float = 60.0  # s of physics, every plan together
 
@@ -155,7 +154,7 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner: Planner | Non
             ended = sim.time
             closest = float(np.min(np.linalg.norm(np.array(balls[began:]) - target, axis=1)))  # since the kick began
             while closest > radius:
-                resting = np.linalg.norm(balls[-1] - balls[-2]) / dt < REST_SPEED
+                resting = np.linalg.norm(balls[-1] - balls[-2]) / dt < calibrate.REST_SPEED
                 if resting or sim.time - ended >= ROLL_SECONDS:
                     return finish("missed", False, ended)
                 if advance(np.zeros(4, np.float32)):
