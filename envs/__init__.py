@@ -10,7 +10,7 @@ shipped as `nao/effects.json`), the execution of plans in full physics with the 
 motions (`cem.py`). It imports the planner's types; the planner never imports it.
 """
 
-_EXECUTE = ("execute", "Monitor", "Execution")
+_EXECUTE = ("execute", "replay", "Monitor", "Execution", "Replay")
 
 
 def __getattr__(name):

@@ -77,7 +77,7 @@ def mjx_steps_per_s(model, batch: int, steps: int, motion: str, seed: int = 0) -
     else:
         runner = mjx_engine.MjxRunner(model)
         params = walk.default_params()
-        ticks = max(1, steps // runner.substeps)
+        ticks = max(1, steps // runner.addresses.substeps)
         delays = jax.random.randint(key, (batch,), 0, round(params.step_period / constants.CONTROL_DT) * 2)
 
         @jax.jit
@@ -89,7 +89,7 @@ def mjx_steps_per_s(model, batch: int, steps: int, motion: str, seed: int = 0) -
             return jax.vmap(one)(delay)
 
         elapsed, compile_s, qpos = _timed(rollout, delays)
-        done = ticks * runner.substeps
+        done = ticks * runner.addresses.substeps
     assert bool(jnp.all(jnp.isfinite(qpos))), "NaN in the MJX rollout"
     return batch * done / elapsed, compile_s
 

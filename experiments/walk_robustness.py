@@ -43,7 +43,7 @@ def _stand(seconds, push):
             data.qvel[:3] += push[1] / mass
         for _ in range(round(constants.CONTROL_DT / model.opt.timestep)):
             mujoco.mj_step(model, data)
-        fell = fell or c_engine.fallen(model, data)
+        fell = fell or c_engine.fallen(data)
     return fell
 
 

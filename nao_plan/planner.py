@@ -100,6 +100,7 @@ class Plan:
     success_probability: float  # product of (1 - fall rate) over the plan's primitives
     nodes_expanded: int
     nodes_generated: int
+    falls: int = 0  # rollouts of the search whose robot fell (the physics-built search; the table model has none)
 
     def table(self) -> str:
         """The plan as the paper's Table II: the pose and time before each action; the propositions after it."""
@@ -137,6 +138,7 @@ class PlanBatch:
     success_probability: np.ndarray  # [B]
     nodes_expanded: np.ndarray  # [B]
     nodes_generated: np.ndarray  # [B]
+    falls: np.ndarray  # [B] rollouts whose robot fell (the physics-built search; zero for the table model)
 
     @property
     def solved(self) -> np.ndarray:
@@ -158,7 +160,8 @@ class PlanBatch:
                     durations=durations, steps=steps, start=tuple(float(v) for v in self.start[i]),
                     depth=int(self.depth[i]),
                     duration=float(self.duration[i]), success_probability=float(self.success_probability[i]),
-                    nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]))
+                    nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]),
+                    falls=int(self.falls[i]))
 
     @staticmethod
     def _array_fields() -> list[str]:
@@ -190,11 +193,9 @@ class Planner:
         self.effects = library if config.actions is None else library.select(action_set(config.actions))
         self.config = config
         self.schema = schema_lib.get(config.schema)
-        self.options = layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
-                                             cone_bound=config.cone_bound,
-                                             graphplan_bound=config.graphplan_bound, dedup_cell=config.dedup_cell)
+        self.options = search_options(config)
         self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
-        self._log_survival = jnp.asarray(np.log1p(-np.minimum(self.effects.fall_rate, 1 - 1e-12)), jnp.float32)
+        log_survival = log_survival_rates(self.effects)
         shared = config.pool
         # Slots per scenario of each pass: the shared pool first, then room for the whole capacity.
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
@@ -206,30 +207,13 @@ class Planner:
         # device searches its own in its own pool): a single compiled program for all of them.
         mesh = Mesh(np.array(self.devices), ("chunk",))
         self._spread = NamedSharding(mesh, P("chunk"))
-        self._model_everywhere = jax.device_put(self.model, NamedSharding(mesh, P()))
-        self._batched = {n: jax.jit(jax.shard_map(functools.partial(self._search_batch, pool=n), mesh=mesh,
-                                                  in_specs=(P(), P("chunk")), out_specs=P("chunk"), check_vma=False))
-                         for n in self.pools}
+        self._arrays = (self.model, log_survival)
+        self._arrays_everywhere = jax.device_put(self._arrays, NamedSharding(mesh, P()))
+        static = (config.depth, config.capacity, self.options)
+        self._batched = {n: _compiled("batch", self.devices, n, *static) for n in self.pools}
         # A single scenario runs on the first device alone.
-        self._single = jax.jit(functools.partial(self._search_batch, pool=config.capacity))
-        self._tree = jax.jit(functools.partial(layered.search, depth=config.depth, capacity=config.capacity,
-                                               options=self.options))
-
-    def _search_batch(self, model, problems, pool: int):
-        run = functools.partial(layered.search, depth=self.config.depth, capacity=self.config.capacity,
-                                pool=pool * problems.robot.shape[0], options=self.options)
-        result = run(model, problems)
-        survival = jnp.where(result.actions >= 0, self._log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
-        status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
-                           PlanBatch.TRUNCATED).astype(jnp.int8)
-        duration = jnp.where(result.found, jnp.take_along_axis(result.elapsed, result.depth[:, None], 1)[:, 0],
-                             jnp.inf)
-        # The tree stays on the device; a batch returns only the plans.
-        plans = dict(status=status, found=result.found, depth=result.depth, duration=duration,
-                     actions=result.actions, poses=result.poses, ball=result.ball, props=result.props,
-                     elapsed=result.elapsed, success_probability=jnp.exp(survival),
-                     nodes_expanded=result.nodes_expanded, nodes_generated=result.nodes_generated)
-        return plans, ~result.pool_exact
+        self._single = _compiled("single", self.devices[:1], config.capacity, *static)
+        self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
@@ -262,8 +246,8 @@ class Planner:
 
     def _arguments(self, batch: ScenarioBatch, single: bool) -> tuple:
         if single:
-            return self.model, self.problems(batch)
-        return self._model_everywhere, jax.device_put(self.problems(batch), self._spread)
+            return self._arrays, self.problems(batch)
+        return self._arrays_everywhere, jax.device_put(self.problems(batch), self._spread)
 
     def _plan_at(self, batch: ScenarioBatch, pool: int, progress, second: bool = False) -> tuple[PlanBatch,
                                                                                                  np.ndarray]:
@@ -276,7 +260,7 @@ class Planner:
         def finish():
             part, result = running.popleft()
             out, pool_cut = jax.device_get(result)
-            parts.append(PlanBatch(self.effects.names, start=part.robot,
+            parts.append(PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
                                    **{k: np.asarray(v)[:len(part)] for k, v in out.items()}))
             cut.append(np.asarray(pool_cut)[:len(part)])
             if progress is not None:
@@ -316,10 +300,59 @@ class Planner:
     def explore(self, scenario: Scenario) -> layered.SearchResult:
         """The whole search of one scenario, explored tree included (for plots and inspection)."""
         batch = self.check(scenario)
-        result = jax.device_get(self._tree(self.model, self.problems(batch)))
+        result = jax.device_get(self._tree(self.model, self.problems(batch), pool=self.config.capacity))
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
         return dataclasses.replace(answers, tree=result.tree)
+
+
+def search_options(config: PlannerConfig) -> layered.SearchOptions:
+    """The search's static options of a configuration."""
+    return layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
+                                 cone_bound=config.cone_bound, graphplan_bound=config.graphplan_bound,
+                                 dedup_cell=config.dedup_cell)
+
+
+def log_survival_rates(effects: EffectModel) -> jax.Array:
+    """[A] log(1 - fall rate) of each primitive."""
+    return jnp.asarray(np.log1p(-np.minimum(effects.fall_rate, 1 - 1e-12)), jnp.float32)
+
+
+def plan_arrays(result: layered.SearchResult, log_survival) -> dict:
+    """A batch's plans (the `PlanBatch` fields but the start and the falls) from its `SearchResult`."""
+    survival = jnp.where(result.actions >= 0, log_survival[jnp.maximum(result.actions, 0)], 0.0).sum(-1)
+    status = jnp.where(result.exact, jnp.where(result.found, PlanBatch.PLANNED, PlanBatch.NO_PLAN),
+                       PlanBatch.TRUNCATED).astype(jnp.int8)
+    duration = jnp.where(result.found, jnp.take_along_axis(result.elapsed, result.depth[:, None], 1)[:, 0], jnp.inf)
+    return dict(status=status, found=result.found, depth=result.depth, duration=duration, actions=result.actions,
+                poses=result.poses, ball=result.ball, props=result.props, elapsed=result.elapsed,
+                success_probability=jnp.exp(survival), nodes_expanded=result.nodes_expanded,
+                nodes_generated=result.nodes_generated)
+
+
+def _plans(arrays, problems, *, depth: int, capacity: int, pool: int, options: layered.SearchOptions):
+    """The plans of a batch (`pool` node slots per scenario) as arrays, and [B] whether the pool may have cut each
+    answer; `arrays`: the table model and the log survival rate of each action.  The tree stays on the device."""
+    model, log_survival = arrays
+    result = layered.search(model, problems, depth=depth, capacity=capacity, pool=pool * problems.robot.shape[0],
+                            options=options)
+    return plan_arrays(result, log_survival), ~result.pool_exact
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, options: layered.SearchOptions):
+    """The compiled search of a configuration, shared by every planner of it (whatever its effect table: the
+    table's numbers are arguments), so that a second planner of a configuration compiles nothing.  `kind`:
+    'batch' (one chunk on each of `devices`, `pool` slots per scenario), 'single' (one scenario) or 'tree' (the
+    whole `SearchResult`, for `explore`)."""
+    if kind == "tree":
+        return jax.jit(functools.partial(layered.search, depth=depth, capacity=capacity, options=options),
+                       static_argnames="pool")
+    run = functools.partial(_plans, depth=depth, capacity=capacity, pool=pool, options=options)
+    if kind == "single":
+        return jax.jit(run)
+    mesh = Mesh(np.array(devices), ("chunk",))
+    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk")), out_specs=P("chunk"), check_vma=False))
 
 
 def use_cpu_cores(count: int | None = None) -> int:

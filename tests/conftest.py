@@ -1,7 +1,16 @@
-import jax
-import pytest
+import functools
+import os
 
-import nao_plan
+# The tests compile many searches and MJX rollouts and run each for a moment: XLA's CPU backend without its LLVM
+# optimisations compiles them in half the time (the programs' answers are the same; the tests check those, the
+# benchmarks in experiments/ measure speed with the default flags).  Set before JAX starts its backend.
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import nao_plan  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -9,9 +18,48 @@ def paper_effects():
     return nao_plan.analytic_effects(nao_plan.ACTION_SETS["paper"])
 
 
+def planner(table: str = "analytic", **config) -> nao_plan.Planner:
+    """The planner of `PlannerConfig(**config)` with the `table` effects ('analytic' or 'calibrated'), one per
+    configuration for the whole session: each compiles its searches once, and a compile costs seconds."""
+    return _planner(table, tuple(sorted(config.items())))
+
+
+@functools.cache
+def _planner(table: str, config: tuple) -> nao_plan.Planner:
+    if table == "calibrated":
+        from nao_plan.envs.nao import calibrate
+
+        effects = calibrate.default_effects()
+    elif table == "analytic":
+        effects = None
+    else:
+        raise ValueError(f"table: must be 'analytic' or 'calibrated' (got {table!r})")
+    return nao_plan.Planner(effects, nao_plan.PlannerConfig(**dict(config)))
+
+
 def near_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
     """Scenarios with the robot close to the ball, so that plans of a few actions exist."""
     return nao_plan.random_scenarios(jax.random.key(seed), n, robot_distance=(0.2, 2.5), target_distance=(1.5, 7.0))
+
+
+def near_kick_scenarios(seed: int, n: int, tolerances: nao_plan.Tolerances = nao_plan.Tolerances()):
+    """Robots around the kick poses: half of them with the ball in the kick zone or just outside it and the heading
+    within 0.6 rad of the kick line, half within 1.5 m of the ball at any heading; plans of 1-3 actions are common,
+    and the states where the bound is tight (heading errors near the tolerance, balls at the zone's edges) too."""
+    rng = np.random.default_rng(seed)
+    ball = rng.uniform([-3.0, -1.0], [3.0, 1.0], (n, 2))
+    direction = rng.uniform(-np.pi, np.pi, n)
+    target = ball + rng.uniform(1.5, 5.0, (n, 1)) * np.stack([np.cos(direction), np.sin(direction)], 1)
+    near = np.arange(n) < n // 2
+    margin = 0.05
+    u = np.where(near, rng.uniform(tolerances.kick_near - margin, tolerances.kick_far + margin, n),
+                 rng.uniform(-0.5, 1.5, n))
+    v = np.where(near, rng.uniform(-tolerances.kick_half_width - margin, tolerances.kick_half_width + margin, n),
+                 rng.uniform(-0.8, 0.8, n))
+    heading = direction + np.where(near, rng.uniform(-0.6, 0.6, n), rng.uniform(-np.pi, np.pi, n))
+    c, s = np.cos(heading), np.sin(heading)
+    robot = ball - np.stack([c * u - s * v, s * u + c * v], 1)  # the ball at (u, v) in the robot's frame
+    return nao_plan.ScenarioBatch(np.column_stack([robot, heading]), ball, target, np.zeros((n, 0, 3)))
 
 
 def kick_ready(offset=0.25) -> nao_plan.Scenario:

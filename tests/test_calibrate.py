@@ -34,7 +34,12 @@ def test_walks_measure_their_commands(calibrated):
     # After a random predecessor (here turning or walking): the walk's rate limits carry some of it over.
     assert 0.35 <= effects.mean[i, 0] <= 0.7 and abs(effects.mean[i, 1]) < 0.15 and abs(effects.mean[i, 2]) < 0.3
     assert 0.7 <= effects.mean[t, 2] <= 1.2 and np.hypot(*effects.mean[t, :2]) < 0.2
-    assert np.linalg.eigvalsh(effects.cov[i]).max() > 0  # three different starts, three different effects
+    # The table's spread is its rollouts' spread; different lead-ins give different effects, as much as the
+    # shipped calibration measured over 100 rollouts (straight: 0.08 m, heading changes 0.13-0.26 rad).
+    deltas = np.array([r["delta"] for r in by_name["straight"]])
+    np.testing.assert_allclose(effects.cov[i], np.cov(deltas.T), rtol=1e-9)
+    spread = np.sqrt(np.diag(effects.cov[i]))
+    assert 0.002 < spread[0] < 0.2 and spread[2] < 0.4, spread
 
 
 def test_the_kick_sends_the_ball_along_the_heading(calibrated):

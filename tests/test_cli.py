@@ -52,7 +52,13 @@ def test_sweep_writes_a_summary(tmp_path, capsys):
 def test_paper_writes_table_and_trees(tmp_path):
     assert cli.main(["paper", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "table2.md").read_text()
-    assert "experience_1" in table and "-1.72624" in table
-    assert len(list(tmp_path.glob("fig8_*.png"))) == 4
     plans = json.loads((tmp_path / "plans.json").read_text())
+    assert set(plans) == {f"{e}/{a}" for e in cli.PAPER_SCENARIOS for a in ("paper", "full")}
     assert plans["experience_1/full"]["status"] == "planned"
+    # Each plan's positions, as the planner predicted them, are what the report's tables show.
+    for name, plan in plans.items():
+        for i, step in enumerate(plan["steps"][:-1], 2):
+            x, y, _ = step["pose"]
+            assert f"| {i} | {plan['steps'][i - 1]['action']} | {x:.3f} | {y:.3f} |" in table, (name, i)
+    assert "| 1 | -1.72624 | -1.11048 |" in table  # beside the paper's own Table II
+    assert len(list(tmp_path.glob("fig8_*.png"))) == 4

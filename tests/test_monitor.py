@@ -126,7 +126,7 @@ def test_a_fall_ends_the_run():
     weak = nao_model.load_model()
     weak.actuator_gainprm[:, 0] *= 0.02
     weak.actuator_biasprm[:, 1:3] *= 0.02
-    run = execute(FAR, stay(FAR, "straight"), model=weak)
+    run = execute(FAR, stay(FAR, "straight"), scene=weak)
     assert run.outcome == "fell" and not run.kicked_to_target and run.replans == 0
     assert run.time[-1] < 1.0
 

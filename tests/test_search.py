@@ -7,15 +7,19 @@ import pytest
 
 import nao_plan
 from nao_plan import PlannerConfig, Reference, Scenario
-from nao_plan.layered import Problem, make_model, search
-from conftest import kick_ready, near_ball_scenarios
+from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+from nao_plan.layered import Problem
+from conftest import kick_ready, near_ball_scenarios, near_kick_scenarios, planner
 
 ORACLE_DEPTH = 6
+BATCH = 64  # every batch test plans this many: one compiled shape per configuration
 
 
-def _planner(schema="relaxed", actions="paper", **kw):
-    return nao_plan.Planner(config=PlannerConfig(schema=schema, actions=actions, depth=kw.pop("depth", ORACLE_DEPTH),
-                                                 capacity=kw.pop("capacity", 4096), **kw))
+def _planner(schema="relaxed", actions="paper", table="analytic", **kw):
+    """A planner whose capacity holds every node of these tests' searches, so that the reference comparisons are
+    exact; shared by the tests of one configuration (see `conftest.planner`)."""
+    return planner(table, schema=schema, actions=actions, depth=kw.pop("depth", ORACLE_DEPTH),
+                   capacity=kw.pop("capacity", 4096), **kw)
 
 
 def behind_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
@@ -30,11 +34,24 @@ def behind_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:
     return nao_plan.ScenarioBatch(np.column_stack([robot_xy, heading]), ball, target, np.zeros((n, 0, 3)))
 
 
-@pytest.mark.parametrize("schema,scenarios", [("relaxed", near_ball_scenarios(11, 110)),
-                                              ("paper", behind_ball_scenarios(12, 110))])
+@pytest.mark.parametrize("schema,scenarios", [("relaxed", near_ball_scenarios(11, 2 * BATCH)),
+                                              ("paper", behind_ball_scenarios(12, 2 * BATCH))])
 def test_vectorised_search_agrees_with_the_recursive_reference(schema, scenarios):
-    """Same optimal depth and same best duration as the paper's Fig. 2 search, on random scenarios."""
+    """Same optimal depth, best duration and plan as the paper's Fig. 2 search, on random scenarios."""
     _assert_agrees(_planner(schema), scenarios, ORACLE_DEPTH, min_each=10)
+
+
+@pytest.mark.parametrize("actions,table,tolerances,depth", [
+    ("paper", "calibrated", nao_plan.Tolerances(), ORACLE_DEPTH),
+    ("full", "analytic", nao_plan.Tolerances(), 3),
+    ("full", "calibrated", EXECUTION_CONFIG.tolerances, 3)], ids=["paper-calibrated", "full-analytic",
+                                                                 "full-calibrated-execution"])
+def test_other_action_sets_and_tables_agree_with_the_reference(actions, table, tolerances, depth):
+    """The full set (both turning directions, side and backward steps, half quanta) and the physics-calibrated table
+    (turns and steps of every length, a kick with its approach's duration and a direction offset), with the
+    execution's tolerances: near the kick poses, where plans are short enough for the reference."""
+    chosen = _planner(actions=actions, table=table, tolerances=tolerances, depth=depth)
+    _assert_agrees(chosen, near_kick_scenarios(14, BATCH, tolerances), depth, min_each=8)
 
 
 @pytest.mark.slow
@@ -42,9 +59,9 @@ def test_agreement_with_the_reference_at_depth_eight():
     _assert_agrees(_planner(depth=8, capacity=8192), near_ball_scenarios(13, 40), 8, min_each=5)
 
 
-def _assert_agrees(planner, scenarios, depth: int, min_each: int):
-    plans = planner.plan(scenarios)
-    reference = Reference(planner.effects, planner.schema, planner.config.tolerances)
+def _assert_agrees(chosen, scenarios, depth: int, min_each: int):
+    plans = chosen.plan(scenarios)
+    reference = Reference(chosen.effects, chosen.schema, chosen.config.tolerances)
     outcomes = {"planned": 0, "no_plan": 0}
     for i in range(len(scenarios)):
         got, want = plans[i], reference.plan(scenarios[i], depth)
@@ -65,16 +82,20 @@ def _assert_agrees(planner, scenarios, depth: int, min_each: int):
 
 
 def test_pruning_keeps_the_optimum():
-    scenarios = near_ball_scenarios(21, 64)
-    full = _planner(dedup_cell=(1e-3, 1e-3)).plan(scenarios)
-    for off in (dict(cone_bound=False), dict(time_bound=False), dict(graphplan_bound=False), dict(dedup_cell=None)):
-        other = _planner(**off).plan(scenarios)
-        np.testing.assert_array_equal(other.found, full.found)
-        np.testing.assert_array_equal(np.where(full.found, other.depth, 0), np.where(full.found, full.depth, 0))
-        np.testing.assert_allclose(np.where(full.found, other.duration, 0), np.where(full.found, full.duration, 0))
-    bounded = full
-    unbounded = _planner(time_bound=False, graphplan_bound=False, dedup_cell=None).plan(scenarios)
-    assert bounded.nodes_generated.sum() < unbounded.nodes_generated.sum()
+    """Each pruning switched off alone (and duplicate pruning on) gives the same answers; the bounds prune."""
+    scenarios = near_ball_scenarios(21, BATCH)
+    default = _planner(pool=None).plan(scenarios)  # one pass each: one compile per configuration
+    for change in (dict(cone_bound=False), dict(time_bound=False), dict(graphplan_bound=False),
+                   dict(dedup_cell=(1e-3, 1e-3))):
+        other = _planner(pool=None, **change).plan(scenarios)
+        np.testing.assert_array_equal(other.found, default.found, err_msg=str(change))
+        np.testing.assert_array_equal(np.where(default.found, other.depth, 0), np.where(default.found, default.depth, 0))
+        np.testing.assert_allclose(np.where(default.found, other.duration, 0),
+                                   np.where(default.found, default.duration, 0))
+        if "dedup_cell" in change:
+            assert other.nodes_generated.sum() <= default.nodes_generated.sum()
+        else:
+            assert other.nodes_generated.sum() > default.nodes_generated.sum(), change
 
 
 def test_kick_ready_start_plans_one_kick():
@@ -83,14 +104,14 @@ def test_kick_ready_start_plans_one_kick():
     assert plan.steps[-1].propositions["BallTarg"]
 
 
-def test_start_is_goal_plans_nothing(paper_effects):
+def test_start_is_goal_plans_nothing():
     """The search itself: a ball already in the target is a plan of zero actions (the API refuses such input)."""
-    model = make_model(paper_effects, nao_plan.RELAXED)
+    chosen = _planner()
     problem = Problem(robot=jnp.zeros((1, 3)), ball=jnp.array([[1.0, 0.0]]), target=jnp.array([[1.2, 0.0]]),
                       obstacles=jnp.zeros((1, 0, 3)))
-    result = search(model, problem, depth=3, capacity=8)
+    result = chosen._tree(chosen.model, problem, pool=chosen.config.capacity)
     assert bool(result.found[0]) and int(result.depth[0]) == 0 and bool(result.exact[0])
-    assert (np.asarray(result.actions[0]) == -1).all()
+    assert (np.asarray(result.actions[0]) == -1).all() and int(result.nodes_expanded[0]) == 0
 
 
 def test_unsolvable_within_depth_is_a_result():
@@ -100,6 +121,7 @@ def test_unsolvable_within_depth_is_a_result():
 
 
 def test_depth_cap():
+    """Pyperplan's tiny tasks: the plan of the depth limit's length is found; one action less, none."""
     scenario = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
     assert _planner(depth=4).plan(scenario).depth == 4  # straight x3 + kick
     assert _planner(depth=3).plan(scenario).status == "no_plan"
@@ -108,7 +130,7 @@ def test_depth_cap():
 
 
 def test_capacity_overflow_is_reported_not_silent():
-    scenarios = near_ball_scenarios(31, 64)
+    scenarios = near_ball_scenarios(31, BATCH)
     small = _planner(capacity=2).plan(scenarios)
     large = _planner().plan(scenarios)
     assert (small.status == small.TRUNCATED).any()
@@ -116,33 +138,47 @@ def test_capacity_overflow_is_reported_not_silent():
     # Where the small search still proves its answer, it is the large search's answer.
     np.testing.assert_array_equal(small.found[exact], large.found[exact])
     np.testing.assert_array_equal(small.depth[exact & large.found], large.depth[exact & large.found])
+    # And where it is truncated, the large search has a plan at least as short (a truncated answer is no better).
+    cut = ~exact & large.found & small.found
+    assert (small.depth[cut] >= large.depth[cut]).all()
 
 
 def test_obstacles_are_avoided_and_checked_against_the_reference():
     clear = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
     blocked = Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0), obstacles=((-0.9, 0.1, 0.1),))
-    planner = _planner(actions="full", depth=7)
-    free, around = planner.plan(clear), planner.plan(blocked)
+    chosen = _planner(actions="full", depth=7)
+    free, around = chosen.plan(clear), chosen.plan(blocked)
     assert free.actions == ("straight", "straight", "straight", "kick")
     assert around.status == "planned" and around.depth > free.depth
-    reference = Reference(planner.effects, planner.schema)
+    reference = Reference(chosen.effects, chosen.schema)
     assert reference.replay(blocked, free.actions) is None  # the straight line is blocked
     assert reference.replay(blocked, around.actions)[-1].props["BallTarg"]
-    # An obstacle in the ball's path: no kick may pass through it.
+    # An obstacle in the ball's path: the kick must pass beside it, and still reach the target.
     wall = Scenario(robot=(-0.25, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0), obstacles=((2.5, 0.0, 0.3),))
-    plan = planner.plan(wall)
-    assert plan.actions != ("kick",)
+    plan = chosen.plan(wall)
+    assert plan.status == "planned" and plan.actions != ("kick",)
+    states = reference.replay(wall, plan.actions)
+    assert states is not None and states[-1].props["BallTarg"]
+    kicked_from, kicked_to = np.array(states[-2].ball), np.array(states[-1].ball)
+    direction = (kicked_to - kicked_from) / np.linalg.norm(kicked_to - kicked_from)
+    offset = np.array([2.5, 0.0]) - kicked_from
+    assert abs(direction[0] * offset[1] - direction[1] * offset[0]) > 0.3 + 0.042  # the path clears the obstacle
 
 
-def test_same_seed_same_plans():
-    scenarios = near_ball_scenarios(41, 32)
-    a, b = _planner().plan(scenarios), _planner().plan(scenarios)
+def test_the_same_seed_gives_the_same_scenarios_and_plans_and_another_seed_others():
+    """Determinism from the seed to the plans: random scenarios from one key are equal, so are their plans from two
+    planners of one configuration; another key gives other scenarios."""
+    one, again, other = (nao_plan.random_scenarios(jax.random.key(k), BATCH) for k in (41, 41, 42))
+    np.testing.assert_array_equal(one.robot, again.robot)
+    assert not np.allclose(one.robot, other.robot)
+    a = _planner().plan(one)
+    b = nao_plan.Planner(config=_planner().config).plan(again)
     for field in ("status", "depth", "actions", "poses", "duration"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
 
 
 def test_batch_chunks_give_the_same_plans():
-    scenarios = near_ball_scenarios(51, 40)
+    scenarios = near_ball_scenarios(51, BATCH)
     whole = _planner().plan(scenarios)
     chunked = _planner(chunk=16).plan(scenarios)
     np.testing.assert_array_equal(whole.actions, chunked.actions)
@@ -156,16 +192,24 @@ def test_predicted_poses_follow_the_effect_table():
     assert "| 1 | straight |" in plan.table()
 
 
+# A tiny pool and capacity, so that both limits bind in a batch of random scenarios (depth 10).
+TIGHT = dict(depth=10, capacity=16, pool=2)
+
+
+def _tight_search(scenarios):
+    """The whole search of `TIGHT` for a batch, tree included."""
+    chosen = planner(**TIGHT)
+    return jax.device_get(chosen._tree(chosen.model, chosen.problems(scenarios), pool=TIGHT["pool"] * len(scenarios)))
+
+
 def test_a_small_shared_pool_changes_no_answer():
     """Two slots per scenario shared by the batch, then room for the capacity where that cut: the statuses, depths,
     durations and plans of the capacity alone."""
-    scenarios = nao_plan.random_scenarios(jax.random.key(61), 48)
-    alone = nao_plan.Planner(config=PlannerConfig(pool=None)).plan(scenarios)
-    shared = nao_plan.Planner(config=PlannerConfig(pool=2))
-    first = search(shared.model, shared.problems(scenarios), depth=shared.config.depth, capacity=shared.config.capacity,
-                   pool=2 * 48, options=shared.options)
+    scenarios = nao_plan.random_scenarios(jax.random.key(61), BATCH)
+    alone = planner(**dict(TIGHT, pool=None)).plan(scenarios)
+    first = _tight_search(scenarios)
     assert not bool(first.pool_exact.all())  # the small pool alone cannot prove everything
-    again = shared.plan(scenarios)
+    again = planner(**TIGHT).plan(scenarios)
     for field in ("status", "depth", "duration", "actions"):
         np.testing.assert_array_equal(getattr(again, field), getattr(alone, field), err_msg=field)
 
@@ -173,38 +217,43 @@ def test_a_small_shared_pool_changes_no_answer():
 @pytest.mark.parametrize("dedup_cell", [None, (1e-3, 1e-3)])
 def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
     """Not on the pool it shares, nor on the duplicate pruning's hash table, which the batch fills."""
-    scenarios = nao_plan.random_scenarios(jax.random.key(62), 24)
-    planner = nao_plan.Planner(config=PlannerConfig(pool=2, dedup_cell=dedup_cell))
-    batch = planner.plan(scenarios)
-    for i in range(0, 24, 6):
-        one = planner.plan(scenarios[i])
+    scenarios = nao_plan.random_scenarios(jax.random.key(62), BATCH)
+    chosen = planner(**TIGHT, dedup_cell=dedup_cell)
+    batch = chosen.plan(scenarios)
+    for i in range(0, BATCH, 8):
+        one = chosen.plan(scenarios[i])
         assert (one.status, one.actions, one.duration) == (batch[i].status, batch[i].actions, batch[i].duration), i
 
 
 def test_warm_up_compiles_every_pass():
-    planner = _planner(pool=8, capacity=64)
-    compiled = lambda: {**{c: f._cache_size() for c, f in planner._batched.items()},
-                        "single": planner._single._cache_size()}
+    # A configuration of its own, three actions (it compiles faster).
+    fresh = nao_plan.Planner(config=PlannerConfig(depth=4, pool=8, capacity=64, actions=("straight", "turn_left",
+                                                                                          "kick")))
+    compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()}, "single": fresh._single._cache_size()}
     for size in (1, 4):
-        planner.warm_up(size)
+        fresh.warm_up(size)
         sizes = compiled()
         scenarios = near_ball_scenarios(71, size)
-        planner.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
+        fresh.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
         assert compiled() == sizes, size
     # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
+    assert compiled() == {8: 1, 64: 1, "single": 1}
+    # A second planner of the configuration compiles nothing, whatever its effect table.
+    twin = nao_plan.Planner(nao_plan.analytic_effects(), fresh.config)
+    twin.plan(near_ball_scenarios(72, 4))
     assert compiled() == {8: 1, 64: 1, "single": 1}
 
 
 _TWO_DEVICES = """
 import sys
-import jax
 import numpy as np
 import nao_plan
+sys.path.insert(0, sys.argv[2])
+from conftest import near_ball_scenarios
 nao_plan.use_cpu_cores(2)
-planner = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=6, pool=8, chunk=64))
+planner = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=6, capacity=4096, chunk=32))
 assert len(planner.devices) == 2, planner.devices
-scenarios = nao_plan.random_scenarios(jax.random.key(81), 300, robot_distance=(0.2, 2.5), target_distance=(1.5, 7.0))
-plans = planner.plan(scenarios)
+plans = planner.plan(near_ball_scenarios(81, 128))
 np.savez(sys.argv[1], status=plans.status, actions=plans.actions, duration=plans.duration, poses=plans.poses)
 """
 
@@ -214,14 +263,14 @@ def test_a_batch_spread_over_two_cpu_devices_gives_the_same_plans(tmp_path):
     In a fresh process, as JAX fixes its devices when it starts."""
     import subprocess
     import sys
+    from pathlib import Path
 
     out = tmp_path / "plans.npz"
-    subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], check=True, timeout=600)
+    subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out), str(Path(__file__).parent)], check=True,
+                   timeout=600)
     spread = np.load(out)
-    planner = nao_plan.Planner(config=PlannerConfig(depth=6, pool=8, chunk=64))
-    plans = planner.plan(nao_plan.random_scenarios(jax.random.key(81), 300, robot_distance=(0.2, 2.5),
-                                                   target_distance=(1.5, 7.0)))
-    assert (plans.status == plans.TRUNCATED).sum() < 300 and plans.found.any()
+    plans = _planner().plan(near_ball_scenarios(81, 2 * BATCH))
+    assert (plans.status == plans.TRUNCATED).sum() < 2 * BATCH and plans.found.any()
     for field in ("status", "actions", "duration", "poses"):
         np.testing.assert_array_equal(spread[field], getattr(plans, field), err_msg=field)
 
@@ -243,7 +292,7 @@ def test_the_fast_arctangent_keeps_the_bound_admissible():
         y, x = (radius * np.sin(angle)).astype(np.float32), (radius * np.cos(angle)).astype(np.float32)
         error = np.abs(np.asarray(geometry.atan2_fast(jnp.asarray(y), jnp.asarray(x))) - np.arctan2(y, x))
         assert np.minimum(error, 2 * np.pi - error).max() < geometry.ATAN2_ERROR
-    assert geometry.ATAN2_ERROR < layered._EPS_RAD / 10
+    assert geometry.ATAN2_ERROR < layered.bound._EPS_RAD / 10
 
 
 def test_the_pooled_tree_is_well_formed():
@@ -251,20 +300,18 @@ def test_the_pooled_tree_is_well_formed():
     node of the same scenario one layer up, and its pose that parent's moved by its action."""
     from nao_plan import layered
 
-    planner = nao_plan.Planner(config=PlannerConfig(capacity=16))
-    batch = 64
-    result = jax.device_get(search(planner.model, planner.problems(nao_plan.random_scenarios(jax.random.key(5), batch)),
-                                   depth=10, capacity=16, pool=2 * batch, options=planner.options))
+    batch = BATCH
+    result = _tight_search(nao_plan.random_scenarios(jax.random.key(5), batch))
     tree = result.tree
     assert not result.pool_exact.all() and not result.exact.all()  # both limits bind somewhere
-    delta = np.asarray(planner.effects.mean)
+    delta = np.asarray(planner(**TIGHT).effects.mean)
     for d in range(tree.valid.shape[0]):
         valid, owner = tree.valid[d], tree.scenario[d]
         n = int(valid.sum())
         assert valid[:n].all() and not valid[n:].any(), d
         assert (owner[n:] == layered.NO_SCENARIO).all() and (tree.parent[d, n:] == layered.NO_PARENT).all()
         assert ((owner[:n] >= 0) & (owner[:n] < batch)).all() and (np.diff(owner[:n]) >= 0).all(), d
-        assert np.bincount(owner[:n], minlength=batch).max() <= 16, d
+        assert np.bincount(owner[:n], minlength=batch).max() <= TIGHT["capacity"], d
         if d == 0 or not n:
             continue
         parent = tree.parent[d, :n]

@@ -36,10 +36,24 @@ def test_the_cross_entropy_method_finds_an_optimum_and_repeats_itself():
 
 @pytest.mark.parametrize("engine", ["c", pytest.param("mjx", marks=pytest.mark.slow)])
 def test_tune_kick_writes_loadable_parameters_with_provenance(engine, tmp_path, monkeypatch):
+    tune_kick = _script("tune_kick", monkeypatch)
     out = tmp_path / "kick_params.json"
-    _script("tune_kick", monkeypatch).main(["--engine", engine, "--population", "2", "--generations", "1", "--seconds", "1.5",
-                               "--out", str(out)])
+    tune_kick.main(["--engine", engine, "--population", "2", "--generations", "1", "--seconds", "1.5",
+                    "--out", str(out)])
     params = kick.load_params(out)
     kick.check(params)
-    provenance = json.loads(out.read_text())["provenance"]
-    assert provenance and engine in json.dumps(provenance)
+    written = json.loads(out.read_text())
+    provenance = written["provenance"]
+    # The provenance says what ran, and its score is the one the run measured for these parameters.
+    assert provenance["engine"] == engine and provenance["script"] == "experiments/tune_kick.py"
+    assert (provenance["population"], provenance["generations"], provenance["rollout_seconds"]) == (2, 1, 1.5)
+    assert len(provenance["history"]) == 1 and provenance["history"][0]["best_score"] == provenance["score"]
+    assert np.isfinite(provenance["score"]) and set(provenance["measured"]) <= set(provenance["history"][0])
+    # Every searched parameter lies in its range; the others are the starting values.
+    base = kick.default_params()._asdict()
+    for name, value in written["params"].items():
+        if name in tune_kick.SEARCH:
+            low, high = tune_kick.SEARCH[name]
+            assert low - 1e-5 <= value <= high + 1e-5, name
+        else:
+            assert value == pytest.approx(base[name], abs=1e-5), name

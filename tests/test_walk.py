@@ -92,8 +92,9 @@ WALKS = ["straight", "backward", "side_left", "side_right", "turn_left", "turn_r
 
 @pytest.mark.parametrize("name", WALKS)
 def test_every_primitive_walks_ten_seconds(mj_model, name):
-    """No fall in 10 s; the speed has the command's sign and is within 35 % of it (these are the
-    engine's commands, whose measured effects the calibration writes into the planner's tables)."""
+    """No fall in 10 s; the speed has the command's sign and is within 12 % of it, the curve's radius within 8 %
+    (the shipped parameters, measured in the C engine: speeds 1-9 % off, the side steps the most; radii 0-5 %; the
+    calibration writes these effects into the planner's tables)."""
     command = _command(name)
     trajectory = _walk(mj_model, command)
     assert math.isnan(trajectory.fell_at), f"{name} fell at {trajectory.fell_at} s"
@@ -102,14 +103,14 @@ def test_every_primitive_walks_ten_seconds(mj_model, name):
     forward, left, turn = measured
     for axis, (want, got) in enumerate(zip(command, measured)):
         if abs(want) > 1e-6:
-            assert np.sign(got) == np.sign(want) and abs(got - want) <= 0.35 * abs(want), (name, measured)
+            assert np.sign(got) == np.sign(want) and abs(got - want) <= 0.12 * abs(want), (name, measured)
         else:
-            # No motion asked along this axis: at most a small fraction of the primitive's main speed.
-            assert abs(got) <= (0.08 if axis < 2 else 0.15), (name, measured)
+            # No motion asked along this axis: little of it (measured: at most 0.016 m/s and 0.021 rad/s).
+            assert abs(got) <= (0.03 if axis < 2 else 0.05), (name, measured)
     if name.startswith("curve"):
         radius = math.hypot(forward, left) / abs(turn)
         want = float(name.rsplit("_", 1)[1])
-        assert abs(radius - want) <= 0.2 * want, (name, radius)
+        assert abs(radius - want) <= 0.08 * want, (name, radius)
 
 
 def test_survives_a_push_while_stepping_in_place(mj_model):

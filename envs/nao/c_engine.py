@@ -9,7 +9,7 @@ import jax
 import mujoco
 import numpy as np
 
-from nao_plan.envs.nao import constants, kick, model as nao_model, motion, walk
+from nao_plan.envs.nao import base, constants, kick, model as nao_model, motion, walk
 
 
 class Trajectory(NamedTuple):
@@ -25,18 +25,16 @@ _kick_control = jax.jit(kick.control)
 _motion_control = jax.jit(motion.control)
 
 
-def torso_pose(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[float, float, float, float, float]:
-    """(x, y, yaw, height, tilt) of the torso; tilt is the angle of its z axis from the vertical."""
-    mat = data.xmat[model.body("torso").id].reshape(3, 3)
-    pos = data.xpos[model.body("torso").id]
-    return (float(pos[0]), float(pos[1]), math.atan2(mat[1, 0], mat[0, 0]), float(pos[2]),
-            math.acos(min(1.0, float(mat[2, 2]))))
+def torso_pose(data: mujoco.MjData) -> tuple[float, float, float, float, float]:
+    """(x, y, yaw, height, tilt) of the torso after the last step (`base.torso_pose` of qpos); tilt is the angle
+    of its z axis from the vertical."""
+    x, y, yaw, height, up = base.torso_pose(data.qpos)
+    return float(x), float(y), float(yaw), float(height), math.acos(min(1.0, float(up)))
 
 
-def fallen(model: mujoco.MjModel, data: mujoco.MjData) -> bool:
+def fallen(data: mujoco.MjData) -> bool:
     """Whether the torso is lower than `constants.FALL_HEIGHT` or tilted more than `constants.FALL_TILT`."""
-    _, _, _, height, tilt = torso_pose(model, data)
-    return height < constants.FALL_HEIGHT or tilt > constants.FALL_TILT
+    return bool(base.fallen(data.qpos))
 
 
 def mean_twist(base: np.ndarray) -> np.ndarray:
@@ -119,21 +117,18 @@ class Simulation:
     def __init__(self, targets, model: mujoco.MjModel | None = None, ball: tuple[float, float] | None = None,
                  pose: tuple[float, float, float] | None = None):
         self.model = nao_model.load_model() if model is None else model
+        self.addresses = base.Addresses.of(self.model)
         self.data = nao_model.standing_data(self.model)
-        self._ball = self.model.jnt_qposadr[self.model.joint("ball").id]
+        a = self.addresses
         if pose is not None:
             self.data.qpos[:2] = pose[:2]
             self.data.qpos[3:7] = (math.cos(pose[2] / 2), 0.0, 0.0, math.sin(pose[2] / 2))  # about the vertical
         if ball is not None:
-            self.data.qpos[self._ball:self._ball + 2] = ball
+            self.data.qpos[a.ball_qpos:a.ball_qpos + 2] = ball
         if pose is not None or ball is not None:
             mujoco.mj_forward(self.model, self.data)
-        self._legs = nao_model.actuator_index(self.model, constants.LEFT_LEG + constants.RIGHT_LEG)
-        self._gyro = self.model.sensor_adr[self.model.sensor("gyro").id]
-        self._substeps = round(constants.CONTROL_DT / self.model.opt.timestep)
-        self._mass = self.model.body_subtreemass[self.model.body("torso").id]
-        self.data.ctrl[self._legs] = np.asarray(targets)
-        self.gyro = self.data.sensordata[self._gyro:self._gyro + 3].copy()  # the reading a controller gets
+        self.data.ctrl[a.legs] = np.asarray(targets)
+        self.gyro = self.data.sensordata[a.gyro].copy()  # the reading a controller gets
         self.ticks = 0
 
     @property
@@ -143,36 +138,38 @@ class Simulation:
     @property
     def ball(self) -> np.ndarray:
         """The ball's centre (x, y) on the field."""
-        return self.data.qpos[self._ball:self._ball + 2].copy()
+        a = self.addresses
+        return self.data.qpos[a.ball_qpos:a.ball_qpos + 2].copy()
 
     def place_ball(self, ball: tuple[float, float]) -> None:
         """Put the ball at rest at (x, y)."""
-        self.data.qpos[self._ball:self._ball + 2] = ball
-        dof = self.model.jnt_dofadr[self.model.joint("ball").id]
-        self.data.qvel[dof:dof + 6] = 0.0
+        a = self.addresses
+        self.data.qpos[a.ball_qpos:a.ball_qpos + 2] = ball
+        self.data.qvel[a.ball_qvel:a.ball_qvel + 6] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def torso(self) -> tuple[float, float, float]:
         """The torso's (x, y, yaw)."""
-        return torso_pose(self.model, self.data)[:3]
+        return torso_pose(self.data)[:3]
 
     def seen_ball(self) -> np.ndarray:
         """The ball in the torso's yaw frame, as the motion controller takes it."""
         return np.asarray(motion.ball_in_robot_frame(self.torso(), self.ball))
 
     def fallen(self) -> bool:
-        return fallen(self.model, self.data)
+        return fallen(self.data)
 
     def tick(self, targets, push=None) -> None:
         """Hold the leg `targets` [12] for one control tick; `push` [3] N s: an impulse on the torso first."""
-        self.data.ctrl[self._legs] = np.asarray(targets)
+        a = self.addresses
+        self.data.ctrl[a.legs] = np.asarray(targets)
         if push is not None:
-            self.data.qvel[:3] += np.asarray(push) / self._mass
+            self.data.qvel[:3] += np.asarray(push) / a.torso_mass
         reading = np.zeros(3)
-        for _ in range(self._substeps):
+        for _ in range(a.substeps):
             mujoco.mj_step(self.model, self.data)
-            reading += self.data.sensordata[self._gyro:self._gyro + 3]
-        self.gyro = reading / self._substeps  # the IMU's reading: the mean rate over the tick (constants.CONTROL_DT)
+            reading += self.data.sensordata[a.gyro]
+        self.gyro = reading / a.substeps  # the IMU's reading: the mean rate over the tick (constants.CONTROL_DT)
         self.ticks += 1
 
 
@@ -186,7 +183,7 @@ def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: 
         t = (tick + 1) * constants.CONTROL_DT
         targets = controller(tick, sim.gyro, sim.seen_ball())
         sim.tick(targets, push[1] if push is not None and t - constants.CONTROL_DT < push[0] <= t else None)
-        x, y, yaw, height, _ = torso_pose(sim.model, sim.data)
+        x, y, yaw, height, _ = torso_pose(sim.data)
         times.append(t)
         bases.append((x, y, yaw))
         heights.append(height)

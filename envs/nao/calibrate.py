@@ -31,9 +31,7 @@ from nao_plan.propositions import Tolerances
 
 EFFECTS_FILE = Path(__file__).parent / "effects.json"  # shipped; written by experiments/calibrate_effects.py
 LEAD_IN = (0.5, 1.5)  # s of walking before a walking primitive, uniform
-APPROACH_SECONDS = 4.0  # s within which a kick must have begun (walked up to the ball), else it missed
 KICK_SECONDS = 12.0  # s simulated from a kick's start: the controller finishes and the ball comes to rest
-REST_SPEED = 0.01  # m/s: the ball is at rest below this speed
 
 
 class Job(NamedTuple):
@@ -91,7 +89,7 @@ def run(job: Job) -> dict:
     # Standing at the origin facing +x (the torso of `model.standing_data`), so the robot frame is the world's.
     # The kick is asked for until it begins, as an executor does (asked for after it ended, it would begin
     # another); the C engine is deterministic, so a first run finds the tick at which it begins.
-    ask = np.repeat(motion.primitive_action(job.name)[None], round(APPROACH_SECONDS / dt), 0)
+    ask = np.repeat(motion.primitive_action(job.name)[None], round(motion.APPROACH_SECONDS / dt), 0)
     trajectory, kicking = c_engine.run_actions(ask, ball=job.ball)
     if math.isfinite(trajectory.fell_at) or not kicking.any():
         return {"fell": math.isfinite(trajectory.fell_at), "missed": not kicking.any()}
@@ -109,7 +107,7 @@ def run(job: Job) -> dict:
     return {"fell": False, "missed": False, "delta": _in_frame((0.0, 0.0, 0.0), trajectory.base[ended]).tolist(),
             "duration": float(trajectory.time[ended]),
             "kick": [float(np.hypot(*travel)), float(math.atan2(travel[1], travel[0]))],
-            "ball_at_rest": bool(speed < REST_SPEED)}
+            "ball_at_rest": bool(speed < motion.REST_SPEED)}
 
 
 def effect_model(names, results_by_name: dict, provenance: dict) -> EffectModel:

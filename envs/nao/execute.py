@@ -39,7 +39,6 @@ from nao_plan.scenario import Scenario
 # than 0.13 m touches the feet while the robot walks up to it (the kick primitive's approach).  Together these
 # took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.
 EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024, tolerances=Tolerances(kick_near=0.15))
-ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
 
 _control = jax.jit(motion.control)
 
@@ -51,7 +50,7 @@ class Monitor:
     ball_moved: float = 0.15  # m
     position_drift: float = 0.30  # m
     heading_drift: float = 0.30  # rad: the planner's BallDir tolerance
-    approach_seconds: float = calibrate.APPROACH_SECONDS  # s: the calibration's kicks began within it
+    approach_seconds: float = motion.APPROACH_SECONDS  # s: the calibration's kicks began within it
     max_replans: int = 20
     max_seconds: float = 60.0  # s of physics, every plan together
 
@@ -86,95 +85,189 @@ def calibrated_planner() -> Planner:
     return Planner(calibrate.default_effects(), EXECUTION_CONFIG)
 
 
-def execute(scenario: Scenario, plan: Plan | None = None, planner: Planner | None = None,
-            monitor: Monitor = Monitor(), model: mujoco.MjModel | None = None,
-            move_ball: tuple[float, tuple[float, float]] | None = None) -> Execution:
-    """Run `plan` (default: `planner`'s plan of `scenario`) in the C engine, re-planning with `planner`
-    (default `calibrated_planner()`) as `monitor` says.  `move_ball` = (time s, (x, y)): someone puts the
-    ball elsewhere at that time (the world drifting away from the plan)."""
-    planner = calibrated_planner() if planner is None else planner
+@functools.lru_cache(maxsize=1)
+def physics_planner():
+    """The planner `execute(..., model="physics")` uses unless given one: the search tree rolled out in MuJoCo's C
+    engine, `physics_planner.PHYSICS_CONFIG`."""
+    from nao_plan.envs.nao.physics_planner import PhysicsPlanner
+
+    return PhysicsPlanner()
+
+
+MODELS = ("table", "physics")
+
+
+class _World:
+    """The robot and the ball in the C engine, run a primitive at a time as a plan's steps run, every tick
+    recorded."""
+
+    def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball):
+        self.walk_params, self.kick_params = walk.default_params(), kick.default_params()
+        self.state = motion.init(self.walk_params)
+        self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
+        self.target = np.asarray(scenario.target)
+        self.times, self.bases, self.balls = [], [], []
+        self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
+        self._move = move_ball
+
+    def advance(self, action) -> bool:
+        """One control tick; whether the robot has fallen."""
+        if self._move is not None and self.sim.time >= self._move[0]:
+            self.sim.place_ball(self._move[1])
+            self._move = None
+        self.state, targets = _control(self.walk_params, self.kick_params, self.state, action, self.sim.seen_ball(),
+                                       self.sim.gyro)
+        self.sim.tick(targets)
+        self.times.append(self.sim.time)
+        self.bases.append(self.sim.torso())
+        self.balls.append(self.sim.ball)
+        return self.sim.fallen()
+
+    def walk(self, step) -> bool:
+        """A walking primitive for its duration; whether the robot fell."""
+        action = motion.primitive_action(step.action)
+        return any(self.advance(action) for _ in range(round(step.duration / constants.CONTROL_DT)))
+
+    def kick(self, approach_seconds: float) -> str | None:
+        """The kick primitive: walk up to the ball until the kick begins, then kick.  'fell', 'late' (the kick had
+        not begun `approach_seconds` after it was asked for) or None (it was done)."""
+        action = motion.primitive_action("kick")
+        asked = self.sim.time
+        while not bool(self.state.kicking):
+            if self.sim.time - asked >= approach_seconds:
+                return "late"
+            if self.advance(action):
+                return "fell"
+        self.kick_began = len(self.balls)
+        while bool(self.state.kicking):
+            if self.advance(_REST):
+                return "fell"
+        self.kick_ended = self.sim.time
+        return None
+
+    def follow_ball(self, radius: float) -> str:
+        """After a kick, the ball followed until its path comes within `radius` of the target ('scored') or it comes
+        to rest ('missed'); 'fell' if the robot falls meanwhile."""
+        distances = np.linalg.norm(np.array(self.balls[self.kick_began:]) - self.target, axis=1)  # since it began
+        closest = float(distances.min())
+        self.closest_ball = self.balls[self.kick_began + int(np.argmin(distances))]
+        while closest > radius:
+            resting = np.linalg.norm(self.balls[-1] - self.balls[-2]) / constants.CONTROL_DT < motion.REST_SPEED
+            if resting or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS:
+                return "missed"
+            if self.advance(_REST):
+                return "fell"
+            if np.linalg.norm(self.balls[-1] - self.target) < closest:
+                closest, self.closest_ball = float(np.linalg.norm(self.balls[-1] - self.target)), self.balls[-1]
+        return "scored"
+
+
+_REST = np.zeros(4, np.float32)  # no walk, no kick: the robot stands
+
+
+def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor: Monitor = Monitor(),
+            scene: mujoco.MjModel | None = None, move_ball: tuple[float, tuple[float, float]] | None = None,
+            model: str = "table") -> Execution:
+    """Run `plan` (default: `planner`'s plan of `scenario`) in the C engine's `scene` (default the shipped one),
+    re-planning with `planner` as `monitor` says.  `model`: the planner's successor model when no planner is
+    given, 'table' (`calibrated_planner()`) or 'physics' (`physics_planner()`, which re-plans from the robot's
+    physical state as it is).  `move_ball` = (time s, (x, y)): someone puts the ball elsewhere at that time (the
+    world drifting away from the plan)."""
+    from nao_plan.envs.nao.physics_planner import PhysicsPlanner
+
+    if model not in MODELS:
+        raise ValueError(f"model: must be one of {MODELS} (got {model!r})")
+    if planner is None:
+        planner = physics_planner() if model == "physics" else calibrated_planner()
     scenario = planner.check(scenario)[0]  # bad input is refused before anything runs
     plan = planner.plan(scenario) if plan is None else plan
-    walk_params, kick_params = walk.default_params(), kick.default_params()
-    state = motion.init(walk_params)
-    sim = c_engine.Simulation(state.walk.targets, model, ball=scenario.ball, pose=scenario.robot)
+    world = _World(scenario, scene, move_ball)
     radius = planner.config.tolerances.target_radius
-    target = np.asarray(scenario.target)
-    times, bases, balls = [], [], []
-    pending_move = move_ball
-
-    def advance(action) -> bool:
-        """One control tick; whether the robot has fallen."""
-        nonlocal state, pending_move
-        if pending_move is not None and sim.time >= pending_move[0]:
-            sim.place_ball(pending_move[1])
-            pending_move = None
-        state, targets = _control(walk_params, kick_params, state, action, sim.seen_ball(), sim.gyro)
-        sim.tick(targets)
-        times.append(sim.time)
-        bases.append(sim.torso())
-        balls.append(sim.ball)
-        return sim.fallen()
+    plans, reasons = [plan], []
 
     def finish(outcome: str, kicked: bool = False, kick_ended: float = math.nan) -> Execution:
-        base = np.array(bases).reshape(-1, 3)
         return Execution(outcome=outcome, kicked_to_target=kicked, time_to_kick=kick_ended, replans=len(plans) - 1,
-                         reasons=tuple(reasons), plans=tuple(plans), time=np.array(times), base=base,
-                         ball=np.array(balls).reshape(-1, 2))
+                         reasons=tuple(reasons), plans=tuple(plans), time=np.array(world.times),
+                         base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
 
-    plans, reasons = [plan], []
-    dt = constants.CONTROL_DT
     while True:
         if not plans[-1].found:
             return finish("no_plan")
         reason = None
         for step in plans[-1].steps:
-            action = motion.primitive_action(step.action)
             if PRIMITIVES[step.action].kind != "kick":
-                for _ in range(round(step.duration / dt)):
-                    if advance(action):
-                        return finish("fell")
-                reason = _drift(monitor, step, sim)
+                if world.walk(step):
+                    return finish("fell")
+                reason = _drift(monitor, step, world.sim)
                 if reason is not None:
                     break
                 continue
-            asked = sim.time
-            while not bool(state.kicking):
-                if sim.time - asked >= monitor.approach_seconds:
-                    reason = f"the kick had not begun {monitor.approach_seconds:.1f} s after it was asked for"
-                    break
-                if advance(action):
-                    return finish("fell")
-            if reason is not None:
+            kicked = world.kick(monitor.approach_seconds)
+            if kicked == "fell":
+                return finish("fell")
+            if kicked == "late":
+                reason = f"the kick had not begun {monitor.approach_seconds:.1f} s after it was asked for"
                 break
-            began = len(balls)
-            while bool(state.kicking):
-                if advance(np.zeros(4, np.float32)):
-                    return finish("fell")
-            ended = sim.time
-            closest = float(np.min(np.linalg.norm(np.array(balls[began:]) - target, axis=1)))  # since the kick began
-            while closest > radius:
-                resting = np.linalg.norm(balls[-1] - balls[-2]) / dt < calibrate.REST_SPEED
-                if resting or sim.time - ended >= ROLL_SECONDS:
-                    return finish("missed", False, ended)
-                if advance(np.zeros(4, np.float32)):
-                    return finish("fell")
-                closest = min(closest, float(np.linalg.norm(balls[-1] - target)))
-            return finish("scored", True, ended)
+            outcome = world.follow_ball(radius)
+            if outcome == "fell":
+                return finish("fell")
+            return finish(outcome, outcome == "scored", world.kick_ended)
         if reason is None:  # a plan whose kick did not end the run: cannot happen for a plan that ends in a kick
             reason = "the plan ended without a kick"
         reasons.append(reason)
-        if np.linalg.norm(sim.ball - target) <= radius:  # the robot walked it in
+        sim = world.sim
+        if np.linalg.norm(sim.ball - world.target) <= radius:  # the robot walked it in
             return finish("scored")
         if len(plans) > monitor.max_replans or sim.time >= monitor.max_seconds:
             return finish("gave_up")
         measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
                             obstacles=scenario.obstacles)
         try:
-            plans.append(planner.plan(measured))
+            if isinstance(planner, PhysicsPlanner):  # from the world as it is, gait and all
+                robots = planner.engine.of_data([sim.data], jax.tree.map(lambda v: np.asarray(v)[None], world.state),
+                                                [sim.gyro])
+                plans.append(planner.plan_from(measured, robots))
+            else:
+                plans.append(planner.plan(measured))
         except ValueError as err:  # the world left the planner's domain (the ball off the field, say)
             reasons.append(f"could not re-plan: {err}")
             return finish("no_plan")
+
+
+@dataclasses.dataclass(frozen=True)
+class Replay:
+    """A plan run open loop in the C engine: its primitives in order from its start, nothing checked."""
+
+    outcome: str  # 'scored', 'missed', 'fell' or 'late' (a kick had not begun within its approach time)
+    kicked_to_target: bool
+    poses: np.ndarray  # [n, 3] the torso's (x, y, yaw) after each step done (a kick: once the ball was followed)
+    balls: np.ndarray  # [n, 2] the ball after each step (a kick that scored: where it passed nearest the target)
+    time: np.ndarray  # [T] s, after each control tick
+    base: np.ndarray  # [T, 3]
+    ball: np.ndarray  # [T, 2]
+
+
+def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
+           tolerances: Tolerances = EXECUTION_CONFIG.tolerances) -> Replay:
+    """Run `plan`'s primitives in order from `scenario`'s start in the C engine's `scene`, open loop (no monitor, no
+    re-plan), to compare where each step ends with where the plan predicted it (`tolerances.target_radius`: the
+    target's)."""
+    world = _World(scenario, scene, None)
+    poses, balls, outcome = [], [], "missed"
+    for step in plan.steps:
+        if PRIMITIVES[step.action].kind != "kick":
+            if world.walk(step):
+                outcome = "fell"
+                break
+        else:
+            outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius)
+            if outcome not in ("scored", "missed"):
+                break
+        poses.append(world.sim.torso())
+        balls.append(world.closest_ball if outcome == "scored" else world.sim.ball)
+    return Replay(outcome=outcome, kicked_to_target=outcome == "scored", poses=np.array(poses).reshape(-1, 3),
+                  balls=np.array(balls).reshape(-1, 2), time=np.array(world.times),
+                  base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
 
 
 def _drift(monitor: Monitor, step, sim: c_engine.Simulation) -> str | None:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from nao_plan.envs.nao import constants, kick, model as nao_model, walk
+from nao_plan.envs.nao import base, constants, kick, model as nao_model, walk
 
 
 class Rollout(NamedTuple):
@@ -24,20 +24,6 @@ class Rollout(NamedTuple):
     fell_at: jax.Array  # [] s, the first tick counted as fallen; inf if the robot stayed up
 
 
-def torso_pose(qpos):
-    """(x, y, yaw, height, cos tilt) of the free-joint torso from qpos."""
-    w, x, y, z = qpos[3], qpos[4], qpos[5], qpos[6]
-    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    up = 1 - 2 * (x * x + y * y)  # the z component of the torso's z axis
-    return qpos[0], qpos[1], yaw, qpos[2], up
-
-
-def fallen(qpos):
-    """Whether the torso is lower than `constants.FALL_HEIGHT` or tilted more than `constants.FALL_TILT`."""
-    _, _, _, height, up = torso_pose(qpos)
-    return (height < constants.FALL_HEIGHT) | (up < np.cos(constants.FALL_TILT))
-
-
 class MjxRunner:
     def __init__(self, model: mujoco.MjModel | None = None):
         from mujoco import mjx
@@ -45,19 +31,15 @@ class MjxRunner:
         self._mjx = mjx
         self.model = nao_model.load_model() if model is None else model
         self.mx = mjx.put_model(self.model)
-        self.legs = jnp.asarray(nao_model.actuator_index(self.model, constants.LEFT_LEG + constants.RIGHT_LEG))
-        adr = int(self.model.sensor_adr[self.model.sensor("gyro").id])
-        self.gyro = slice(adr, adr + 3)
-        self.substeps = round(constants.CONTROL_DT / self.model.opt.timestep)
-        self.mass = float(self.model.body_subtreemass[self.model.body("torso").id])
-        self.ball = int(self.model.jnt_qposadr[self.model.joint("ball").id])
+        self.addresses = base.Addresses.of(self.model)
         self._standing = mjx.put_data(self.model, nao_model.standing_data(self.model))
 
     def reset(self, params: walk.WalkParams):
         """The walk state, the MJX data of the standing robot and its gyro reading [3]."""
         state = walk.init(params)
-        data = self._standing.replace(ctrl=self._standing.ctrl.at[self.legs].set(state.targets))
-        return state, data, data.sensordata[self.gyro]
+        a = self.addresses
+        data = self._standing.replace(ctrl=self._standing.ctrl.at[jnp.asarray(a.legs)].set(state.targets))
+        return state, data, data.sensordata[a.gyro]
 
     def tick(self, params: walk.WalkParams, state: walk.WalkState, data, gyro, command, impulse=jnp.zeros(3)):
         """One 20 ms control tick of the walk from the gyro reading [3] of the tick before; `impulse` [3]
@@ -68,16 +50,17 @@ class MjxRunner:
     def _physics(self, data, targets, impulse):
         """The tick's physics steps: the data after them and the gyro reading, the mean rate over the tick
         (see `constants.CONTROL_DT`)."""
-        data = data.replace(ctrl=data.ctrl.at[self.legs].set(targets),
-                            qvel=data.qvel.at[:3].add(impulse / self.mass))
+        a = self.addresses
+        data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets),
+                            qvel=data.qvel.at[:3].add(impulse / a.torso_mass))
 
         def substep(_, carry):
             data, total = carry
             data = self._mjx.step(self.mx, data)
-            return data, total + data.sensordata[self.gyro]
+            return data, total + data.sensordata[a.gyro]
 
-        data, total = jax.lax.fori_loop(0, self.substeps, substep, (data, jnp.zeros(3)))
-        return data, total / self.substeps
+        data, total = jax.lax.fori_loop(0, a.substeps, substep, (data, jnp.zeros(3)))
+        return data, total / a.substeps
 
     def rollout(self, params: walk.WalkParams, commands, push_tick=-1, impulse=jnp.zeros(3)) -> Rollout:
         """Walk with `commands` [T, 3] from standing; push with `impulse` at tick `push_tick` (-1: never)."""
@@ -94,7 +77,8 @@ class MjxRunner:
         `kick.ball_spot` moved by `ball_offset` [2] (m); `ticks` control ticks in all."""
         _, data, gyro = self.reset(walk_params)
         ball = kick.ball_spot(walk_params, params, left) + ball_offset
-        data = data.replace(qpos=data.qpos.at[self.ball:self.ball + 2].set(ball))
+        b = self.addresses.ball_qpos
+        data = data.replace(qpos=data.qpos.at[b:b + 2].set(ball))
         state = kick.init(walk_params)
 
         def control(state, data, gyro, tick, _):
@@ -105,17 +89,18 @@ class MjxRunner:
 
     def _scan(self, control, state, data, gyro, inputs) -> Rollout:
         """Run `control(state, data, gyro, tick, input) -> (state, data, gyro)` over `inputs` [T, ...]."""
+        ball = self.addresses.ball_qpos
 
         def body(carry, tick_input):
             state, data, gyro, yaw, fell_at = carry
             tick, value = tick_input
             state, data, gyro = control(state, data, gyro, tick, value)
-            x, y, new_yaw, height, _ = torso_pose(data.qpos)
+            x, y, new_yaw, height, _ = base.torso_pose(data.qpos, jnp)
             yaw = yaw + jnp.arctan2(jnp.sin(new_yaw - yaw), jnp.cos(new_yaw - yaw))
             t = (tick + 1) * constants.CONTROL_DT
-            fell_at = jnp.where(fallen(data.qpos) & jnp.isinf(fell_at), t, fell_at)
+            fell_at = jnp.where(base.fallen(data.qpos, jnp) & jnp.isinf(fell_at), t, fell_at)
             return (state, data, gyro, yaw, fell_at), (jnp.stack([x, y, yaw]), height,
-                                                       data.qpos[self.ball:self.ball + 2])
+                                                       data.qpos[ball:ball + 2])
 
         ticks = jnp.arange(inputs.shape[0])
         carry = (state, data, gyro, jnp.zeros(()), jnp.array(jnp.inf))

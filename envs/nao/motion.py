@@ -28,6 +28,10 @@ SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at wh
 APPROACH_DEADBAND = 0.01  # m, the approach stops closer than this to the spot (so the walk comes to rest)
 APPROACH_LIMITS = (0.3, 0.15, 0.15)  # m/s: forward, backward, sideways, while approaching the spot
 APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot
+# How the kick primitive is run as a plan's step (the calibration, the execution and the physics-built search):
+APPROACH_SECONDS = 4.0  # s within which the kick must have begun (walked up to the ball), else it failed
+REST_SPEED = 0.01  # m/s: the kicked ball is at rest below this speed
+ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
 
 
 class MotionState(NamedTuple):

@@ -25,7 +25,7 @@ from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
 from nao_plan.effects import PRIMITIVES
-from nao_plan.envs.nao import constants, kick, model as nao_model, mjx_engine, motion, walk
+from nao_plan.envs.nao import base, constants, kick, model as nao_model, motion, walk
 
 OBSERVATION_SIZE = 17
 ACTION_SIZE = 4
@@ -54,13 +54,9 @@ class NaoSoccer(PipelineEnv):
         self._ball_range = np.asarray(ball_range, np.float32)
         if self._ball_range.shape != (2, 2) or np.any(self._ball_range[:, 0] > self._ball_range[:, 1]):
             raise ValueError(f"ball_range: expected ((x lo, x hi), (y lo, y hi)) with lo <= hi, got {ball_range}")
-        substeps = round(constants.CONTROL_DT / model.opt.timestep)
-        super().__init__(mjcf.load_model(model), backend="mjx", n_frames=substeps)
-        self._legs = jnp.asarray(nao_model.actuator_index(model, constants.LEFT_LEG + constants.RIGHT_LEG))
-        adr = int(model.sensor_adr[model.sensor("gyro").id])
-        self._gyro = slice(adr, adr + 3)
-        self._ball_qpos = int(model.jnt_qposadr[model.joint("ball").id])
-        self._ball_qvel = int(model.jnt_dofadr[model.joint("ball").id])
+        super().__init__(mjcf.load_model(model), backend="mjx", n_frames=base.Addresses.of(model).substeps)
+        a = base.Addresses.of(model)
+        self._legs, self._gyro, self._ball_qpos, self._ball_qvel = jnp.asarray(a.legs), a.gyro, a.ball_qpos, a.ball_qvel
         standing = nao_model.standing_data(model)
         self._q0, self._ctrl0 = jnp.asarray(standing.qpos), jnp.asarray(standing.ctrl)
 
@@ -106,7 +102,7 @@ class NaoSoccer(PipelineEnv):
                                                ball, state.info["gyro"])
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
         pipeline_state, gyro = self._physics(state.pipeline_state, ctrl)
-        fallen = mjx_engine.fallen(pipeline_state.qpos)
+        fallen = base.fallen(pipeline_state.qpos, jnp)
         distance = self._ball_distance(pipeline_state)
         reward = state.metrics["ball_distance"] - distance
         info = {"motion": motion_state, "gyro": gyro, "time": state.info["time"] + constants.CONTROL_DT}
@@ -131,12 +127,12 @@ class NaoSoccer(PipelineEnv):
         return jnp.hypot(ball[0] - pipeline_state.qpos[0], ball[1] - pipeline_state.qpos[1])
 
     def _ball_in_robot_frame(self, pipeline_state):
-        x, y, yaw, _, _ = mjx_engine.torso_pose(pipeline_state.qpos)
+        x, y, yaw, _, _ = base.torso_pose(pipeline_state.qpos, jnp)
         return motion.ball_in_robot_frame(jnp.stack([x, y, yaw]), self.ball_xy(pipeline_state))
 
     def _observe(self, pipeline_state, info):
         q, qd = pipeline_state.qpos, pipeline_state.qvel
-        x, y, yaw, height, _ = mjx_engine.torso_pose(q)
+        x, y, yaw, height, _ = base.torso_pose(q, jnp)
         motion_state = info["motion"]
         phase = 2 * jnp.pi * motion_state.walk.phase
         return jnp.concatenate([

@@ -1,0 +1,107 @@
+"""The physics planner: `Planner`'s interface (`plan`, `plan_batch`, `check`), its search tree rolled out in physics.
+
+Where the table planner composes each node's pose with an effect table, this one carries each node's whole
+physical state and builds every layer by rolling out the actions from it (`physics_search`), in MuJoCo's C
+engine across the cores (`engine="c"`, the choice on a CPU) or in MJX (`engine="mjx"`, for a GPU).  What it proves
+is what the physics does: its plans' predicted poses are where the rollouts took the robot, and its goals are kicks
+whose ball reached the target in physics.  It costs seconds a plan on a CPU where the table planner costs
+milliseconds; see the README for when to use which.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nao_plan import layered
+from nao_plan import schema as schema_lib
+from nao_plan.effects import PRIMITIVES, EffectModel, action_set
+from nao_plan.envs.nao import calibrate, physics_search, rollouts
+from nao_plan.planner import Plan, PlanBatch, PlannerConfig, log_survival_rates, plan_arrays, search_options
+from nao_plan.propositions import Tolerances
+from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
+
+# How the physics planner searches unless told otherwise: the full action set (the paper's six turn one way only),
+# 16 nodes per layer and scenario (each costs a rollout of every action: on a 2-core CPU a layer of 16 x 16 one-second
+# rollouts takes about 3 s), the kick zone from 0.15 m (a nearer ball touches the feet on the approach, see
+# `execute.EXECUTION_CONFIG`), depth 10, one scenario per batch call.
+PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=None, tolerances=Tolerances(kick_near=0.15),
+                               chunk=64)
+
+
+class PhysicsPlanner:
+    """A configuration, the calibrated effect table (for the primitives' names, kinds and the bound's premises) and
+    a rollout engine, checked once."""
+
+    def __init__(self, config: PlannerConfig = PHYSICS_CONFIG, engine: str | rollouts.CEngine | rollouts.MjxEngine
+                 = "c", effects: EffectModel | None = None):
+        """`engine`: 'c' (MuJoCo's C engine on every core), 'mjx', or an engine of `rollouts`; `effects`: the table
+        whose walking primitives' spread bounds what a primitive can do (default: the shipped calibration)."""
+        if config.pool is not None and config.pool < config.capacity:
+            raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
+                             f"gives every scenario room for its capacity (got {config.pool})")
+        if config.dedup_cell is not None:
+            raise ValueError("dedup_cell: must be None for the physics planner (physical states in one grid cell "
+                             f"still differ in their gait) (got {config.dedup_cell!r})")
+        library = calibrate.default_effects() if effects is None else effects
+        self.effects = library if config.actions is None else library.select(action_set(config.actions))
+        unknown = [n for n in self.effects.names if n not in PRIMITIVES]
+        if unknown:
+            raise ValueError(f"actions: the motion controller runs only {tuple(PRIMITIVES)} (got {unknown})")
+        if isinstance(engine, str) and engine not in ("c", "mjx"):
+            raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
+        self.config = config
+        self.schema = schema_lib.get(config.schema)
+        self.options = search_options(config)
+        self.reach = physics_search.physics_reach(self.effects)
+        self.model = physics_search.PhysicsModel(layered.make_rules(self.effects, self.schema, self.reach))
+        # A kick whose ball misses the target is followed to rest only where the schema lets a kick miss.
+        kick_targ = dict(self.schema.row("kick").eff).get("BallTarg")
+        self._follow_misses = kick_targ is not True
+        self._log_survival = log_survival_rates(self.effects)
+        if engine == "c":
+            engine = rollouts.CEngine()
+        elif engine == "mjx":
+            engine = rollouts.MjxEngine()
+        self.engine = engine
+
+    def check(self, scenarios) -> ScenarioBatch:
+        batch = as_batch(scenarios)
+        tol = self.config.tolerances
+        validate(batch, self.config.field, tol.target_radius, tol.robot_radius)
+        return batch
+
+    def plan(self, scenario, progress=None):
+        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them."""
+        if isinstance(scenario, Scenario):
+            return self.plan_batch(scenario, progress)[0]
+        return self.plan_batch(scenario, progress)
+
+    def plan_batch(self, scenarios, progress=None) -> PlanBatch:
+        """Plan every scenario, each from its robot standing at its pose (as `execute` starts it), in calls of
+        `config.chunk` scenarios; `progress(physics_search.LayerCost)` after each layer of each call."""
+        batch = self.check(scenarios)
+        parts = []
+        for start in range(0, len(batch), self.config.chunk):
+            part = batch.slice(start, start + self.config.chunk)
+            robots = self.engine.standing(part.robot, part.ball)
+            parts.append(self._search(part, robots, progress))
+        return PlanBatch.concatenate(parts)
+
+    def plan_from(self, scenario: Scenario, robots: rollouts.Robots, progress=None) -> Plan:
+        """A `Plan` from a robot's state in physics (`robots`, one row: the world as it is, its ball where
+        `scenario` says), e.g. to re-plan while a plan executes; `scenario.robot` is the robot's measured pose."""
+        return self._search(self.check(scenario), robots, progress)[0]
+
+    def _search(self, batch: ScenarioBatch, robots: rollouts.Robots, progress) -> PlanBatch:
+        problems = layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
+                                   target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
+        result, falls, _ = physics_search.search(
+            self.engine, self.model, problems, robots, self.effects.names, self.effects.kinds,
+            depth=self.config.depth, capacity=self.config.capacity, options=self.options,
+            follow_misses=self._follow_misses, progress=progress)
+        arrays = jax.device_get(plan_arrays(result, self._log_survival))
+        return PlanBatch(self.effects.names, start=batch.robot, falls=falls.astype(np.int32),
+                         **{k: np.asarray(v) for k, v in arrays.items()})
+

@@ -1,0 +1,224 @@
+"""Batches of NAOs in physics, advanced control tick by control tick: MuJoCo's C engine across the cores
+(`CEngine`) or MJX (`MjxEngine`), behind one interface.
+
+A tick is what `c_engine.Simulation.tick` does for one robot: the motion controller (`motion.control`, one
+jitted, vmapped call for the whole batch) turns each robot's action, its view of the ball and its gyro reading
+into leg targets; the physics runs the tick's substeps; the gyro reading for the next tick is the mean rate over
+them.  Between calls a robot is a row of host arrays (`Robots`): MuJoCo's `mjSTATE_FULLPHYSICS` vector (time, qpos,
+qvel), the motion controller's state and the gyro reading, whichever engine rolls it out.  Batches are padded to
+powers of two for the compiled parts, so that each size compiles once.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from nao_plan.envs.nao import base, kick, model as nao_model, motion, walk
+
+FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_MIN_PAD = 16  # the smallest padded batch of the compiled parts
+# The motion controller of a batch, one tick; compiled once per padded size for every engine.
+_control = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0)))
+
+
+class Robots(NamedTuple):
+    """R robots (and their balls) in physics, with their controllers' state; numpy arrays."""
+
+    physics: np.ndarray  # [R, 1 + nq + nv] float64: mjSTATE_FULLPHYSICS (time, qpos, qvel)
+    motion: motion.MotionState  # [R]
+    gyro: np.ndarray  # [R, 3] the gyro reading the next tick's control gets
+
+    def __len__(self) -> int:
+        return self.gyro.shape[0]
+
+
+class Tick(NamedTuple):
+    """What R robots are like after a tick ([R, ...]), or after each of T ticks ([T, R, ...]); numpy."""
+
+    torso: np.ndarray  # [..., R, 3] x, y, yaw
+    ball: np.ndarray  # [..., R, 2]
+    fallen: np.ndarray  # [..., R] bool
+    kicking: np.ndarray  # [..., R] bool: a kick is under way
+
+
+def take(tree, rows):
+    """The rows `rows` of every leaf of a batch."""
+    return jax.tree.map(lambda v: v[rows], tree)
+
+
+def concatenate(trees):
+    """Batches joined along their leading axis."""
+    return jax.tree.map(lambda *v: np.concatenate(v), *trees)
+
+
+def _padded(n: int) -> int:
+    return max(_MIN_PAD, 1 << (n - 1).bit_length())
+
+
+def _pad(tree, size: int):
+    """Each leaf's leading axis padded to `size` with copies of its first row."""
+    return jax.tree.map(lambda v: np.concatenate([v, np.repeat(v[:1], size - len(v), 0)]) if size > len(v) else v,
+                        tree)
+
+
+class _Engine:
+    """What the two engines share: the model, its addresses, the motions' parameters, the robots' start."""
+
+    def __init__(self, model: mujoco.MjModel | None, walk_params: walk.WalkParams | None,
+                 kick_params: kick.KickParams | None):
+        self.model = nao_model.load_model() if model is None else model
+        self.addresses = base.Addresses.of(self.model)
+        self.walk_params = walk.default_params() if walk_params is None else walk_params
+        self.kick_params = kick.default_params() if kick_params is None else kick_params
+        self._qpos = slice(1, 1 + self.model.nq)  # in mjSTATE_FULLPHYSICS
+        self._qvel = slice(1 + self.model.nq, 1 + self.model.nq + self.model.nv)
+        self._ctrl = nao_model.standing_data(self.model).ctrl.copy()  # the arms' and the head's targets
+
+    def standing_data(self, pose, ball) -> mujoco.MjData:
+        """The C engine's data of a robot standing with its torso at `pose` (x, y, yaw), the ball at `ball` (x, y),
+        the legs' servos at the walk's first targets: where `c_engine.Simulation` starts."""
+        data = nao_model.standing_data(self.model)
+        data.qpos[:2] = pose[:2]
+        data.qpos[3:7] = (math.cos(pose[2] / 2), 0.0, 0.0, math.sin(pose[2] / 2))  # about the vertical
+        a = self.addresses
+        data.qpos[a.ball_qpos:a.ball_qpos + 2] = ball
+        data.ctrl[a.legs] = np.asarray(walk.init(self.walk_params).targets)
+        mujoco.mj_forward(self.model, data)
+        return data
+
+    def of_data(self, datas, states: motion.MotionState, gyros) -> Robots:
+        """Robots from C-engine data (one each), their motion controllers' states ([R]) and gyro readings."""
+        size = mujoco.mj_stateSize(self.model, FULLPHYSICS)
+        physics = np.empty((len(datas), size))
+        for row, data in zip(physics, datas):
+            mujoco.mj_getState(self.model, data, row, FULLPHYSICS)
+        return Robots(physics=physics, motion=jax.device_get(states), gyro=np.asarray(gyros, np.float64))
+
+    def standing(self, poses, balls) -> Robots:
+        """Robots standing at `poses` [R, 3], their balls at `balls` [R, 2], about to walk."""
+        datas = [self.standing_data(p, b) for p, b in zip(np.asarray(poses, float), np.asarray(balls, float))]
+        start = motion.init(self.walk_params)
+        states = jax.tree.map(lambda v: np.repeat(np.asarray(v)[None], len(datas), 0), start)
+        return self.of_data(datas, states, [d.sensordata[self.addresses.gyro] for d in datas])
+
+    def read(self, robots: Robots) -> Tick:
+        """Where the robots and their balls are, whether they fell, whether they kick."""
+        qpos = robots.physics[:, self._qpos]
+        x, y, yaw, _, _ = base.torso_pose(qpos)
+        a = self.addresses
+        return Tick(torso=np.stack([x, y, yaw], -1), ball=qpos[:, a.ball_qpos:a.ball_qpos + 2].copy(),
+                    fallen=base.fallen(qpos), kicking=np.asarray(robots.motion.kicking))
+
+    def tick(self, robots: Robots, actions) -> tuple[Robots, Tick]:
+        """One control tick of every robot with its action [R, 4]."""
+        robots, trace = self.run(robots, actions, 1)
+        return robots, jax.tree.map(lambda v: v[0], trace)
+
+    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
+        """`ticks` control ticks of every robot, each holding its action [R, 4]; the robots after each tick."""
+        raise NotImplementedError
+
+
+class CEngine(_Engine):
+    """MuJoCo's C engine, the batch's substeps spread over `threads` cores by `mujoco.rollout`."""
+
+    def __init__(self, model: mujoco.MjModel | None = None, threads: int | None = None,
+                 walk_params: walk.WalkParams | None = None, kick_params: kick.KickParams | None = None):
+        super().__init__(model, walk_params, kick_params)
+        from mujoco import rollout
+
+        self.threads = threads or os.cpu_count() or 1
+        self._datas = [mujoco.MjData(self.model) for _ in range(self.threads)]
+        self._rollout = rollout.Rollout(nthread=self.threads)
+
+    def close(self) -> None:
+        self._rollout.close()
+
+    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
+        count, size = len(robots), _padded(len(robots))
+        actions = np.asarray(actions, np.float32)
+        a, steps = self.addresses, self.addresses.substeps
+        ctrl = np.repeat(self._ctrl[None], count, 0)
+        trace = []
+        for _ in range(ticks):
+            now = self.read(robots)
+            seen = _seen(now)
+            state, targets = jax.device_get(_control(
+                self.walk_params, self.kick_params, _pad(robots.motion, size), _pad(actions, size),
+                _pad(seen.astype(np.float32), size), _pad(robots.gyro.astype(np.float32), size)))
+            ctrl[:, a.legs] = targets[:count]
+            states, sensors = self._rollout.rollout(self.model, self._datas, robots.physics,
+                                                    np.repeat(ctrl[:, None], steps, 1), nstep=steps)
+            robots = Robots(physics=states[:, -1], motion=take(state, slice(0, count)),
+                            gyro=sensors[:, :, a.gyro].mean(1))
+            trace.append(self.read(robots))
+        return robots, jax.tree.map(lambda *v: np.stack(v), *trace)
+
+
+def _seen(now: Tick) -> np.ndarray:
+    """[R, 2] each robot's ball in its torso's yaw frame (`motion.ball_in_robot_frame`, in numpy)."""
+    c, s = np.cos(now.torso[:, 2]), np.sin(now.torso[:, 2])
+    d = now.ball - now.torso[:, :2]
+    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]], -1)
+
+
+class MjxEngine(_Engine):
+    """MJX: a run of ticks of the whole (padded) batch is one jitted call, the controller and the substeps
+    together, on the default device."""
+
+    def __init__(self, model: mujoco.MjModel | None = None, walk_params: walk.WalkParams | None = None,
+                 kick_params: kick.KickParams | None = None):
+        super().__init__(model, walk_params, kick_params)
+        from mujoco import mjx
+
+        self._mjx = mjx
+        self.mx = mjx.put_model(self.model)
+        self._template = mjx.put_data(self.model, nao_model.standing_data(self.model))
+        self._runs = {}  # ticks -> the compiled run
+
+    def _one(self, physics, state: motion.MotionState, action, gyro, ticks: int):
+        a = self.addresses
+        data = self._template.replace(time=physics[0], qpos=physics[self._qpos], qvel=physics[self._qvel])
+
+        def one_tick(carry, _):
+            data, state, gyro = carry
+            x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
+            ball = data.qpos[a.ball_qpos:a.ball_qpos + 2]
+            state, targets = motion.control(self.walk_params, self.kick_params, state, action,
+                                            motion.ball_in_robot_frame(jnp.stack([x, y, yaw]), ball), gyro)
+            data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets))
+
+            def substep(_, inner):
+                data, total = inner
+                data = self._mjx.step(self.mx, data)
+                return data, total + data.sensordata[a.gyro]
+
+            data, total = jax.lax.fori_loop(0, a.substeps, substep, (data, jnp.zeros(3)))
+            x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
+            seen = Tick(torso=jnp.stack([x, y, yaw]), ball=data.qpos[a.ball_qpos:a.ball_qpos + 2],
+                        fallen=base.fallen(data.qpos, jnp), kicking=state.kicking)
+            return (data, state, total / a.substeps), seen
+
+        (data, state, gyro), trace = jax.lax.scan(one_tick, (data, state, gyro), None, length=ticks)
+        physics = jnp.concatenate([jnp.reshape(data.time, (1,)), data.qpos, data.qvel])
+        return physics, state, gyro, trace
+
+    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
+        if ticks not in self._runs:
+            self._runs[ticks] = jax.jit(jax.vmap(lambda p, s, u, g: self._one(p, s, u, g, ticks)))
+        count, size = len(robots), _padded(len(robots))
+        padded = _pad(robots, size)
+        physics, state, gyro, trace = jax.device_get(self._runs[ticks](
+            padded.physics.astype(np.float32), padded.motion, _pad(np.asarray(actions, np.float32), size),
+            padded.gyro.astype(np.float32)))
+        robots = Robots(physics=np.asarray(physics[:count], np.float64), motion=take(state, slice(0, count)),
+                        gyro=np.asarray(gyro[:count], np.float64))
+        # The trace is [R, T, ...] from the vmap; [T, R, ...] as the interface has it.
+        return robots, jax.tree.map(lambda v: np.swapaxes(v[:count], 0, 1), trace)

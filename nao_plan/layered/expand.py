@@ -1,0 +1,127 @@
+"""Expansion: every action applied to every node of a layer, the successors judged by the rules.
+
+The successor model says where each action takes each node (`Successors`); what follows is the same for every
+model: the propositions evaluated on the successor's pose and ball, the schema's preconditions and guaranteed
+effects, the obstacles along the robot's path and the kicked ball's, and the bound.  The successors come out as
+[A, N] arrays from a `lax.scan` over the actions, because its outputs are arrays in memory: XLA on a CPU otherwise
+fuses each successor's arithmetic into every consumer of its results and recomputes it there (about four times
+the work).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from nao_plan import geometry, propositions
+from nao_plan.layered.bound import actions_to_go
+from nao_plan.layered.rules import Rules
+from nao_plan.layered.types import BIG, Layer, Nodes, Problem, SearchOptions, Successors
+from nao_plan.schema import FREE, KEEP, SET_TRUE
+
+
+class Expansion(NamedTuple):
+    """A layer's successors, [A, N] each (action-major: row a holds action a applied to every slot); [A] where the
+    model gives one value per action."""
+
+    x: jax.Array
+    y: jax.Array
+    theta: jax.Array
+    turn_cos: jax.Array  # [A, N] or [A]: the heading change's cosine
+    turn_sin: jax.Array  # [A, N] or [A]
+    ball_x: jax.Array
+    ball_y: jax.Array
+    ha: jax.Array  # bool, HaBall
+    dr: jax.Array  # bool, BallDir
+    tg: jax.Array  # bool, BallTarg
+    allowed: jax.Array  # bool: a successor of the model that the rules allow
+    priority: jax.Array  # int32: depth plus bound; BIG where not allowed
+    duration: jax.Array  # [A, N] or [A] s
+
+    def per_successor(self, field: str, node=None, action=None):
+        """`field` [A, N] (broadcast from [A] where per action); at (`action`, `node`) if given."""
+        value = getattr(self, field)
+        if action is None:
+            return value if value.ndim == 2 else jnp.broadcast_to(value[:, None], self.x.shape)
+        return value[action, node] if value.ndim == 2 else value[action]
+
+
+def _action_rules(rules: Rules) -> dict:
+    """The rules per action, [A] each, split by proposition so that every array of the scan's step is [N]."""
+    rows = dict(is_kick=rules.is_kick)
+    for p in range(rules.pre_mask.shape[1]):
+        rows[f"pre_mask{p}"], rows[f"pre_value{p}"] = rules.pre_mask[:, p], rules.pre_value[:, p]
+        rows[f"eff_code{p}"] = rules.eff_code[:, p]
+    return rows
+
+
+def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstacles, to_target, succ: Successors,
+           act: dict, kick: bool):
+    """The successors of one action ([N] each): propositions, whether the rules allow each, and its bound.
+    `obstacles`: (x, y, radius) [N, K] each, of the node's scenario."""
+    tol = options.tolerances
+    # The successor's heading by rotation: no trigonometric call per node.
+    cos = nodes.cos * succ.turn_cos - nodes.sin * succ.turn_sin
+    sin = nodes.sin * succ.turn_cos + nodes.cos * succ.turn_sin
+    tx, ty = nodes.target_x, nodes.target_y
+    if kick or to_target is None:  # the ball may have moved
+        to_target = propositions.ball_to_target(succ.ball_x, succ.ball_y, tx, ty)
+    new_props = propositions.evaluate(succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, tx, ty, tol, to_target)
+    allowed = expanding & succ.done
+    for p, (old, new) in enumerate(zip((nodes.ha, nodes.dr, nodes.tg), new_props)):
+        allowed &= ~act[f"pre_mask{p}"] | (old == act[f"pre_value{p}"])
+        code = act[f"eff_code{p}"]
+        # KEEP: unchanged; SET_*: the guaranteed value; FREE: the geometry decides.
+        allowed &= (code == FREE) | (new == jnp.where(code == KEEP, old, code == SET_TRUE))
+
+    ox, oy, radius = obstacles
+    active = radius > 0  # radius 0 pads a batch to a common obstacle count
+    gaps_sq = (jnp.square(succ.path_x[:, :, None] - ox[:, None, :])
+               + jnp.square(succ.path_y[:, :, None] - oy[:, None, :]))  # [N, S, K]
+    allowed &= jnp.all(~active[:, None, :] | (gaps_sq > jnp.square(radius[:, None, :] + tol.robot_radius)), (1, 2))
+    if kick:  # and the ball's path
+        start = jnp.stack([nodes.ball_x, nodes.ball_y], -1)
+        end = jnp.stack([succ.ball_x, succ.ball_y], -1)
+        ball_gaps = jax.vmap(jax.vmap(geometry.segment_distance, (None, None, 0)))(start, end, jnp.stack([ox, oy], -1))
+        allowed &= jnp.all(~active | (ball_gaps > radius + tol.ball_radius), 1)
+    bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11)(
+        rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1],
+        to_target[2], *new_props)
+    return new_props, allowed, bound
+
+
+def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expanding, d, inputs) -> Expansion:
+    """The successors of every slot of `layer` at depth `d` by every action of `model` ([A, N] arrays).
+
+    `expanding` [N]: the slots whose successors are wanted (valid, of a scenario still searching); `inputs`: the
+    model's per-action inputs, a pytree with a leading [A] axis (`model.action_inputs()` for the table model).
+    """
+    batch = problems.robot.shape[0]
+    of = jnp.minimum(jnp.where(layer.valid, layer.scenario, batch), batch - 1)  # a gather index for every slot
+    nodes = Nodes.of(layer, problems.target[of])
+    obstacles = tuple(problems.obstacles[of][..., i] for i in range(3))  # [N, K] each
+    # A model whose walks leave the ball where it is: their successors reuse the node's ball terms.
+    to_target = None if model.walks_move_ball else propositions.ball_to_target(
+        nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
+
+    def one_action(_, xs):
+        act, model_inputs = xs
+
+        def successors(kick: bool):
+            succ = model.successors(nodes, model_inputs, kick, options)
+            props, allowed, bound = _judge(model.rules, options, nodes, expanding, obstacles, to_target, succ, act,
+                                           kick)
+            # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
+            # bound: a second one (whether it is kept) would have XLA compute the bound twice.
+            return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,
+                             ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0], dr=props[1], tg=props[2],
+                             allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
+                             duration=succ.duration)
+
+        # One branch runs per action: a walk's skips the kicked ball's arithmetic.
+        return None, jax.lax.cond(act["is_kick"], lambda: successors(True), lambda: successors(False))
+
+    _, expansion = jax.lax.scan(one_action, None, (_action_rules(model.rules), inputs))
+    return expansion

@@ -1,0 +1,243 @@
+"""Selection and compaction: from a layer's successors ([A, N]) to the next layer's `pool` slots.
+
+Per scenario: its best goal (shortest elapsed time, then the ball nearest the target, both at the resolution of
+`TIE_SECONDS` and `TIE_METRES`, then pool order); at most `capacity` successors, smallest depth-plus-bound first;
+and at most `pool` for the whole batch.  "Pool order" is node-major (slot, then action), which keeps each
+scenario's successors together, as its slots are.  The work on all M = N * A successors is a few elementwise
+passes: what is reduced per scenario is reduced over each slot's actions first, ranks in pool order come from a
+prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
+`lax.cond` branches only when they occur.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from nao_plan.layered.expand import Expansion
+from nao_plan.layered.types import BIG, NO_ACTION, NO_PARENT, NO_SCENARIO, TIE_METRES, TIE_SECONDS, Layer, \
+    SearchOptions
+
+
+class Selection(NamedTuple):
+    """The next layer, where its slots came from, and what the selection found and dropped per scenario."""
+
+    layer: Layer
+    source_node: jax.Array  # [pool] int32: the slot of the layer above each slot's node came from
+    source_action: jax.Array  # [pool] int32: by this action (both 0 where the slot is empty)
+    found: jax.Array  # [B] bool: the scenario's first goal is in this layer
+    goal_slot: jax.Array  # [B] int32: its best goal's slot in the next layer (0 where none)
+    dropped: jax.Array  # [B] int32: the smallest depth-plus-bound dropped for capacity or pool; BIG if none
+    pool_dropped: jax.Array  # [B] int32: the same for lack of pool room alone
+    expanded: jax.Array  # [B] int32: nodes expanded
+    generated: jax.Array  # [B] int32: successors the rules allowed
+    alive: jax.Array  # [B] bool: the scenario has a node in the next layer
+
+
+def _prefix_sum(mask):
+    """Inclusive prefix sum (int32) of a 1-D mask.  A scan of adds: XLA's cumsum (a reduce-window) costs
+    about three times as much on a CPU."""
+    return jax.lax.associative_scan(jnp.add, mask.astype(jnp.int32))
+
+
+def _fill(counts, limit):
+    """For each row of `counts` [S, L] (items per priority level) and its `limit` ([S] or one for all): the level at
+    which the limit runs out (every item below it fits; L if all fit) and the room left for that level, both [S]."""
+    cum = jnp.cumsum(counts, axis=1)  # [S, L], L small
+    limit = jnp.broadcast_to(limit, counts.shape[:1])
+    threshold = jnp.sum(cum <= limit[:, None], axis=1)
+    used = jnp.where(threshold > 0, jnp.take_along_axis(cum, jnp.maximum(threshold - 1, 0)[:, None], 1)[:, 0], 0)
+    return threshold, limit - used
+
+
+def _duplicates(options: SearchOptions, expansion: Expansion, flat, owner, elapsed, keep):
+    """[M] bool (flat, node-major, as `flat` [A, N] -> [M] orders them): kept successors of which another of the
+    same scenario, in the same grid cell with the same propositions and ball cell, is faster, or as fast and
+    earlier.
+
+    By hashing the cells into a table of >= 2M slots.  A slot's winner (its
+    fastest, then earliest, successor) settles its own cell exactly; the
+    successors of other cells in that slot are hashed again, with another
+    seed, until none is left.  Every round settles at least the winner's cell,
+    so the loop ends, and the answer does not depend on what else is in the
+    table (it would if a collision simply kept both, as a single round must).
+    """
+    cell_xy, cell_th = options.dedup_cell
+    n = elapsed.shape[0]
+    e = expansion
+    cells = [owner] + [flat(jnp.floor(v / cell).astype(jnp.int32)) for v, cell in (
+        (e.x, cell_xy), (e.y, cell_xy), (e.theta, cell_th), (e.ball_x, cell_xy), (e.ball_y, cell_xy))]
+    cells.append(flat(e.ha.astype(jnp.int32) + 2 * e.dr.astype(jnp.int32) + 4 * e.tg.astype(jnp.int32)))
+    size = 1 << max(1, (2 * n - 1).bit_length())
+    index = jnp.arange(n, dtype=jnp.int32)
+
+    def digest(seed):
+        h = jnp.full(n, seed, jnp.uint32) * jnp.uint32(0x9E3779B9)
+        for cell in cells:  # boost::hash_combine, then murmur3's finaliser
+            h = h ^ (cell.astype(jnp.uint32) + jnp.uint32(0x9E3779B9) + (h << 6) + (h >> 2))
+        h = (h ^ (h >> 16)) * jnp.uint32(0x85EBCA6B)
+        h = (h ^ (h >> 13)) * jnp.uint32(0xC2B2AE35)
+        return h ^ (h >> 16)
+
+    def one_round(carry):
+        seed, pending, duplicate = carry
+        slot = jnp.where(pending, (digest(seed) & jnp.uint32(size - 1)).astype(jnp.int32), size)
+        at = jnp.minimum(slot, size - 1)
+        fastest = jnp.full(size, jnp.inf).at[slot].min(elapsed, mode="drop")
+        tied = pending & (elapsed == fastest[at])
+        winner = jnp.full(size, n, jnp.int32).at[jnp.where(tied, slot, size)].min(index, mode="drop")[at]
+        w = jnp.minimum(winner, n - 1)
+        settled = pending & functools.reduce(jnp.logical_and, [cell[w] == cell for cell in cells])
+        return seed + 1, pending & ~settled, duplicate | (settled & (winner != index))
+
+    _, _, duplicate = jax.lax.while_loop(lambda c: jnp.any(c[1]), one_round, (jnp.uint32(1), keep, jnp.zeros(n, bool)))
+    return duplicate
+
+
+def _rank_in_pool_order(mask):
+    """[A, N] int32: each True entry's 1-based rank among the True entries of `mask` [A, N] in pool order
+    (node-major: slot, then action).  A prefix sum over the N slots and a running sum over the A actions,
+    not a prefix sum over all N * A successors."""
+    rows = [mask[0].astype(jnp.int32)]
+    for a in range(1, mask.shape[0]):
+        rows.append(rows[-1] + mask[a])
+    within = jnp.stack(rows)  # [A, N]: up to and including this action, in this slot
+    return (_prefix_sum(within[-1]) - within[-1])[None, :] + within
+
+
+def _slot_min(value, mask):
+    """[N]: the least `value` [A, N] over each slot's actions where `mask`; BIG where none."""
+    return functools.reduce(jnp.minimum, [jnp.where(mask[a], value[a], BIG) for a in range(value.shape[0])])
+
+
+def _cap_per_scenario(priority, keep, slot_owner, limit, levels: int):
+    """At most `limit[b]` of scenario b's kept successors, smallest priority first, then in pool order.
+
+    [A, N] arrays, `slot_owner` [N]: each slot's scenario (the batch size where none); the slots are grouped
+    by scenario.  Returns the chosen ones and, per scenario, the smallest priority dropped (BIG if none).
+    What depends on the scenario is gathered per slot ([N]), not per successor.
+    """
+    batch = limit.shape[0]
+    counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, slot_owner[None, :], batch) * levels
+                                                     + priority].add(1, mode="drop").reshape(batch, levels)
+    threshold, room = _fill(counts, limit)  # [B]
+    at_counts = jnp.where(threshold < levels, jnp.take_along_axis(
+        counts, jnp.minimum(threshold, levels - 1)[:, None], 1)[:, 0], 0)
+    of = jnp.minimum(slot_owner, batch - 1)
+    slot_threshold, slot_room = threshold[of][None, :], room[of][None, :]  # [1, N]
+    slot_before = (jnp.cumsum(at_counts) - at_counts)[of][None, :]  # at-threshold successors of earlier scenarios
+    at = keep & (priority == slot_threshold)
+    rank = _rank_in_pool_order(at) - slot_before  # 1-based, within the scenario
+    chosen = keep & ((priority < slot_threshold) | (at & (rank <= slot_room)))
+    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, keep & ~chosen), mode="drop")
+    return chosen, dropped
+
+
+def _cap_pool(priority, chosen, slot_owner, limit, batch: int, levels: int):
+    """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
+    first).  [A, N] arrays; returns the selected ones and the smallest priority dropped per scenario."""
+    counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
+    threshold, room = _fill(counts[None], limit)
+    at = chosen & (priority == threshold[0])
+    selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
+    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, chosen & ~selected),
+                                                                 mode="drop")
+    return selected, dropped
+
+
+def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion, target, *, depth: int,
+           capacity: int, pool: int) -> Selection:
+    """The next layer of every scenario of a batch (`pool` slots) from `expansion`, the successors of `layer`'s
+    N slots; `expanding` [N]: the slots that were expanded; `target` [B, 2] the scenarios' targets."""
+    batch = target.shape[0]
+    num_actions, slots = expansion.x.shape
+    levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
+    slot_owner = jnp.where(layer.valid, layer.scenario, batch)  # [N]; batch: no scenario
+    of = jnp.minimum(slot_owner, batch - 1)
+    keep_all = expansion.priority <= depth
+    rows = range(num_actions)
+    # Each node's best goal: shortest elapsed time, then the ball nearest the target (both at the resolution of
+    # TIE_SECONDS and TIE_METRES), then the lowest action.
+    is_goal = keep_all & expansion.tg
+    elapsed = layer.elapsed[None, :] + expansion.per_successor("duration")  # [A, N]
+    goal_time = jnp.where(is_goal, jnp.round(elapsed * (1 / TIE_SECONDS)), jnp.inf)
+    node_time = functools.reduce(jnp.minimum, [goal_time[a] for a in rows])
+    goal_miss = jnp.where(goal_time == node_time[None, :], jnp.round(jnp.sqrt(
+        jnp.square(expansion.ball_x - target[of][None, :, 0]) + jnp.square(expansion.ball_y - target[of][None, :, 1]))
+        * (1 / TIE_METRES)), jnp.inf)
+    node_miss = functools.reduce(jnp.minimum, [goal_miss[a] for a in rows])
+    node_action = jnp.zeros(slots, jnp.int32)
+    for a in reversed(rows):  # the lowest action that attains both
+        node_action = jnp.where(goal_miss[a] == node_miss, a, node_action)
+    node_kept = functools.reduce(jnp.add, [keep_all[a].astype(jnp.int32) for a in rows])
+    node_generated = functools.reduce(jnp.add, [expansion.allowed[a].astype(jnp.int32) for a in rows])
+    keep = keep_all
+    if options.dedup_cell is not None:
+        flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
+        owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [A, N]
+        duplicate = _duplicates(options, expansion, flat, flat(owner), flat(elapsed), flat(keep))
+        # Goals are never expanded, so only the others need it (and the best goal above stays the best).
+        keep = keep & ~(duplicate.reshape(slots, num_actions).T & ~expansion.tg)
+
+    # Each scenario's best goal: its nodes' best goals reduced by time, then miss, then pool order.
+    has_goal = node_time < jnp.inf
+    per_scenario_min = lambda mask, value, fill: jnp.full(batch, fill, value.dtype).at[
+        jnp.where(mask, slot_owner, batch)].min(value, mode="drop")
+    timely = has_goal & (node_time == per_scenario_min(has_goal, node_time, jnp.inf)[of])
+    nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
+    best_node = per_scenario_min(nearest, jnp.arange(slots, dtype=jnp.int32), slots)  # [B]
+    found = best_node < slots
+    best_action = node_action[jnp.minimum(best_node, slots - 1)]  # [B]; its slot: best_node (`slots`: none)
+
+    # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
+    # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
+    # selection, in a slot held back for it.
+    in_goal_layer = jnp.append(found, False)[slot_owner]  # [N]
+    priority = jnp.where(keep, jnp.where(in_goal_layer[None, :], levels - 1, expansion.priority), 0)
+    kept = jnp.zeros(batch, jnp.int32).at[slot_owner].add(node_kept, mode="drop")  # before duplicates: a bound
+    limit = capacity - found.astype(jnp.int32)  # [B]
+    room = pool - jnp.sum(found)
+    no_drops = jnp.full(batch, BIG, jnp.int32)
+    chosen, dropped = jax.lax.cond(
+        jnp.any(kept > limit), lambda: _cap_per_scenario(priority, keep, slot_owner, limit, levels),
+        lambda: (keep, no_drops))
+    selected, pool_dropped = jax.lax.cond(
+        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, slot_owner, room, batch, levels),
+        lambda: (chosen, no_drops))
+    selected = selected.at[best_action, best_node].set(True, mode="drop")
+
+    # Compaction: slot j of the next layer takes the (j + 1)-th selected successor in pool order.
+    position = _rank_in_pool_order(selected)  # [A, N]
+    index = (jnp.arange(slots, dtype=jnp.int32)[None, :] * num_actions
+             + jnp.arange(num_actions, dtype=jnp.int32)[:, None])  # [A, N]: the node-major flat index
+    source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(index, mode="drop")
+    filled = jnp.arange(pool) < jnp.sum(selected)
+    src_action, src_node = source % num_actions, source // num_actions
+    gather = lambda fields, fill: jnp.where(filled[:, None], jnp.stack([f[src_action, src_node] for f in fields], -1),
+                                            fill)
+    e = expansion
+    # The successors' heading: the parent's rotated by the heading change.
+    turn_c, turn_s = e.per_successor("turn_cos", src_node, src_action), e.per_successor("turn_sin", src_node,
+                                                                                          src_action)
+    parent_c, parent_s = layer.heading[src_node, 0], layer.heading[src_node, 1]
+    heading = jnp.where(filled[:, None], jnp.stack([parent_c * turn_c - parent_s * turn_s,
+                                                    parent_s * turn_c + parent_c * turn_s], -1), jnp.array([1.0, 0.0]))
+    next_layer = Layer(scenario=jnp.where(filled, slot_owner[src_node], NO_SCENARIO),
+                       pose=gather((e.x, e.y, e.theta), 0.0), heading=heading,
+                       ball=gather((e.ball_x, e.ball_y), 0.0), props=gather((e.ha, e.dr, e.tg), False),
+                       elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
+                       parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
+                       valid=filled)
+    goal_slot = jnp.where(found, position[best_action, jnp.minimum(best_node, slots - 1)] - 1, 0)
+    # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
+    dropped = jnp.where(found, BIG, dropped)
+    pool_dropped = jnp.where(found, BIG, pool_dropped)
+    count = lambda mask, owners, weight=1: jnp.zeros(batch, jnp.int32).at[jnp.where(mask, owners, batch)].add(
+        weight, mode="drop")
+    return Selection(layer=next_layer, source_node=src_node, source_action=src_action, found=found, goal_slot=goal_slot,
+                     dropped=dropped, pool_dropped=pool_dropped, expanded=count(expanding, slot_owner),
+                     generated=count(expanding, slot_owner, node_generated),
+                     alive=count(filled, next_layer.scenario) > 0)

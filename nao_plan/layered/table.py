@@ -1,0 +1,74 @@
+"""The table successor model: each node's pose composed with an effect table's mean displacement.
+
+Microseconds a node, so that a plan fits into a 20 ms control cycle.  Between the nodes' poses the robot is
+taken to hold the constant twist that produces the mean displacement (the path the obstacles are checked
+against).  A kick leaves the robot where it stands and sends the ball along the heading plus the kick's direction
+offset, for its travel distance; a ball whose path passes within the target's radius stops there.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nao_plan import geometry, propositions
+from nao_plan.effects import EffectModel, displacement_twist, twist_displacement
+from nao_plan.layered.bound import Reach
+from nao_plan.layered.rules import Rules, make_rules
+from nao_plan.layered.types import Nodes, SearchOptions, Successors, pytree_dataclass
+from nao_plan.schema import Schema
+
+PATH_SAMPLES = 4  # points along each primitive's path checked against obstacles
+
+
+@pytree_dataclass
+class TableModel:
+    """An effect table of A actions as device arrays, and the rules its successors are judged by."""
+
+    rules: Rules
+    delta: jax.Array  # [A, 3] mean displacement in the robot frame
+    turn_cs: jax.Array  # [A, 2] cosine and sine of each primitive's heading change
+    kick_cs: jax.Array  # [A, 2] cosine and sine of each kick's direction offset
+    duration: jax.Array  # [A] s
+    kick_distance: jax.Array  # [A] m, each kick's ball travel
+    path: jax.Array  # [A, S, 3] poses along the primitive, in the robot frame at its start
+
+    walks_move_ball = False  # only a kick moves the ball (the search then reuses a node's ball terms for its walks)
+
+    def action_inputs(self) -> dict:
+        """Per-action scalars, [A] each (and [A, S] paths), scanned over by the search: each action's numbers are
+        then scalars of the scan's step (no per-element gathers)."""
+        return dict(dx=self.delta[:, 0], dy=self.delta[:, 1], dth=self.delta[:, 2], turn_c=self.turn_cs[:, 0],
+                    turn_s=self.turn_cs[:, 1], kick_c=self.kick_cs[:, 0], kick_s=self.kick_cs[:, 1],
+                    kick_distance=self.kick_distance, duration=self.duration, path_x=self.path[..., 0],
+                    path_y=self.path[..., 1])
+
+    def successors(self, nodes: Nodes, act: dict, kick: bool, options: SearchOptions) -> Successors:
+        """One action (`act`: its scalars from `action_inputs`) applied to every node; `kick`: the action is a kick
+        (static)."""
+        x, y, c, s = nodes.x, nodes.y, nodes.cos, nodes.sin
+        nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
+        if kick:
+            nbx, nby = propositions.kicked_ball(nodes.ball_x, nodes.ball_y, c * act["kick_c"] - s * act["kick_s"],
+                                                s * act["kick_c"] + c * act["kick_s"], act["kick_distance"],
+                                                nodes.target_x, nodes.target_y, options.tolerances)
+        else:
+            nbx, nby = nodes.ball_x, nodes.ball_y
+        px = x[:, None] + c[:, None] * act["path_x"][None] - s[:, None] * act["path_y"][None]  # [N, S]
+        py = y[:, None] + s[:, None] * act["path_x"][None] + c[:, None] * act["path_y"][None]
+        return Successors(x=nx, y=ny, theta=geometry.wrap_near(nodes.theta + act["dth"]), turn_cos=act["turn_c"],
+                          turn_sin=act["turn_s"], ball_x=nbx, ball_y=nby, done=jnp.ones_like(nodes.ha),
+                          duration=act["duration"], path_x=px, path_y=py)
+
+
+def make_model(effects: EffectModel, schema: Schema) -> TableModel:
+    """The table model of an effect table under a schema, built once per table and schema."""
+    fractions = np.arange(1, PATH_SAMPLES + 1) / PATH_SAMPLES
+    # Intermediate poses: the constant twist that produces the mean displacement, held for part of the time.
+    path = np.stack([[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in effects.mean])
+    f32 = lambda a: jnp.asarray(a, jnp.float32)
+    cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], 1))
+    return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects)), delta=f32(effects.mean),
+                      turn_cs=cos_sin(effects.mean[:, 2]), kick_cs=cos_sin(effects.kick[:, 1]),
+                      duration=f32(effects.duration), kick_distance=f32(effects.kick[:, 0]), path=f32(path))

@@ -1,0 +1,126 @@
+"""The search tree built from physics (`nao_plan.envs.nao.physics_search`): small cases, behaviour not figures.
+
+A robot one straight walk and a kick from scoring is planned in physics, the plan replayed in the C engine and
+executed with the monitor; the two rollout engines give the same successors; no rollout beats the bound's premises;
+a robot that falls gives no successor and is counted; bad input is refused before anything runs.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from nao_plan import Scenario
+from nao_plan.envs import execute, replay
+from nao_plan.envs.nao import model as nao_model, physics_search, rollouts
+from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
+
+ONE_STEP = Scenario(robot=(-0.75, 0.0, 0.0), ball=(0.0, 0.0), target=(4.5, 0.0))  # straight, then kick
+SMALL = dataclasses.replace(PHYSICS_CONFIG, depth=2, capacity=8)
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return PhysicsPlanner(SMALL)
+
+
+@pytest.fixture(scope="module")
+def one_step_plan(planner):
+    return planner.plan(ONE_STEP)
+
+
+def test_a_straight_walk_and_a_kick_are_planned_in_physics(one_step_plan):
+    plan = one_step_plan
+    assert plan.status == "planned" and plan.actions == ("straight", "kick"), plan
+    # The prediction is physics: the straight walk covers what the robot walks in a second from standing (about
+    # 0.35 m, where the analytic table says 0.6), and the kick's ball ends within the target's radius.
+    walked = math.hypot(plan.steps[0].pose[0] - ONE_STEP.robot[0], plan.steps[0].pose[1] - ONE_STEP.robot[1])
+    assert 0.25 < walked < 0.5, walked
+    assert math.dist(plan.steps[-1].ball, ONE_STEP.target) <= SMALL.tolerances.target_radius
+    assert plan.steps[-1].propositions["BallTarg"] and plan.falls == 0
+    assert plan.duration > 1.0 + 1.5  # the kick's approach and swing take their time in physics
+
+
+def test_the_plan_replays_in_the_c_engine_as_predicted(one_step_plan):
+    """Open loop, the plan's primitives in order from the same start: the robot ends each step where the search
+    said, and the ball reaches the target."""
+    replayed = replay(ONE_STEP, one_step_plan)
+    assert replayed.outcome == "scored" and replayed.kicked_to_target
+    predicted = np.array([s.pose for s in one_step_plan.steps])
+    np.testing.assert_allclose(replayed.poses[:, :2], predicted[:, :2], atol=0.03)
+    np.testing.assert_allclose(np.remainder(replayed.poses[:, 2] - predicted[:, 2] + np.pi, 2 * np.pi) - np.pi, 0,
+                               atol=0.03)
+
+
+def test_execute_plans_and_replans_in_physics(monkeypatch, planner):
+    """`execute(..., model="physics")`: the plan comes from the physics planner; the monitor's re-plan too, from the
+    robot's physical state as it is (here a ball moved during the walk)."""
+    from nao_plan.envs.nao import execute as execute_module
+
+    monkeypatch.setattr(execute_module, "physics_planner", lambda: planner)
+    run = execute(ONE_STEP, model="physics", move_ball=(0.5, (0.1, 0.15)))
+    assert run.replans >= 1 and run.reasons[0].startswith("the ball lay"), run.reasons
+    assert all(p.falls == 0 for p in run.plans) and run.plans[1].steps[-1].action == "kick"
+    assert run.outcome == "scored", (run.outcome, run.reasons)
+    with pytest.raises(ValueError, match="model: must be one of"):
+        execute(ONE_STEP, model="analytic")
+
+
+def test_both_rollout_engines_give_the_same_successors():
+    """MJX and the C engine, from the same walking states: within the MJX-vs-C tolerance of test_soccer_env."""
+    c, mjx = rollouts.CEngine(), rollouts.MjxEngine()
+    start = c.standing(np.array([[0.0, 0.0, 0.0], [1.0, -1.0, 2.0]]), np.array([[4.0, 4.0], [-3.0, 3.0]]))
+    names = ["straight", "turn_left"]
+    by_c = physics_search.roll_walks(c, start, names)
+    by_mjx = physics_search.roll_walks(mjx, start, names)
+    assert by_c.done.all() and by_mjx.done.all()
+    np.testing.assert_allclose(by_mjx.torso[:, :2], by_c.torso[:, :2], atol=0.04)
+    np.testing.assert_allclose(np.remainder(by_mjx.torso[:, 2] - by_c.torso[:, 2] + np.pi, 2 * np.pi) - np.pi, 0,
+                               atol=0.15)
+    np.testing.assert_allclose(by_mjx.path, by_c.path, atol=0.04)
+    c.close()
+
+
+def test_no_rollout_beats_the_bound(planner):
+    """The bound's premises hold for what the rollouts do: every walking primitive, after each of three
+    predecessors (as in a plan), moves and turns within its reach (the calibrated mean and REACH_SIGMAS standard
+    deviations)."""
+    engine = planner.engine
+    walking = [n for n, k in zip(planner.effects.names, planner.effects.kinds) if k != "kick"]
+    leads = ("straight", "turn_left", "curve_right_0.5")
+    pairs = [(lead, name) for lead in leads for name in walking]
+    start = engine.standing(np.zeros((len(pairs), 3)), np.full((len(pairs), 2), 5.0))
+    led = physics_search.roll_walks(engine, start, [lead for lead, _ in pairs])
+    rolled = physics_search.roll_walks(engine, led.robots, [name for _, name in pairs])
+    assert rolled.done.all()
+    c, s = np.cos(led.torso[:, 2]), np.sin(led.torso[:, 2])
+    dx, dy = rolled.torso[:, 0] - led.torso[:, 0], rolled.torso[:, 1] - led.torso[:, 1]
+    turn = np.remainder(rolled.torso[:, 2] - led.torso[:, 2] + np.pi, 2 * np.pi) - np.pi
+    chord = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
+    for i, (lead, name) in enumerate(pairs):
+        w = walking.index(name)
+        assert np.hypot(dx[i], dy[i]) <= planner.reach.step[w], (lead, name)
+        assert planner.reach.turn[w, 0] <= turn[i] <= planner.reach.turn[w, 1], (lead, name, turn[i])
+        low, high = planner.reach.chord[w]
+        assert low <= chord[i] <= high or low <= chord[i] + 2 * np.pi <= high or low <= chord[i] - 2 * np.pi <= high, (
+            lead, name, chord[i])
+
+
+def test_a_robot_that_falls_gives_no_successor_and_is_counted():
+    weak = nao_model.load_model()
+    weak.actuator_gainprm[:, 0] *= 0.02
+    weak.actuator_biasprm[:, 1:3] *= 0.02
+    falling = PhysicsPlanner(dataclasses.replace(SMALL, depth=1, actions=("straight", "turn_left", "kick")),
+                             engine=rollouts.CEngine(weak, threads=1))
+    plan = falling.plan(Scenario(robot=(-0.75, 0.0, 0.0), ball=(0.0, 0.0), target=(4.5, 0.0)))
+    assert not plan.found and plan.falls == 2  # both walks fell; the kick was not applicable
+
+
+def test_bad_input_is_refused_before_anything_runs():
+    with pytest.raises(ValueError, match="pool: must be None or >= capacity"):
+        PhysicsPlanner(dataclasses.replace(SMALL, pool=2))
+    with pytest.raises(ValueError, match="engine: must be"):
+        PhysicsPlanner(SMALL, engine="warp")
+    with pytest.raises(ValueError, match="dedup_cell"):
+        PhysicsPlanner(dataclasses.replace(SMALL, dedup_cell=(0.01, 0.01)))
