@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -13,7 +14,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import EffectModel
-from nao_plan.planner import Plan, Planner, PlannerConfig, use_cpu_cores
+from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -39,29 +40,62 @@ def _numbers(n: int):
     return parse
 
 
-def _common(p: argparse.ArgumentParser, actions: bool = True) -> None:
+def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True) -> None:
     p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan (default 10)")
     if actions:
-        p.add_argument("--actions", default="paper", choices=tuple(ACTION_SETS), help="action set (default paper)")
+        p.add_argument("--actions", choices=tuple(ACTION_SETS),
+                       help="action set (default: paper with the table model, full with the physics model)")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
-    p.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="nodes kept per layer and scenario")
-    p.add_argument("--pool", type=int, default=PlannerConfig.pool,
-                   help=f"node slots per layer and scenario that a batch shares (default {PlannerConfig.pool})")
+    p.add_argument("--capacity", type=int, help=f"nodes kept per layer and scenario (default: {PlannerConfig.capacity} "
+                   "with the table model, 16 with the physics model)")
+    p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
+                   f"default {PlannerConfig.pool})")
     p.add_argument("--effects", help="an effect table (JSON file), or 'nao': the table calibrated in physics for the "
-                   "shipped NAO (default: the analytic table)")
+                   "shipped NAO (default: the analytic table; the physics model takes the calibrated one's spread "
+                   "for its bound)")
+    if model:
+        p.add_argument("--model", default="table", choices=("table", "physics"),
+                       help="successor model: 'table' composes an effect table (milliseconds a plan), 'physics' "
+                       "rolls every layer out in physics (seconds a plan; needs nao_plan.envs)")
+        p.add_argument("--engine", default="c", choices=("c", "mjx"),
+                       help="the physics model's rollouts: MuJoCo's C engine on every core, or MJX (default c)")
 
 
-def _planner(args) -> Planner:
-    effects = None
+def _effects(args):
     if args.effects == "nao":
         from nao_plan.envs.nao import calibrate  # the physics package holds its calibrated table
 
-        effects = calibrate.default_effects()
-    elif args.effects:
-        effects = EffectModel.load(args.effects)
-    config = PlannerConfig(depth=args.depth, actions=args.actions, schema=args.schema, capacity=args.capacity,
-                           pool=args.pool, **({"chunk": args.chunk} if getattr(args, "chunk", None) else {}))
-    return Planner(effects, config)
+        return calibrate.default_effects()
+    return EffectModel.load(args.effects) if args.effects else None
+
+
+def _planner(args):
+    """The planner the arguments ask for: the table `Planner`, or the physics one (`nao_plan.envs`)."""
+    given = dict(depth=args.depth, schema=args.schema)
+    given.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
+                  if getattr(args, k, None) is not None})
+    if getattr(args, "model", "table") == "physics":
+        from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
+
+        return PhysicsPlanner(dataclasses.replace(PHYSICS_CONFIG, **given), engine=args.engine,
+                              effects=_effects(args))
+    given.setdefault("actions", "paper")
+    return Planner(_effects(args), PlannerConfig(**given))
+
+
+def _layer_bar(args):
+    """A progress callback for the physics model's layers (a bar of the depth, rollouts and physics steps)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.depth, unit="layer", disable=getattr(args, "quiet", False), file=sys.stderr)
+
+    def progress(cost) -> None:
+        if cost.depth == 1:
+            bar.reset()
+        bar.update(1)
+        bar.set_postfix(nodes=cost.nodes, rollouts=cost.rollouts, steps=cost.physics_steps)
+
+    return bar, progress
 
 
 def _plan_json(plan: Plan) -> dict:
@@ -86,7 +120,12 @@ def _describe(plan: Plan) -> str:
 def cmd_plan(args) -> int:
     planner = _planner(args)
     scenario = Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
-    plan = planner.plan(scenario)
+    if args.model == "physics":
+        bar, progress = _layer_bar(args)
+        with bar:
+            plan = planner.plan(scenario, progress=progress)
+    else:
+        plan = planner.plan(scenario)
     print(json.dumps(_plan_json(plan), indent=1) if args.json else _describe(plan))
     return 0
 
@@ -101,25 +140,38 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"--n: must be >= 1 (got {args.n})")
     planner = _planner(args)
     scenarios = random_scenarios(jax.random.key(args.seed), args.n)
-    # Compile both passes outside the timing.
-    planner.warm_up(args.n)
+    physics = args.model == "physics"
+    if not physics:
+        planner.warm_up(args.n)  # compile both passes outside the timing
     start = time.perf_counter()
     with tqdm(total=args.n, unit="scenario", disable=args.quiet) as bar:
-        plans = planner.plan_batch(scenarios, progress=bar.update)
+        if physics:  # a call per chunk of scenarios, its layers shown as they are rolled out
+            parts = []
+            for first in range(0, args.n, planner.config.chunk):
+                part = scenarios.slice(first, first + planner.config.chunk)
+                parts.append(planner.plan_batch(part, progress=lambda cost: bar.set_postfix(
+                    layer=cost.depth, rollouts=cost.rollouts, steps=cost.physics_steps)))
+                bar.update(len(part))
+            plans = PlanBatch.concatenate(parts)
+        else:
+            plans = planner.plan_batch(scenarios, progress=bar.update)
     seconds = time.perf_counter() - start
     found = plans.found
     counts = {name: int((plans.status == code).sum()) for code, name in enumerate(plans.STATUS_NAMES)}
     durations = plans.duration[found]
     summary = {
-        "scenarios": args.n, "seed": args.seed, "actions": args.actions, "schema": args.schema,
-        "depth": args.depth, "capacity": args.capacity, "pool": args.pool, "status": counts,
+        "scenarios": args.n, "seed": args.seed, "model": args.model, "actions": planner.config.actions,
+        "schema": args.schema, "depth": args.depth, "capacity": planner.config.capacity, "pool": planner.config.pool,
+        "status": counts,
         "solved_rate": float(found.mean()),
         "depth_histogram": np.bincount(plans.depth[found], minlength=args.depth + 1).tolist(),
         "duration_s": ({"mean": float(durations.mean()), "p50": float(np.median(durations)),
                         "p95": float(np.percentile(durations, 95)), "max": float(durations.max())}
                        if found.any() else None),
         "planning_time_s": seconds, "scenarios_per_s": args.n / seconds,
-        "devices": [str(d) for d in planner.devices],
+        "devices": ([f"{type(planner.engine).__name__} on {jax.devices()[0].platform}"] if physics
+                    else [str(d) for d in planner.devices]),
+        "falls": int(plans.falls.sum()),
         "nodes_expanded_mean": float(plans.nodes_expanded.mean()),
         "effects": dict(planner.effects.provenance),
     }
@@ -127,15 +179,17 @@ def cmd_sweep(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     rows = ["| quantity | value |", "|---|---|"]
-    rows += [f"| scenarios | {args.n} (seed {args.seed}) |", f"| actions / schema / depth | {args.actions} / "
-             f"{args.schema} / {args.depth} |"]
+    rows += [f"| scenarios | {args.n} (seed {args.seed}) |", f"| model / actions / schema / depth / capacity | "
+             f"{args.model} / {planner.config.actions} / {args.schema} / {args.depth} / {planner.config.capacity} |"]
     rows += [f"| {k} | {v} ({v / args.n:.1%}) |" for k, v in counts.items()]
     if summary["duration_s"]:
         d = summary["duration_s"]
         rows.append(f"| plan duration mean / p50 / p95 | {d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s |")
     rows.append(f"| depth histogram (0..{args.depth}) | {summary['depth_histogram']} |")
-    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.0f} scenarios/s on "
-                f"{len(planner.devices)} {planner.devices[0].platform} device(s)) |")
+    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.3g} scenarios/s on "
+                f"{', '.join(summary['devices'])}) |")
+    if physics:
+        rows.append(f"| rollouts whose robot fell | {summary['falls']} |")
     (out / "summary.md").write_text("\n".join(rows) + "\n")
     with open(out / "plans.csv", "w") as f:
         f.write("robot_x,robot_y,robot_theta,ball_x,ball_y,target_x,target_y,status,depth,duration,actions\n")
@@ -143,7 +197,8 @@ def cmd_sweep(args) -> int:
             p = plans[i]
             f.write(",".join(f"{v:.4f}" for v in (*scenarios.robot[i], *scenarios.ball[i], *scenarios.target[i]))
                     + f",{p.status},{p.depth},{p.duration:.3f},{' '.join(p.actions)}\n")
-    plot_sweep(out / "sweep.png", plans, f"{args.n} scenarios, actions {args.actions}, schema {args.schema}")
+    plot_sweep(out / "sweep.png", plans, f"{args.n} scenarios, {args.model} model, actions {planner.config.actions}, "
+               f"schema {args.schema}")
     print("\n".join(rows))
     print(f"wrote {out}/summary.md, summary.json, plans.csv, sweep.png")
     return 0
@@ -201,7 +256,7 @@ def parser() -> argparse.ArgumentParser:
     q = sub.add_parser("paper", help="re-plan the paper's two experiences with both action sets; write Table II "
                                       "and Fig. 8 analogues")
     q.add_argument("--out", default="nao-plan-out/paper")
-    _common(q, actions=False)
+    _common(q, actions=False, model=False)
     q.set_defaults(run=cmd_paper)
     return top
 

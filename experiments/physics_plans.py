@@ -1,0 +1,184 @@
+"""Plans from the physics-built search, checked in full physics: how often they score, how well they predict.
+
+For random scenarios (`nao_plan.random_scenarios`, a seed of its own) the physics planner plans each from the
+robot standing at its pose; every plan found is then (1) replayed open loop in MuJoCo's C engine from the same
+start (`nao_plan.envs.replay`), and the end of each step compared with the plan's prediction, and (2) executed with
+the monitor, re-planning in physics from the robot's state as it is (`execute(..., model="physics")`).  For
+comparison the same scenarios are executed with the table planner (`execute(..., model="table")`).  Also: the
+paper's two scenarios planned in physics in a fresh process, compile included.  Results are appended scenario by
+scenario to experiments/results/physics_plans/<name>/runs.jsonl (a killed run resumes where it stopped) and
+summarised in summary.md / summary.json.
+
+    python experiments/physics_plans.py [--n 200] [--seed 1] [--capacity 16] [--engine c] [--name cpu]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+OUT = Path(__file__).parent / "results" / "physics_plans"
+PAPER = """
+import json, sys, time
+start = time.perf_counter()
+import dataclasses
+from nao_plan import Scenario
+from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
+planner = PhysicsPlanner(dataclasses.replace(PHYSICS_CONFIG, capacity=int(sys.argv[1])), engine=sys.argv[2])
+robot = tuple(float(v) for v in sys.argv[3].split(","))
+plan = planner.plan(Scenario(robot=robot, ball=(0.0, 0.0), target=(7.0, 0.0)))
+print(json.dumps({"seconds": time.perf_counter() - start, "status": plan.status, "actions": plan.actions,
+                  "duration": plan.duration, "falls": plan.falls}))
+"""
+
+
+def machine() -> dict:
+    return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version(),
+            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "date": time.strftime("%Y-%m-%d")}
+
+
+def _angle(a: float) -> float:
+    return math.remainder(a, 2 * math.pi)
+
+
+def run_one(index: int, scenario, physics, table_planner) -> dict:
+    from nao_plan.envs import execute, replay
+
+    row = {"index": index, "robot": scenario.robot, "ball": scenario.ball, "target": scenario.target}
+    start = time.perf_counter()
+    plan = physics.plan(scenario)
+    row.update(plan_seconds=time.perf_counter() - start, status=plan.status, actions=plan.actions,
+               duration=plan.duration if plan.found else None, falls=plan.falls)
+    if not plan.found:
+        return row
+    replayed = replay(scenario, plan)
+    predicted = np.array([s.pose for s in plan.steps])[:len(replayed.poses)]
+    row.update(replay_outcome=replayed.outcome,
+               replay_position_error=np.hypot(*(replayed.poses[:, :2] - predicted[:, :2]).T).tolist(),
+               replay_heading_error=[abs(_angle(a - b)) for a, b in zip(replayed.poses[:, 2], predicted[:, 2])])
+    start = time.perf_counter()
+    run = execute(scenario, plan, planner=physics)
+    row.update(execute_seconds=time.perf_counter() - start, outcome=run.outcome, replans=run.replans,
+               reasons=list(run.reasons), replan_falls=sum(p.falls for p in run.plans[1:]))
+    table = execute(scenario, planner=table_planner)
+    row.update(table_outcome=table.outcome, table_replans=table.replans)
+    return row
+
+
+def summarise(rows: list, header: dict) -> tuple[dict, str]:
+    planned = [r for r in rows if r.get("actions")]
+    executed = [r for r in planned if "outcome" in r]
+    outcomes = {}
+    for r in executed:
+        outcomes[r["outcome"]] = outcomes.get(r["outcome"], 0) + 1
+    table = {}
+    for r in executed:
+        table[r["table_outcome"]] = table.get(r["table_outcome"], 0) + 1
+    end_position = [r["replay_position_error"][-1] for r in executed if r["replay_position_error"]]
+    end_heading = [r["replay_heading_error"][-1] for r in executed if r["replay_heading_error"]]
+    step_position = [e for r in executed for e in r["replay_position_error"]]
+    step_heading = [e for r in executed for e in r["replay_heading_error"]]
+    within = [p <= 0.15 and h <= 0.15 for p, h in zip(end_position, end_heading)]
+    seconds = [r["plan_seconds"] for r in rows]
+    summary = dict(header, scenarios=len(rows), planned=len(planned), executed=len(executed), outcomes=outcomes,
+                   scored_rate=outcomes.get("scored", 0) / max(1, len(executed)),
+                   table_outcomes=table, table_scored_rate=table.get("scored", 0) / max(1, len(executed)),
+                   replay_scored=sum(r["replay_outcome"] == "scored" for r in executed),
+                   replay_end_within_0_15=float(np.mean(within)) if within else None,
+                   replay_step_position_error_p50_p95=[float(np.percentile(step_position, q)) for q in (50, 95)]
+                   if step_position else None,
+                   replay_step_heading_error_p50_p95=[float(np.percentile(step_heading, q)) for q in (50, 95)]
+                   if step_heading else None,
+                   plan_seconds_p50_p95_max=[float(np.percentile(seconds, 50)), float(np.percentile(seconds, 95)),
+                                             float(max(seconds))] if seconds else None,
+                   falls_in_search=sum(r["falls"] for r in rows),
+                   failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:]}
+                             for r in executed if r["outcome"] != "scored"])
+    lines = [f"# Physics plans checked in full physics ({header['machine']['date']})", "",
+             f"Machine: {header['machine']['platform']}, {header['machine']['cpus']} CPUs; engine "
+             f"{header['engine']}; config {header['config']}.", "",
+             "| quantity | value |", "|---|---|",
+             f"| random scenarios (seed {header['seed']}) | {len(rows)} |",
+             f"| planned in physics | {len(planned)} |",
+             f"| executed with the monitor, physics plans and re-plans | {outcomes} |",
+             f"| scored (physics) | {summary['scored_rate']:.1%} |",
+             f"| the same scenarios, table planner (`execute` default) | {table} ({summary['table_scored_rate']:.1%} "
+             "scored) |",
+             f"| open-loop replay scored | {summary['replay_scored']} of {len(executed)} |",
+             f"| replay ends within 0.15 m and 0.15 rad of the prediction | {summary['replay_end_within_0_15']} |",
+             f"| replay step error p50 / p95 | {summary['replay_step_position_error_p50_p95']} m, "
+             f"{summary['replay_step_heading_error_p50_p95']} rad |",
+             f"| physics plan time p50 / p95 / max | {summary['plan_seconds_p50_p95_max']} s |",
+             f"| rollouts that fell during the searches | {summary['falls_in_search']} |"]
+    if summary["failures"]:
+        lines += ["", "Failures:", ""] + [f"- scenario {f['index']}: {f['outcome']}: {'; '.join(f['reasons'])}"
+                                          for f in summary["failures"]]
+    return summary, "\n".join(lines) + "\n"
+
+
+def paper_timings(capacity: int, engine: str) -> dict:
+    out = {}
+    for name, robot in (("experience_1", "-1.7,-1.11,0"), ("experience_2", "-3.09,0.37,0")):
+        done = subprocess.run([sys.executable, "-c", PAPER, str(capacity), engine, robot], capture_output=True,
+                              text=True, check=True)
+        out[name] = json.loads(done.stdout.strip().splitlines()[-1])
+        print(name, out[name], flush=True)
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--capacity", type=int, default=16)
+    ap.add_argument("--engine", default="c", choices=("c", "mjx"))
+    ap.add_argument("--name", default="cpu", help="the results folder's name")
+    ap.add_argument("--skip-paper", action="store_true", help="do not time the paper's two scenarios")
+    args = ap.parse_args(argv)
+    import nao_plan
+    from nao_plan.envs.nao.execute import calibrated_planner
+    from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
+
+    out = OUT / args.name
+    out.mkdir(parents=True, exist_ok=True)
+    config = dataclasses.replace(PHYSICS_CONFIG, capacity=args.capacity)
+    header = {"machine": machine(), "seed": args.seed, "engine": args.engine,
+              "config": {"actions": config.actions, "depth": config.depth, "capacity": config.capacity,
+                         "kick_near": config.tolerances.kick_near}}
+    if not args.skip_paper:
+        header["paper_scenarios"] = paper_timings(args.capacity, args.engine)
+    physics = PhysicsPlanner(config, engine=args.engine)
+    table = calibrated_planner()
+    scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
+    log = out / "runs.jsonl"
+    rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
+    done = {r["index"] for r in rows}
+    with open(log, "a") as f:
+        for i in range(args.n):
+            if i in done:
+                continue
+            row = run_one(i, scenarios[i], physics, table)
+            rows.append(row)
+            f.write(json.dumps(row) + "\n")
+            f.flush()
+            print(f"{i}: {row['status']} {row.get('outcome')} (table {row.get('table_outcome')}) "
+                  f"{row['plan_seconds']:.1f} s", flush=True)
+    summary, text = summarise(sorted(rows, key=lambda r: r["index"]), header)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "summary.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
