@@ -36,12 +36,14 @@ def main(argv=None) -> None:
     ap.add_argument("--depth", type=int, default=3)
     ap.add_argument("--capacity", type=int, default=16)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--mjx-batch", type=int, help="MJX: every call in chunks of this many robots (one compiled shape "
+                    "per run length)")
     args = ap.parse_args(argv)
     import nao_plan
     from nao_plan.envs.nao import motion, rollouts
     from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
 
-    engine = rollouts.CEngine() if args.engine == "c" else rollouts.MjxEngine()
+    engine = rollouts.CEngine() if args.engine == "c" else rollouts.MjxEngine(batch=args.mjx_batch)
     steps_per_tick = engine.addresses.substeps
     # Plain rollouts: the batch walks straight for a second, once to compile, once timed.
     robots = engine.standing(np.zeros((args.batch, 3)), np.full((args.batch, 2), 50.0))
@@ -68,7 +70,7 @@ def main(argv=None) -> None:
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "jax": jax.__version__,
                     "device": str(jax.devices()[0].device_kind), "date": time.strftime("%Y-%m-%d")},
-        "engine": args.engine, "plain_batch": args.batch, "plain_steps_per_s": plain,
+        "engine": args.engine, "mjx_batch": args.mjx_batch, "plain_batch": args.batch, "plain_steps_per_s": plain,
         "scenarios": args.scenarios, "depth": args.depth, "capacity": args.capacity,
         "layers": [c._asdict() for c in costs], "search_seconds": search_seconds,
         "search_steps_per_s": search, "ratio_to_plain": search / plain,

@@ -1,13 +1,14 @@
 """Plans from the physics-built search, checked in full physics: how often they score, how well they predict.
 
-For random scenarios (`nao_plan.random_scenarios`, a seed of its own) the physics planner plans each from the
-robot standing at its pose; every plan found is then (1) replayed open loop in MuJoCo's C engine from the same
+For random scenarios (`nao_plan.random_scenarios`; by default the robot 0.3-2 m from the ball and the target 2-6 m
+from it, as `execute_plans.py` draws them) the physics planner plans each from the robot standing at its pose; every plan found is then (1) replayed open loop in MuJoCo's C engine from the same
 start (`nao_plan.envs.replay`), and the end of each step compared with the plan's prediction, and (2) executed with
 the monitor, re-planning in physics from the robot's state as it is (`execute(..., model="physics")`).  For
 comparison the same scenarios are executed with the table planner (`execute(..., model="table")`).  Also: the
 paper's two scenarios planned in physics in a fresh process, compile included.  Results are appended scenario by
-scenario to experiments/results/physics_plans/<name>/runs.jsonl (a killed run resumes where it stopped) and
-summarised in summary.md / summary.json.
+scenario to experiments/results/physics_plans/<name>/runs-<part>.jsonl (a killed run resumes where it stopped) and
+summarised, over every part, in summary.md / summary.json.  `--parts K --part i` runs every K-th scenario from
+the i-th, so that K processes share the cores (then `--summarise` merges them).
 
     python experiments/physics_plans.py [--n 200] [--seed 1] [--capacity 16] [--engine c] [--name cpu]
 """
@@ -121,6 +122,9 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
              f"{summary['replay_step_heading_error_p50_p95']} rad |",
              f"| physics plan time p50 / p95 / max | {summary['plan_seconds_p50_p95_max']} s |",
              f"| rollouts that fell during the searches | {summary['falls_in_search']} |"]
+    for name, paper in header.get("paper_scenarios", {}).items():
+        lines.append(f"| the paper's {name.replace('_', ' ')}, planned in a fresh process | {paper['status']}, "
+                     f"{len(paper['actions'])} actions, {paper['seconds']:.0f} s with the compile |")
     if summary["failures"]:
         lines += ["", "Failures:", ""] + [f"- scenario {f['index']}: {f['outcome']}: {'; '.join(f['reasons'])}"
                                           for f in summary["failures"]]
@@ -145,35 +149,52 @@ def main(argv=None) -> None:
     ap.add_argument("--engine", default="c", choices=("c", "mjx"))
     ap.add_argument("--name", default="cpu", help="the results folder's name")
     ap.add_argument("--skip-paper", action="store_true", help="do not time the paper's two scenarios")
+    ap.add_argument("--robot-distance", default="0.3,2.0", help="m, the robot from the ball (lo,hi)")
+    ap.add_argument("--target-distance", default="2.0,6.0", help="m, the target from the ball (lo,hi)")
+    ap.add_argument("--parts", type=int, default=1, help="processes sharing the scenarios")
+    ap.add_argument("--part", type=int, default=0, help="which of them this is (0-based)")
+    ap.add_argument("--threads", type=int, help="C-engine threads (default: every core)")
+    ap.add_argument("--summarise", action="store_true", help="only merge the parts' runs into the summary")
     args = ap.parse_args(argv)
     import nao_plan
+    from nao_plan.envs.nao import rollouts
     from nao_plan.envs.nao.execute import calibrated_planner
     from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
 
     out = OUT / args.name
     out.mkdir(parents=True, exist_ok=True)
     config = dataclasses.replace(PHYSICS_CONFIG, capacity=args.capacity)
-    header = {"machine": machine(), "seed": args.seed, "engine": args.engine,
+    header = {"machine": machine(), "seed": args.seed, "engine": args.engine, "parts": args.parts,
+              "robot_distance": args.robot_distance, "target_distance": args.target_distance,
               "config": {"actions": config.actions, "depth": config.depth, "capacity": config.capacity,
                          "kick_near": config.tolerances.kick_near}}
-    if not args.skip_paper:
+    if not (args.skip_paper or args.summarise):
         header["paper_scenarios"] = paper_timings(args.capacity, args.engine)
-    physics = PhysicsPlanner(config, engine=args.engine)
-    table = calibrated_planner()
-    scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
-    log = out / "runs.jsonl"
-    rows = [json.loads(line) for line in log.read_text().splitlines()] if log.exists() else []
-    done = {r["index"] for r in rows}
-    with open(log, "a") as f:
-        for i in range(args.n):
-            if i in done:
-                continue
-            row = run_one(i, scenarios[i], physics, table)
-            rows.append(row)
-            f.write(json.dumps(row) + "\n")
-            f.flush()
-            print(f"{i}: {row['status']} {row.get('outcome')} (table {row.get('table_outcome')}) "
-                  f"{row['plan_seconds']:.1f} s", flush=True)
+        (out / "paper.json").write_text(json.dumps(header["paper_scenarios"], indent=1) + "\n")
+    if not args.summarise:
+        engine = rollouts.CEngine(threads=args.threads) if args.engine == "c" else args.engine
+        physics = PhysicsPlanner(config, engine=engine)
+        table = calibrated_planner()
+        span = lambda text: tuple(float(v) for v in text.split(","))
+        scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n,
+                                              robot_distance=span(args.robot_distance),
+                                              target_distance=span(args.target_distance))
+        log = out / f"runs-{args.part}.jsonl"
+        done = {json.loads(line)["index"] for line in log.read_text().splitlines()} if log.exists() else set()
+        with open(log, "a") as f:
+            for i in range(args.part, args.n, args.parts):
+                if i in done:
+                    continue
+                row = run_one(i, scenarios[i], physics, table)
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                print(f"{i}: {row['status']} {row.get('outcome')} (table {row.get('table_outcome')}) "
+                      f"{row['plan_seconds']:.1f} s", flush=True)
+        if args.parts > 1:
+            return
+    rows = [json.loads(line) for log in sorted(out.glob("runs-*.jsonl")) for line in log.read_text().splitlines()]
+    if (out / "paper.json").exists():
+        header["paper_scenarios"] = json.loads((out / "paper.json").read_text())
     summary, text = summarise(sorted(rows, key=lambda r: r["index"]), header)
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     (out / "summary.md").write_text(text)

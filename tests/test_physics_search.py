@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from nao_plan import Scenario
+from nao_plan import Scenario, analytic_effects
 from nao_plan.envs import execute, replay
 from nao_plan.envs.nao import model as nao_model, physics_search, rollouts
 from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
@@ -122,5 +122,6 @@ def test_bad_input_is_refused_before_anything_runs():
         PhysicsPlanner(dataclasses.replace(SMALL, pool=2))
     with pytest.raises(ValueError, match="engine: must be"):
         PhysicsPlanner(SMALL, engine="warp")
-    with pytest.raises(ValueError, match="dedup_cell"):
-        PhysicsPlanner(dataclasses.replace(SMALL, dedup_cell=(0.01, 0.01)))
+    moonwalk = dataclasses.replace(analytic_effects(("straight", "kick")), names=("moonwalk", "kick"))
+    with pytest.raises(ValueError, match="actions: the motion controller runs only"):
+        PhysicsPlanner(dataclasses.replace(SMALL, actions=None), effects=moonwalk)

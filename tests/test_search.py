@@ -1,3 +1,5 @@
+import dataclasses
+import functools
 import math
 
 import jax
@@ -96,6 +98,30 @@ def test_pruning_keeps_the_optimum():
             assert other.nodes_generated.sum() <= default.nodes_generated.sum()
         else:
             assert other.nodes_generated.sum() > default.nodes_generated.sum(), change
+
+
+def test_a_beam_keeps_what_its_estimate_prefers_and_says_it_was_cut():
+    """`SearchOptions.beam`: a capacity of 4 chosen by the estimate rather than the bound; every plan it finds is a
+    plan of the model, it is as short as the exhaustive search's or longer, and an answer it calls exact is the
+    exhaustive search's."""
+    from nao_plan import layered
+
+    chosen = _planner()
+    scenarios = near_ball_scenarios(22, BATCH)
+    options = dataclasses.replace(chosen.options, beam=True)
+    beam = jax.device_get(jax.jit(functools.partial(layered.search, depth=ORACLE_DEPTH, capacity=4, options=options))(
+        chosen.model, chosen.problems(scenarios)))
+    full = _planner().plan(scenarios)
+    reference = Reference(chosen.effects, chosen.schema)
+    assert not beam.exact.all() and beam.found.any()
+    for i in np.flatnonzero(beam.found):
+        actions = tuple(chosen.effects.names[a] for a in beam.actions[i, :beam.depth[i]])
+        states = reference.replay(scenarios[i], actions)
+        assert states is not None and states[-1].props["BallTarg"], i
+        assert beam.depth[i] >= full.depth[i]
+    exact = beam.exact
+    np.testing.assert_array_equal(beam.found[exact], full.found[exact])
+    np.testing.assert_array_equal(np.where(full.found, beam.depth, 0)[exact], np.where(full.found, full.depth, 0)[exact])
 
 
 def test_kick_ready_start_plans_one_kick():

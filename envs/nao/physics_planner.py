@@ -10,6 +10,8 @@ milliseconds; see the README for when to use which.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -41,9 +43,6 @@ class PhysicsPlanner:
         if config.pool is not None and config.pool < config.capacity:
             raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
                              f"gives every scenario room for its capacity (got {config.pool})")
-        if config.dedup_cell is not None:
-            raise ValueError("dedup_cell: must be None for the physics planner (physical states in one grid cell "
-                             f"still differ in their gait) (got {config.dedup_cell!r})")
         library = calibrate.default_effects() if effects is None else effects
         self.effects = library if config.actions is None else library.select(action_set(config.actions))
         unknown = [n for n in self.effects.names if n not in PRIMITIVES]
@@ -53,7 +52,8 @@ class PhysicsPlanner:
             raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
         self.config = config
         self.schema = schema_lib.get(config.schema)
-        self.options = search_options(config)
+        # Its capacities cut deep into every layer: a beam, guided by the estimate of the actions still needed.
+        self.options = dataclasses.replace(search_options(config), beam=True)
         self.reach = physics_search.physics_reach(self.effects)
         self.model = physics_search.PhysicsModel(layered.make_rules(self.effects, self.schema, self.reach))
         # A kick whose ball misses the target is followed to rest only where the schema lets a kick miss.

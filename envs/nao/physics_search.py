@@ -29,6 +29,9 @@ from nao_plan.layered.types import Successors, pytree_dataclass
 
 REACH_SIGMAS = 4.0  # the bound's premises: a walking primitive does at most its calibrated mean and this many sigmas
 _CLOSEST_PASSED = 0.01  # m: the ball has passed its closest approach to the target once it is this much farther
+# m: a rolling ball whose line passes this much farther from the target than its radius misses it (the ball rolls
+# straight; the margin covers what bends its path), so it need not be followed to rest when misses are of no use.
+_MISS_MARGIN = 0.25
 
 
 @pytree_dataclass
@@ -142,6 +145,12 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
         rolling = phase[active] == 2
         settled = rolling & ((speed < motion.REST_SPEED) | (elapsed[active] - ended[active] >= roll_ticks)
                              | (passed & ((closest[active] <= radius) | (not follow_misses))))
+        if not follow_misses:  # a ball rolling on a line that misses the target is not followed further
+            heading = (tick.ball - previous) / np.maximum(speed[:, None] * dt, 1e-9)
+            to_target = targets[active] - tick.ball
+            aside = np.abs(heading[:, 0] * to_target[:, 1] - heading[:, 1] * to_target[:, 0])
+            away = (heading * to_target).sum(1) < 0
+            settled |= rolling & (closest[active] > radius) & ((aside > radius + _MISS_MARGIN) | away)
         late = (phase[active] == 0) & (elapsed[active] >= approach_ticks)
         fell[active] |= tick.fallen
         stop = settled | late | tick.fallen

@@ -174,10 +174,15 @@ class MjxEngine(_Engine):
     together, on the default device."""
 
     def __init__(self, model: mujoco.MjModel | None = None, walk_params: walk.WalkParams | None = None,
-                 kick_params: kick.KickParams | None = None):
+                 kick_params: kick.KickParams | None = None, batch: int | None = None):
+        """`batch`: run every call in chunks of exactly this many robots (padded), so that one shape compiles per
+        run length (a GPU's compiles take minutes); default: each call padded to a power of two."""
         super().__init__(model, walk_params, kick_params)
         from mujoco import mjx
 
+        if batch is not None and not (isinstance(batch, int) and batch >= 1):
+            raise ValueError(f"batch: must be None or an integer >= 1 (got {batch!r})")
+        self.batch = batch
         self._mjx = mjx
         self.mx = mjx.put_model(self.model)
         self._template = mjx.put_data(self.model, nao_model.standing_data(self.model))
@@ -213,12 +218,22 @@ class MjxEngine(_Engine):
     def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
         if ticks not in self._runs:
             self._runs[ticks] = jax.jit(jax.vmap(lambda p, s, u, g: self._one(p, s, u, g, ticks)))
-        count, size = len(robots), _padded(len(robots))
-        padded = _pad(robots, size)
-        physics, state, gyro, trace = jax.device_get(self._runs[ticks](
-            padded.physics.astype(np.float32), padded.motion, _pad(np.asarray(actions, np.float32), size),
-            padded.gyro.astype(np.float32)))
-        robots = Robots(physics=np.asarray(physics[:count], np.float64), motion=take(state, slice(0, count)),
-                        gyro=np.asarray(gyro[:count], np.float64))
+        count = len(robots)
+        size = _padded(count) if self.batch is None else self.batch
+        actions = np.asarray(actions, np.float32)
+        parts = []
+        for start in range(0, count, size):
+            rows = slice(start, min(start + size, count))
+            padded = _pad(take(robots, rows), size)
+            parts.append(jax.device_get(self._runs[ticks](
+                padded.physics.astype(np.float32), padded.motion, _pad(actions[rows], size),
+                padded.gyro.astype(np.float32))) + (rows.stop - rows.start,))
+        physics, state, gyro, trace = _joined(parts)
+        robots = Robots(physics=np.asarray(physics, np.float64), motion=state, gyro=np.asarray(gyro, np.float64))
         # The trace is [R, T, ...] from the vmap; [T, R, ...] as the interface has it.
-        return robots, jax.tree.map(lambda v: np.swapaxes(v[:count], 0, 1), trace)
+        return robots, jax.tree.map(lambda v: np.swapaxes(v, 0, 1), trace)
+
+
+def _joined(parts):
+    """The calls' outputs (physics, motion, gyro, trace, rows used) joined along the robots, padding dropped."""
+    return tuple(concatenate([take(part[k], slice(0, part[4])) for part in parts]) for k in range(4))

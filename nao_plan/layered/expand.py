@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from nao_plan import geometry, propositions
+from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go
 from nao_plan.layered.rules import Rules
 from nao_plan.layered.types import BIG, Layer, Nodes, Problem, SearchOptions, Successors
@@ -39,6 +40,7 @@ class Expansion(NamedTuple):
     allowed: jax.Array  # bool: a successor of the model that the rules allow
     priority: jax.Array  # int32: depth plus bound; BIG where not allowed
     duration: jax.Array  # [A, N] or [A] s
+    rank: jax.Array | None  # float32: depth plus the beam's estimate (`SearchOptions.beam`), else None
 
     def per_successor(self, field: str, node=None, action=None):
         """`field` [A, N] (broadcast from [A] where per action); at (`action`, `node`) if given."""
@@ -89,7 +91,9 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
     bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11)(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1],
         to_target[2], *new_props)
-    return new_props, allowed, bound
+    estimate = (heuristic.actions_estimate(rules.pace, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y,
+                                           to_target[1], to_target[2], new_props[2]) if options.beam else None)
+    return new_props, allowed, bound, estimate
 
 
 def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expanding, d, inputs) -> Expansion:
@@ -111,14 +115,14 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
 
         def successors(kick: bool):
             succ = model.successors(nodes, model_inputs, kick, options)
-            props, allowed, bound = _judge(model.rules, options, nodes, expanding, obstacles, to_target, succ, act,
-                                           kick)
+            props, allowed, bound, estimate = _judge(model.rules, options, nodes, expanding, obstacles, to_target,
+                                                     succ, act, kick)
             # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
             # bound: a second one (whether it is kept) would have XLA compute the bound twice.
             return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,
                              ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0], dr=props[1], tg=props[2],
                              allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
-                             duration=succ.duration)
+                             duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
 
         # One branch runs per action: a walk's skips the kicked ball's arithmetic.
         return None, jax.lax.cond(act["is_kick"], lambda: successors(True), lambda: successors(False))

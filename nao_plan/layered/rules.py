@@ -1,5 +1,5 @@
 """What every successor is judged by, whichever model made it: the schema's preconditions and effects per action,
-which actions kick, and the bound."""
+which actions kick, the bound, and the pace of the beam's estimate."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from nao_plan.effects import EffectModel
+from nao_plan.layered import heuristic
 from nao_plan.layered.bound import Bound, Reach, make_bound
 from nao_plan.layered.types import pytree_dataclass
 from nao_plan.schema import Schema
@@ -21,6 +22,7 @@ class Rules:
     eff_code: jax.Array  # [A, P] int32: schema.KEEP, SET_FALSE, SET_TRUE or FREE
     is_kick: jax.Array  # [A] bool
     bound: Bound
+    pace: jax.Array  # [3] the beam's estimate's speeds (`heuristic.pace`)
 
 
 def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None) -> Rules:
@@ -28,7 +30,8 @@ def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None)
     compiled = schema.compile(effects)  # raises on a schema without a row for one of the kinds
     return Rules(pre_mask=jnp.asarray(compiled.pre_mask), pre_value=jnp.asarray(compiled.pre_value),
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
-                 bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds))
+                 bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds),
+                 pace=jnp.asarray(heuristic.pace(effects)))
 
 
 def applicable(rules: Rules, props) -> jax.Array:

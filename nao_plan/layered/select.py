@@ -136,6 +136,22 @@ def _cap_per_scenario(priority, keep, slot_owner, limit, levels: int):
     return chosen, dropped
 
 
+def _cap_by_estimate(priority, estimate, keep, slot_owner, limit):
+    """At most `limit[b]` of scenario b's kept successors, smallest `estimate` first (then in action-major order):
+    the beam of `SearchOptions.beam`.  [A, N] arrays; returns the chosen ones and, per scenario, the smallest
+    priority dropped (BIG if none)."""
+    batch = limit.shape[0]
+    owner = jnp.where(keep, slot_owner[None, :], batch)  # [A, N]; the others after every scenario
+    order = jnp.lexsort((jnp.where(keep, estimate, 0.0).reshape(-1), owner.reshape(-1)))
+    position = jnp.zeros(order.shape[0], jnp.int32).at[order].set(jnp.arange(order.shape[0], dtype=jnp.int32))
+    kept = jnp.zeros(batch + 1, jnp.int32).at[owner].add(1)[:batch]
+    before = jnp.append(jnp.cumsum(kept) - kept, 0)  # kept successors of earlier scenarios
+    within = position.reshape(keep.shape) - before[owner]  # 0-based, within the scenario
+    chosen = keep & (within < jnp.append(limit, 0)[owner])
+    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, keep & ~chosen), mode="drop")
+    return chosen, dropped
+
+
 def _cap_pool(priority, chosen, slot_owner, limit, batch: int, levels: int):
     """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
     first).  [A, N] arrays; returns the selected ones and the smallest priority dropped per scenario."""
@@ -202,8 +218,9 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     room = pool - jnp.sum(found)
     no_drops = jnp.full(batch, BIG, jnp.int32)
     chosen, dropped = jax.lax.cond(
-        jnp.any(kept > limit), lambda: _cap_per_scenario(priority, keep, slot_owner, limit, levels),
-        lambda: (keep, no_drops))
+        jnp.any(kept > limit), lambda: (
+            _cap_per_scenario(priority, keep, slot_owner, limit, levels) if expansion.rank is None
+            else _cap_by_estimate(priority, expansion.rank, keep, slot_owner, limit)), lambda: (keep, no_drops))
     selected, pool_dropped = jax.lax.cond(
         jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, slot_owner, room, batch, levels),
         lambda: (chosen, no_drops))

@@ -41,6 +41,11 @@ class SearchOptions:
     # Duplicate pruning on a grid of (m, rad), e.g. (1e-3, 1e-3); None: none.  Off by default: on random scenarios
     # it removes 0.2 % (paper actions) to 1.3 % (full) of the nodes and doubles the time of a layer.
     dedup_cell: tuple[float, float] | None = None
+    # Where a scenario's capacity cuts, keep the successors that `heuristic.actions_estimate` rates nearest a goal
+    # rather than those of the smallest bound (a beam search guided by the estimate; what is dropped still counts by
+    # its bound, so the result says `truncated`), at the cost of a sort in the capacity's branch.  The physics
+    # planner's choice: its capacities cut deep into every layer.
+    beam: bool = False
 
 
 @pytree_dataclass
