@@ -6,7 +6,9 @@ the package and the tests into a temporary folder (laid out as installed: `nao_p
 fresh copy of its file and runs the tests that should catch it.  A mutation is caught when they fail.  Run on
 demand (it takes tens of minutes on a 2-core CPU), not in CI:
 
-    python experiments/mutation_check.py [--only NAME ...] [--list]
+    python experiments/mutation_check.py [--only NAME ...] [--list] [--jobs K]
+
+`--jobs K` runs K mutations at a time, each in a copy of its own (for a machine with cores to spare).
 
 Writes experiments/results/mutation_check/results.md and results.json.
 """
@@ -14,6 +16,7 @@ Writes experiments/results/mutation_check/results.md and results.json.
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import platform
@@ -139,7 +142,7 @@ MUTATIONS = (
              '"engine": args.engine,', '"engine": "mjx",', ("test_tuning.py",)),
     Mutation("plan table: positions not advanced", "nao_plan/planner.py",
              "(x, y, th), elapsed = step.pose, elapsed + step.duration", "elapsed = elapsed + step.duration",
-             ("test_cli.py::test_paper_writes_table_and_trees",)),
+             ("test_search.py::test_predicted_poses_follow_the_effect_table",)),
 )
 
 
@@ -175,6 +178,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="*", help="names (or parts of names) of the mutations to run")
     ap.add_argument("--list", action="store_true", help="list the mutations and stop")
+    ap.add_argument("--jobs", type=int, default=1, help="mutations at a time (default 1)")
     args = ap.parse_args(argv)
     chosen = [m for m in MUTATIONS if not args.only or any(part in m.name for part in args.only)]
     if args.list:
@@ -185,27 +189,32 @@ def main(argv=None) -> int:
         if count != 1:
             raise SystemExit(f"mutation {m.name!r}: its text occurs {count} times in {m.path}, not once")
     with tempfile.TemporaryDirectory(prefix="nao-plan-mutants-") as tmp:
-        dest = Path(tmp)
-        _copy_tree(dest)
+        pristine = Path(tmp) / "pristine"
+        _copy_tree(pristine)
         probe = subprocess.run([sys.executable, "-c", "import nao_plan.envs.nao.execute as e; print(e.__file__)"],
-                               env=dict(os.environ, PYTHONPATH=str(dest / "src")), capture_output=True, text=True)
-        if not probe.stdout.startswith(str(dest)):
+                               env=dict(os.environ, PYTHONPATH=str(pristine / "src")), capture_output=True, text=True)
+        if not probe.stdout.startswith(str(pristine)):
             raise SystemExit(f"the copy is not what imports: {probe.stdout or probe.stderr}")
         tests = sorted({t for m in chosen for t in m.tests})
-        code, seconds, tail = _pytest(dest, tests)
+        code, seconds, tail = _pytest(pristine, tests)
         if code != 0:
             raise SystemExit(f"the tests fail without any mutation ({tail}); fix them first")
         print(f"unmutated: the {len(tests)} test selections pass ({seconds:.0f} s)", flush=True)
-        rows = []
-        for m in chosen:
+
+        def one(job):
+            k, m = job
+            dest = Path(tmp) / f"mutant{k}"
+            shutil.copytree(pristine, dest)
             target = _copied(dest, m.path)
-            original = target.read_text()
-            target.write_text(original.replace(m.old, m.new))
+            target.write_text(target.read_text().replace(m.old, m.new))
             code, seconds, tail = _pytest(dest, m.tests)
-            target.write_text(original)
-            rows.append({"name": m.name, "file": m.path, "tests": list(m.tests), "caught": code != 0,
-                         "seconds": round(seconds, 1), "pytest": tail})
+            shutil.rmtree(dest)
             print(f"{'caught  ' if code else 'SURVIVED'} {m.name} ({seconds:.0f} s): {tail}", flush=True)
+            return {"name": m.name, "file": m.path, "tests": list(m.tests), "caught": code != 0,
+                    "seconds": round(seconds, 1), "pytest": tail}
+
+        with concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+            rows = list(pool.map(one, enumerate(chosen)))
     caught = sum(r["caught"] for r in rows)
     OUT.mkdir(parents=True, exist_ok=True)
     machine = f"{platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}"

@@ -57,10 +57,12 @@ def run_one(index: int, scenario, physics, table_planner) -> dict:
     from nao_plan.envs import execute, replay
 
     row = {"index": index, "robot": scenario.robot, "ball": scenario.ball, "target": scenario.target}
-    start = time.perf_counter()
-    plan = physics.plan(scenario)
+    start, costs = time.perf_counter(), []
+    plan = physics.plan(scenario, progress=costs.append)
     row.update(plan_seconds=time.perf_counter() - start, status=plan.status, actions=plan.actions,
-               duration=plan.duration if plan.found else None, falls=plan.falls)
+               duration=plan.duration if plan.found else None, falls=plan.falls,
+               rollouts=sum(c.rollouts for c in costs), physics_steps=sum(c.physics_steps for c in costs),
+               beyond_reach=sum(c.beyond_reach for c in costs))
     if not plan.found:
         return row
     replayed = replay(scenario, plan)
@@ -104,6 +106,7 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                    plan_seconds_p50_p95_max=[float(np.percentile(seconds, 50)), float(np.percentile(seconds, 95)),
                                              float(max(seconds))] if seconds else None,
                    falls_in_search=sum(r["falls"] for r in rows),
+                   rollouts=sum(r["rollouts"] for r in rows), beyond_reach=sum(r["beyond_reach"] for r in rows),
                    failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:]}
                              for r in executed if r["outcome"] != "scored"])
     lines = [f"# Physics plans checked in full physics ({header['machine']['date']})", "",
@@ -121,7 +124,8 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
              f"| replay step error p50 / p95 | {summary['replay_step_position_error_p50_p95']} m, "
              f"{summary['replay_step_heading_error_p50_p95']} rad |",
              f"| physics plan time p50 / p95 / max | {summary['plan_seconds_p50_p95_max']} s |",
-             f"| rollouts that fell during the searches | {summary['falls_in_search']} |"]
+             f"| rollouts that fell during the searches | {summary['falls_in_search']} of {summary['rollouts']} |",
+             f"| walking rollouts beyond the bound's reach | {summary['beyond_reach']} |"]
     for name, paper in header.get("paper_scenarios", {}).items():
         lines.append(f"| the paper's {name.replace('_', ' ')}, planned in a fresh process | {paper['status']}, "
                      f"{len(paper['actions'])} actions, {paper['seconds']:.0f} s with the compile |")

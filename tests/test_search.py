@@ -215,7 +215,10 @@ def test_predicted_poses_follow_the_effect_table():
     plan = _planner().plan(Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0)))
     xs = [plan.start[0]] + [s.pose[0] for s in plan.steps]
     np.testing.assert_allclose(np.diff(xs)[:3], 0.6, atol=1e-5)
-    assert "| 1 | straight |" in plan.table()
+    # The paper's Table II layout: each row the pose and time before its action.
+    rows = plan.table().splitlines()
+    assert rows[2].startswith("| 1 | straight | -2.050 | 0.000 |") and rows[3].startswith("| 2 | straight | -1.450 |")
+    assert rows[-1].startswith(f"| end | | {plan.steps[-1].pose[0]:.3f} |") and "| 4.00 |" in rows[-1]
 
 
 # A tiny pool and capacity, so that both limits bind in a batch of random scenarios (depth 10).

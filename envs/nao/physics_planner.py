@@ -98,7 +98,7 @@ class PhysicsPlanner:
         problems = layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                    target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
         result, falls, _ = physics_search.search(
-            self.engine, self.model, problems, robots, self.effects.names, self.effects.kinds,
+            self.engine, self.model, problems, robots, self.effects.names, self.effects.kinds, self.reach,
             depth=self.config.depth, capacity=self.config.capacity, options=self.options,
             follow_misses=self._follow_misses, progress=progress)
         arrays = jax.device_get(plan_arrays(result, self._log_survival))

@@ -2,7 +2,7 @@
 
 The physics successor model of `nao_plan.layered`: each node carries the full physical state of its robot and
 ball (MuJoCo's state, the motion controller's state, the gyro reading), and layer d + 1 is one batch of rollouts
-of every applicable action from every kept node of layer d (`expand_layer`).  The primitives run as a plan's step
+of every applicable action from every kept node of layer d (`search`).  The primitives run as a plan's step
 runs in `execute`: a walking primitive for its quantum through the walk engine, carrying on from the node's gait;
 the kick walks up to the ball, kicks, and the ball is followed until it rests or has passed its closest approach
 to the target (the table model's kicked ball stops at that point when it is within the target's radius, so the two
@@ -15,6 +15,7 @@ at most (`physics_reach`), so that it stays admissible for the physics.
 from __future__ import annotations
 
 import math
+import time
 from typing import NamedTuple
 
 import jax
@@ -175,13 +176,27 @@ class LayerCost(NamedTuple):
     rollouts: int
     physics_steps: int
     seconds: float
+    beyond_reach: int  # walking rollouts that moved or turned more than the bound's `Reach` allows (it should be 0)
+
+
+def _beyond_reach(reach: layered.Reach, kinds, layer, pairs, torso) -> int:
+    """How many of the walking rollouts `pairs` [R, 2] (action, slot), ended at `torso` [R, 3], left their
+    primitive's reach from the slot's pose."""
+    walking = np.cumsum([k != "kick" for k in kinds]) - 1  # each action's row of the reach
+    start = layer.pose[pairs[:, 1]]
+    dx, dy = torso[:, 0] - start[:, 0], torso[:, 1] - start[:, 1]
+    turn = np.remainder(torso[:, 2] - start[:, 2] + np.pi, 2 * np.pi) - np.pi
+    w = walking[pairs[:, 0]]
+    beyond = (np.hypot(dx, dy) > reach.step[w]) | (turn < reach.turn[w, 0]) | (turn > reach.turn[w, 1])
+    return int(beyond.sum())
 
 
 def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, names, kinds, radius: float,
-                   follow_misses: bool):
+                   follow_misses: bool, reach: layered.Reach):
     """Every applicable (action, slot) pair of `layer` (host arrays; `applicable` [A, N]) rolled out from the slot's
     robot (`robots` row j: slot j).  Returns the successors as [A, N] arrays, the robots after each pair (in the
-    order of `pairs`), the pairs [R, 2] (action, slot), the falls [A, N] and the ticks rolled out."""
+    order of `pairs`), the pairs [R, 2] (action, slot), the falls [A, N], the ticks rolled out and how many walks
+    went beyond `reach`."""
     num_actions, slots = applicable.shape
     pairs = np.argwhere(applicable)
     x, y, theta = (np.zeros((num_actions, slots)) for _ in range(3))
@@ -190,7 +205,7 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
     duration = np.zeros((num_actions, slots))
     path = np.zeros((num_actions, slots, PATH_SAMPLES, 2))
     is_kick = np.array([kinds[a] == "kick" for a in pairs[:, 0]], bool)
-    parts, order, ticks = [], [], 0
+    parts, order, ticks, beyond = [], [], 0, 0
     for kicks in (False, True):
         chosen = pairs[is_kick == kicks]
         if not len(chosen):
@@ -200,6 +215,7 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
             rolled = roll_kicks(engine, start, targets[chosen[:, 1]], radius, follow_misses)
         else:
             rolled = roll_walks(engine, start, [names[a] for a in chosen[:, 0]])
+            beyond = _beyond_reach(reach, kinds, layer, chosen, rolled.torso)
         a, n = chosen[:, 0], chosen[:, 1]
         x[a, n], y[a, n], theta[a, n] = rolled.torso.T
         ball[a, n], done[a, n], fell[a, n] = rolled.ball, rolled.done, rolled.fell
@@ -214,7 +230,7 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
                             ball_y=f32(ball[..., 1]), done=jnp.asarray(done), duration=f32(duration),
                             path_x=f32(path[..., 0]), path_y=f32(path[..., 1]))
     after = rollouts.take(rollouts.concatenate(parts), np.argsort(np.concatenate(order))) if parts else None
-    return successors, after, pairs, fell, ticks
+    return successors, after, pairs, fell, ticks, beyond
 
 
 class _Steps(NamedTuple):
@@ -239,24 +255,22 @@ def _steps(options, depth: int, capacity: int, pool: int) -> _Steps:
     return _COMPILED[key]
 
 
-def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollouts.Robots, names, kinds, *,
-           depth: int, capacity: int, options: layered.SearchOptions, follow_misses: bool, progress=None):
+def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollouts.Robots, names, kinds,
+           reach: layered.Reach, *, depth: int, capacity: int, options: layered.SearchOptions, follow_misses: bool,
+           progress=None):
     """Plan a batch of scenarios in physics, each from its robot's state (`robots` row b: scenario b's start).
 
     Each layer keeps at most `capacity` nodes of a scenario (the pool has room for every scenario's capacity: a
     second pass, as the table planner's, would roll everything out again).  `progress(LayerCost)` after each
-    layer.  Returns the `SearchResult` and, per scenario, the rollouts whose robot fell [B]; and the layers'
-    costs.
+    layer (`reach`: what the bound assumes, checked against every walking rollout).  Returns the `SearchResult`
+    and, per scenario, the rollouts whose robot fell [B]; and the layers' costs.
     """
-    import time
-
     batch = problems.robot.shape[0]
     pool = batch * capacity
     steps = _steps(options, depth, capacity, pool)
     carry = layered.root(problems, options, depth=depth, capacity=capacity, pool=pool)
     targets = np.asarray(problems.target, float)
     radius = options.tolerances.target_radius
-    pre_mask, pre_value = np.asarray(model.rules.pre_mask), np.asarray(model.rules.pre_value)
     falls, costs = np.zeros(batch, int), []
     for d in range(depth):
         searching = np.asarray(carry.searching)
@@ -267,10 +281,9 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
         owner = np.where(layer.valid, layer.scenario, 0)
         expanding = layer.valid & searching[owner]
         # Only what the preconditions allow is rolled out (the rules would drop the rest).
-        holds = np.all(~pre_mask[:, None, :] | (layer.props[None, :, :] == pre_value[:, None, :]), -1)
-        applicable = holds & expanding[None, :]
-        successors, after, pairs, fell, ticks = _rollout_layer(engine, layer, robots, applicable, targets[owner],
-                                                               names, kinds, radius, follow_misses)
+        applicable = np.asarray(layered.applicable(model.rules, layer.props)) & expanding[None, :]
+        successors, after, pairs, fell, ticks, beyond = _rollout_layer(
+            engine, layer, robots, applicable, targets[owner], names, kinds, radius, follow_misses, reach)
         np.add.at(falls, owner[pairs[:, 1]], fell[pairs[:, 0], pairs[:, 1]])
         carry, source_node, source_action = steps.layer(model, problems, carry, successors)
         filled = np.asarray(carry.layer.valid)
@@ -279,7 +292,8 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
             index[pairs[:, 0], pairs[:, 1]] = np.arange(len(pairs))
             robots = rollouts.take(after, index[np.asarray(source_action)[filled], np.asarray(source_node)[filled]])
         cost = LayerCost(depth=d + 1, nodes=int(expanding.sum()), rollouts=len(pairs),
-                         physics_steps=ticks * engine.addresses.substeps, seconds=time.perf_counter() - start)
+                         physics_steps=ticks * engine.addresses.substeps, seconds=time.perf_counter() - start,
+                         beyond_reach=beyond)
         costs.append(cost)
         if progress is not None:
             progress(cost)
