@@ -192,7 +192,8 @@ def main(argv=None) -> int:
         pristine = Path(tmp) / "pristine"
         _copy_tree(pristine)
         probe = subprocess.run([sys.executable, "-c", "import nao_plan.envs.nao.execute as e; print(e.__file__)"],
-                               env=dict(os.environ, PYTHONPATH=str(pristine / "src")), capture_output=True, text=True)
+                               cwd=pristine, env=dict(os.environ, PYTHONPATH=str(pristine / "src")),
+                               capture_output=True, text=True)
         if not probe.stdout.startswith(str(pristine)):
             raise SystemExit(f"the copy is not what imports: {probe.stdout or probe.stderr}")
         tests = sorted({t for m in chosen for t in m.tests})

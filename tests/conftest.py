@@ -49,7 +49,8 @@ def near_kick_scenarios(seed: int, n: int, tolerances: nao_plan.Tolerances = nao
     rng = np.random.default_rng(seed)
     ball = rng.uniform([-3.0, -1.0], [3.0, 1.0], (n, 2))
     direction = rng.uniform(-np.pi, np.pi, n)
-    target = ball + rng.uniform(1.5, 5.0, (n, 1)) * np.stack([np.cos(direction), np.sin(direction)], 1)
+    # Targets from just beyond the target's radius (1 m): the edge where BallTarg decides everything.
+    target = ball + rng.uniform(1.05, 5.0, (n, 1)) * np.stack([np.cos(direction), np.sin(direction)], 1)
     near = np.arange(n) < n // 2
     margin = 0.05
     u = np.where(near, rng.uniform(tolerances.kick_near - margin, tolerances.kick_far + margin, n),

@@ -62,3 +62,16 @@ def test_paper_writes_table_and_trees(tmp_path):
             assert f"| {i} | {plan['steps'][i - 1]['action']} | {x:.3f} | {y:.3f} |" in table, (name, i)
     assert "| 1 | -1.72624 | -1.11048 |" in table  # beside the paper's own Table II
     assert len(list(tmp_path.glob("fig8_*.png"))) == 4
+
+
+def test_plan_in_physics(capsys):
+    """`--model physics`: the plan rolled out in MuJoCo's C engine (depth and capacity of tests/test_physics_search.py,
+    so that its compiled layer is shared), and a physics setting that cannot be refused in one line."""
+    args = ["plan", "--robot", "-0.75,0,0", "--ball", "0,0", "--target", "4.5,0", "--model", "physics", "--depth", "2",
+            "--capacity", "8", "--json"]
+    assert cli.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [s["action"] for s in out["steps"]] == ["straight", "kick"] and out["steps"][-1]["propositions"]["BallTarg"]
+    assert 0.25 < out["steps"][0]["pose"][0] + 0.75 < 0.5  # a second's walk from standing in physics
+    assert cli.main(args + ["--pool", "4"]) == 2
+    assert "pool: must be None or >= capacity" in capsys.readouterr().err

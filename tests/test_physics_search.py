@@ -125,3 +125,29 @@ def test_bad_input_is_refused_before_anything_runs():
     moonwalk = dataclasses.replace(analytic_effects(("straight", "kick")), names=("moonwalk", "kick"))
     with pytest.raises(ValueError, match="actions: the motion controller runs only"):
         PhysicsPlanner(dataclasses.replace(SMALL, actions=None), effects=moonwalk)
+
+
+_SPREAD = """
+import jax, numpy as np
+jax.config.update("jax_num_cpu_devices", 2)
+from nao_plan.envs.nao import motion, rollouts
+both = rollouts.MjxEngine(devices=jax.devices()[:2])
+one = rollouts.MjxEngine(devices=jax.devices()[:1])
+start = both.standing(np.array([[0.0, 0.0, 0.0], [1.0, -1.0, 2.0], [0.0, 1.0, 1.0]]), np.full((3, 2), 5.0))
+actions = np.stack([motion.primitive_action(n) for n in ("straight", "turn_left", "side_left")])
+a, trace_a = both.run(start, actions, 5)
+b, trace_b = one.run(start, actions, 5)
+np.testing.assert_allclose(a.physics, b.physics, atol=1e-6)
+np.testing.assert_allclose(trace_a.torso, trace_b.torso, atol=1e-6)
+print("same")
+"""
+
+
+@pytest.mark.slow
+def test_mjx_rollouts_spread_over_two_devices_are_those_of_one():
+    """Each device rolls out its share of the robots (two JAX CPU devices in a fresh process)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _SPREAD], capture_output=True, text=True, timeout=1200)
+    assert done.returncode == 0 and done.stdout.strip().endswith("same"), done.stderr[-2000:]

@@ -171,18 +171,26 @@ def _seen(now: Tick) -> np.ndarray:
 
 class MjxEngine(_Engine):
     """MJX: a run of ticks of the whole (padded) batch is one jitted call, the controller and the substeps
-    together, on the default device."""
+    together, the robots spread over the devices."""
 
     def __init__(self, model: mujoco.MjModel | None = None, walk_params: walk.WalkParams | None = None,
-                 kick_params: kick.KickParams | None = None, batch: int | None = None):
+                 kick_params: kick.KickParams | None = None, batch: int | None = None, devices=None):
         """`batch`: run every call in chunks of exactly this many robots (padded), so that one shape compiles per
-        run length (a GPU's compiles take minutes); default: each call padded to a power of two."""
+        run length (a GPU's compiles take minutes); default: each call padded to a power of two.  `devices`: the
+        robots of a call are spread over these (default JAX's local devices), each device rolling out its share."""
         super().__init__(model, walk_params, kick_params)
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
         from mujoco import mjx
 
         if batch is not None and not (isinstance(batch, int) and batch >= 1):
             raise ValueError(f"batch: must be None or an integer >= 1 (got {batch!r})")
+        self.devices = tuple(jax.local_devices() if devices is None else devices)
+        if not self.devices:
+            raise ValueError("devices: must hold at least one device (got none)")
+        if batch is not None and batch % len(self.devices):
+            raise ValueError(f"batch: must be a multiple of the {len(self.devices)} devices (got {batch})")
         self.batch = batch
+        self._spread = NamedSharding(Mesh(np.array(self.devices), ("robots",)), PartitionSpec("robots"))
         self._mjx = mjx
         self.mx = mjx.put_model(self.model)
         self._template = mjx.put_data(self.model, nao_model.standing_data(self.model))
@@ -218,16 +226,16 @@ class MjxEngine(_Engine):
     def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
         if ticks not in self._runs:
             self._runs[ticks] = jax.jit(jax.vmap(lambda p, s, u, g: self._one(p, s, u, g, ticks)))
-        count = len(robots)
-        size = _padded(count) if self.batch is None else self.batch
+        count, shares = len(robots), len(self.devices)
+        size = -(-_padded(count) // shares) * shares if self.batch is None else self.batch
         actions = np.asarray(actions, np.float32)
         parts = []
         for start in range(0, count, size):
             rows = slice(start, min(start + size, count))
             padded = _pad(take(robots, rows), size)
-            parts.append(jax.device_get(self._runs[ticks](
-                padded.physics.astype(np.float32), padded.motion, _pad(actions[rows], size),
-                padded.gyro.astype(np.float32))) + (rows.stop - rows.start,))
+            inputs = jax.device_put((padded.physics.astype(np.float32), padded.motion, _pad(actions[rows], size),
+                                     padded.gyro.astype(np.float32)), self._spread)
+            parts.append(jax.device_get(self._runs[ticks](*inputs)) + (rows.stop - rows.start,))
         physics, state, gyro, trace = _joined(parts)
         robots = Robots(physics=np.asarray(physics, np.float64), motion=state, gyro=np.asarray(gyro, np.float64))
         # The trace is [R, T, ...] from the vmap; [T, R, ...] as the interface has it.
