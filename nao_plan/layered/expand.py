@@ -61,8 +61,8 @@ def _action_rules(rules: Rules) -> dict:
 
 def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstacles, to_target, succ: Successors,
            act: dict, kick: bool):
-    """The successors of one action ([N] each): propositions, whether the rules allow each, and its bound.
-    `obstacles`: (x, y, radius) [N, K] each, of the node's scenario."""
+    """The successors of one action ([N] each): propositions, whether the rules allow each, its bound and (for
+    `SearchOptions.beam`) its estimate.  `obstacles`: (x, y, radius) [N, K] each, of the node's scenario."""
     tol = options.tolerances
     # The successor's heading by rotation: no trigonometric call per node.
     cos = nodes.cos * succ.turn_cos - nodes.sin * succ.turn_sin

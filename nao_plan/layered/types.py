@@ -86,7 +86,6 @@ class Nodes(NamedTuple):
     ha: jax.Array  # bool, HaBall
     dr: jax.Array  # bool, BallDir
     tg: jax.Array  # bool, BallTarg
-    elapsed: jax.Array
     target_x: jax.Array  # the node's scenario's target
     target_y: jax.Array
 
@@ -95,8 +94,7 @@ class Nodes(NamedTuple):
         """`layer`'s nodes, `target` [N, 2] their scenarios' targets."""
         return cls(x=layer.pose[:, 0], y=layer.pose[:, 1], theta=layer.pose[:, 2], cos=layer.heading[:, 0],
                    sin=layer.heading[:, 1], ball_x=layer.ball[:, 0], ball_y=layer.ball[:, 1], ha=layer.props[:, 0],
-                   dr=layer.props[:, 1], tg=layer.props[:, 2], elapsed=layer.elapsed, target_x=target[:, 0],
-                   target_y=target[:, 1])
+                   dr=layer.props[:, 1], tg=layer.props[:, 2], target_x=target[:, 0], target_y=target[:, 1])
 
 
 class Successors(NamedTuple):
