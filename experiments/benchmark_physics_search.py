@@ -48,7 +48,9 @@ def main(argv=None) -> None:
     # Plain rollouts: the batch walks straight for a second, once to compile, once timed.
     robots = engine.standing(np.zeros((args.batch, 3)), np.full((args.batch, 2), 50.0))
     actions = np.repeat(motion.primitive_action("straight")[None], args.batch, 0)
+    start = time.perf_counter()
     engine.run(robots, actions, 50)
+    print(f"plain rollouts compiled and run once in {time.perf_counter() - start:.1f} s", flush=True)
     start = time.perf_counter()
     engine.run(robots, actions, 50)
     plain_seconds = time.perf_counter() - start
@@ -59,7 +61,9 @@ def main(argv=None) -> None:
     planner = PhysicsPlanner(config, engine=engine)
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.scenarios, robot_distance=(0.3, 1.5),
                                           target_distance=(2.0, 5.0))
+    start = time.perf_counter()
     planner.plan_batch(scenarios)  # compiles what this batch's layers need
+    print(f"search compiled and run once in {time.perf_counter() - start:.1f} s", flush=True)
     costs = []
     start = time.perf_counter()
     plans = planner.plan_batch(scenarios, progress=costs.append)

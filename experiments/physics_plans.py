@@ -8,7 +8,9 @@ comparison the same scenarios are executed with the table planner (`execute(...,
 paper's two scenarios planned in physics in a fresh process, compile included.  Results are appended scenario by
 scenario to experiments/results/physics_plans/<name>/runs-<part>.jsonl (a killed run resumes where it stopped) and
 summarised, over every part, in summary.md / summary.json.  `--parts K --part i` runs every K-th scenario from
-the i-th, so that K processes share the cores (then `--summarise` merges them).
+the i-th, so that K processes share the cores (then `--summarise` merges them); `--first N` leaves the scenarios
+before the N-th to other processes (or another machine: each row records its machine's CPU count, and plan times
+are summarised per machine).
 
     python experiments/physics_plans.py [--n 200] [--seed 1] [--capacity 16] [--engine c] [--name cpu]
 """
@@ -56,7 +58,7 @@ def _angle(a: float) -> float:
 def run_one(index: int, scenario, physics, table_planner) -> dict:
     from nao_plan.envs import execute, replay
 
-    row = {"index": index, "robot": scenario.robot, "ball": scenario.ball, "target": scenario.target}
+    row = {"index": index, "cpus": os.cpu_count(), "robot": scenario.robot, "ball": scenario.ball, "target": scenario.target}
     start, costs = time.perf_counter(), []
     plan = physics.plan(scenario, progress=costs.append)
     row.update(plan_seconds=time.perf_counter() - start, status=plan.status, actions=plan.actions,
@@ -93,7 +95,11 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
     step_position = [e for r in executed for e in r["replay_position_error"]]
     step_heading = [e for r in executed for e in r["replay_heading_error"]]
     within = [p <= 0.15 and h <= 0.15 for p, h in zip(end_position, end_heading)]
-    seconds = [r["plan_seconds"] for r in rows]
+    seconds = [r["plan_seconds"] for r in rows if r["cpus"] == header["machine"]["cpus"]]
+    elsewhere = {}
+    for r in rows:
+        if r["cpus"] != header["machine"]["cpus"]:
+            elsewhere.setdefault(r["cpus"], []).append(r["plan_seconds"])
     summary = dict(header, scenarios=len(rows), planned=len(planned), executed=len(executed), outcomes=outcomes,
                    scored_rate=outcomes.get("scored", 0) / max(1, len(executed)),
                    table_outcomes=table, table_scored_rate=table.get("scored", 0) / max(1, len(executed)),
@@ -103,8 +109,11 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                    if step_position else None,
                    replay_step_heading_error_p50_p95=[float(np.percentile(step_heading, q)) for q in (50, 95)]
                    if step_heading else None,
+                   plan_seconds_cpus=header["machine"]["cpus"],
                    plan_seconds_p50_p95_max=[float(np.percentile(seconds, 50)), float(np.percentile(seconds, 95)),
                                              float(max(seconds))] if seconds else None,
+                   plan_seconds_elsewhere={cpus: [float(np.percentile(v, 50)), float(np.percentile(v, 95)),
+                                                  float(max(v)), len(v)] for cpus, v in elsewhere.items()},
                    falls_in_search=sum(r["falls"] for r in rows),
                    rollouts=sum(r["rollouts"] for r in rows), beyond_reach=sum(r["beyond_reach"] for r in rows),
                    failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:]}
@@ -123,8 +132,11 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
              f"| replay ends within 0.15 m and 0.15 rad of the prediction | {summary['replay_end_within_0_15']} |",
              f"| replay step error p50 / p95 | {summary['replay_step_position_error_p50_p95']} m, "
              f"{summary['replay_step_heading_error_p50_p95']} rad |",
-             f"| physics plan time p50 / p95 / max | {summary['plan_seconds_p50_p95_max']} s |",
-             f"| rollouts that fell during the searches | {summary['falls_in_search']} of {summary['rollouts']} |",
+             f"| physics plan time p50 / p95 / max, one C-engine thread, on this {header['machine']['cpus']}-CPU "
+             f"machine | {summary['plan_seconds_p50_p95_max']} s |"]
+    lines += [f"| the same on a {cpus}-CPU machine (scenarios run there) | {v[:3]} s ({v[3]} scenarios) |"
+              for cpus, v in summary["plan_seconds_elsewhere"].items()]
+    lines += [f"| rollouts that fell during the searches | {summary['falls_in_search']} of {summary['rollouts']} |",
              f"| walking rollouts beyond the bound's reach | {summary['beyond_reach']} |"]
     for name, paper in header.get("paper_scenarios", {}).items():
         lines.append(f"| the paper's {name.replace('_', ' ')}, planned in a fresh process | {paper['status']}, "
@@ -157,6 +169,7 @@ def main(argv=None) -> None:
     ap.add_argument("--target-distance", default="2.0,6.0", help="m, the target from the ball (lo,hi)")
     ap.add_argument("--parts", type=int, default=1, help="processes sharing the scenarios")
     ap.add_argument("--part", type=int, default=0, help="which of them this is (0-based)")
+    ap.add_argument("--first", type=int, default=0, help="the first scenario this process may run")
     ap.add_argument("--threads", type=int, help="C-engine threads (default: every core)")
     ap.add_argument("--summarise", action="store_true", help="only merge the parts' runs into the summary")
     args = ap.parse_args(argv)
@@ -183,10 +196,10 @@ def main(argv=None) -> None:
         scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n,
                                               robot_distance=span(args.robot_distance),
                                               target_distance=span(args.target_distance))
-        log = out / f"runs-{args.part}.jsonl"
+        log = out / (f"runs-{args.part}.jsonl" if args.first == 0 else f"runs-{args.first}-{args.part}.jsonl")
         done = {json.loads(line)["index"] for line in log.read_text().splitlines()} if log.exists() else set()
         with open(log, "a") as f:
-            for i in range(args.part, args.n, args.parts):
+            for i in range(args.first + args.part, args.n, args.parts):
                 if i in done:
                     continue
                 row = run_one(i, scenarios[i], physics, table)

@@ -107,7 +107,7 @@ class _World:
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
         self.target = np.asarray(scenario.target)
         self.times, self.bases, self.balls = [], [], []
-        self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
+        self.kick_began, self.kick_ended, self.closest_ball, self.kicked_pose = 0, math.nan, None, None
         self._move = move_ball
 
     def advance(self, action) -> bool:
@@ -142,7 +142,7 @@ class _World:
         while bool(self.state.kicking):
             if self.advance(_REST):
                 return "fell"
-        self.kick_ended = self.sim.time
+        self.kick_ended, self.kicked_pose = self.sim.time, self.sim.torso()
         return None
 
     def follow_ball(self, radius: float) -> str:
@@ -240,7 +240,7 @@ class Replay:
 
     outcome: str  # 'scored', 'missed', 'fell' or 'late' (a kick had not begun within its approach time)
     kicked_to_target: bool
-    poses: np.ndarray  # [n, 3] the torso's (x, y, yaw) after each step done (a kick: once the ball was followed)
+    poses: np.ndarray  # [n, 3] the torso's (x, y, yaw) after each step done (a kick: when its motion ended)
     balls: np.ndarray  # [n, 2] the ball after each step (a kick that scored: where it passed nearest the target)
     time: np.ndarray  # [T] s, after each control tick
     base: np.ndarray  # [T, 3]
@@ -263,7 +263,7 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
             outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius)
             if outcome not in ("scored", "missed"):
                 break
-        poses.append(world.sim.torso())
+        poses.append(world.kicked_pose if PRIMITIVES[step.action].kind == "kick" else world.sim.torso())
         balls.append(world.closest_ball if outcome == "scored" else world.sim.ball)
     return Replay(outcome=outcome, kicked_to_target=outcome == "scored", poses=np.array(poses).reshape(-1, 3),
                   balls=np.array(balls).reshape(-1, 2), time=np.array(world.times),
