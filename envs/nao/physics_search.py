@@ -110,8 +110,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     """Each robot runs the kick primitive: walks up to the ball until the kick begins (within
     `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come within
     `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless `follow_misses`, a
-    ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal).
-    The robot's pose is read when its kick motion ends (as `execute.replay` reads it), not when the ball is left."""
+    ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal)."""
     dt = constants.CONTROL_DT
     count = len(robots)
     approach_ticks, roll_ticks = round(motion.APPROACH_SECONDS / dt), round(motion.ROLL_SECONDS / dt)
@@ -130,9 +129,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
         group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask, rest))
         ticks += active.size
         elapsed[active] += 1
-        ball[active] = tick.ball
-        kicking = phase[active] < 2  # the robot's pose is kept from the tick its kick motion ended
-        torso[active[kicking]] = tick.torso[kicking]
+        torso[active], ball[active] = tick.torso, tick.ball
         for j, i in enumerate(active):
             if phase[i] < 2:
                 trajectories[i].append(tick.torso[j])
