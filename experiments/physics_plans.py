@@ -69,7 +69,9 @@ def run_one(index: int, scenario, physics, table_planner) -> dict:
         return row
     replayed = replay(scenario, plan)
     predicted = np.array([s.pose for s in plan.steps])[:len(replayed.poses)]
-    row.update(replay_outcome=replayed.outcome,
+    row.update(predicted_poses=predicted.tolist(), predicted_balls=[list(s.ball) for s in plan.steps],
+               replayed_poses=replayed.poses.tolist(), replayed_balls=replayed.balls.tolist(),
+               replay_outcome=replayed.outcome,
                replay_position_error=np.hypot(*(replayed.poses[:, :2] - predicted[:, :2]).T).tolist(),
                replay_heading_error=[abs(_angle(a - b)) for a, b in zip(replayed.poses[:, 2], predicted[:, 2])])
     start = time.perf_counter()
@@ -95,6 +97,10 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
     step_position = [e for r in executed for e in r["replay_position_error"]]
     step_heading = [e for r in executed for e in r["replay_heading_error"]]
     within = [p <= 0.15 and h <= 0.15 for p, h in zip(end_position, end_heading)]
+    # Where the kick's ball passed nearest the target, replayed against predicted (plans whose replay scored).
+    kick_ball = [math.dist(r["replayed_balls"][-1], r["predicted_balls"][-1]) for r in executed
+                 if r["replay_outcome"] == "scored" and len(r["replayed_balls"]) == len(r["predicted_balls"])]
+    before_kick = [max(r["replay_position_error"][:-1], default=0.0) for r in executed if r["replay_position_error"]]
     seconds = [r["plan_seconds"] for r in rows if r["cpus"] == header["machine"]["cpus"]]
     elsewhere = {}
     for r in rows:
@@ -105,6 +111,9 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                    table_outcomes=table, table_scored_rate=table.get("scored", 0) / max(1, len(executed)),
                    replay_scored=sum(r["replay_outcome"] == "scored" for r in executed),
                    replay_end_within_0_15=float(np.mean(within)) if within else None,
+                   replay_kick_ball_error_p50_p95=[float(np.percentile(kick_ball, q)) for q in (50, 95)]
+                   if kick_ball else None,
+                   replay_before_kick_position_error_p95=float(np.percentile(before_kick, 95)) if before_kick else None,
                    replay_step_position_error_p50_p95=[float(np.percentile(step_position, q)) for q in (50, 95)]
                    if step_position else None,
                    replay_step_heading_error_p50_p95=[float(np.percentile(step_heading, q)) for q in (50, 95)]
@@ -130,6 +139,10 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
              "scored) |",
              f"| open-loop replay scored | {summary['replay_scored']} of {len(executed)} |",
              f"| replay ends within 0.15 m and 0.15 rad of the prediction | {summary['replay_end_within_0_15']} |",
+             f"| replay: largest position error before the kick, p95 over plans | "
+             f"{summary['replay_before_kick_position_error_p95']} m |",
+             f"| replay: the kick's ball at its closest approach, from the predicted, p50 / p95 | "
+             f"{summary['replay_kick_ball_error_p50_p95']} m |",
              f"| replay step error p50 / p95 | {summary['replay_step_position_error_p50_p95']} m, "
              f"{summary['replay_step_heading_error_p50_p95']} rad |",
              f"| physics plan time p50 / p95 / max, one C-engine thread, on this {header['machine']['cpus']}-CPU "

@@ -107,7 +107,7 @@ class _World:
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
         self.target = np.asarray(scenario.target)
         self.times, self.bases, self.balls = [], [], []
-        self.kick_began, self.kick_ended, self.closest_ball, self.kicked_pose = 0, math.nan, None, None
+        self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
         self._move = move_ball
 
     def advance(self, action) -> bool:
@@ -142,7 +142,7 @@ class _World:
         while bool(self.state.kicking):
             if self.advance(_REST):
                 return "fell"
-        self.kick_ended, self.kicked_pose = self.sim.time, self.sim.torso()
+        self.kick_ended = self.sim.time
         return None
 
     def follow_ball(self, radius: float) -> str:
@@ -160,6 +160,22 @@ class _World:
             if np.linalg.norm(self.balls[-1] - self.target) < closest:
                 closest, self.closest_ball = float(np.linalg.norm(self.balls[-1] - self.target)), self.balls[-1]
         return "scored"
+
+    def leave_ball(self) -> str | None:
+        """After a kick that scored, the ball followed on to where the physics search leaves a kick's rollout (and
+        reads the robot's pose): past its closest approach to the target (kept as `closest_ball`), at rest, or
+        `motion.ROLL_SECONDS` after the kick.  'fell' or None."""
+        closest = float(np.linalg.norm(self.closest_ball - self.target))
+        while True:
+            distance = float(np.linalg.norm(self.balls[-1] - self.target))
+            if distance < closest:
+                closest, self.closest_ball = distance, self.balls[-1]
+            resting = np.linalg.norm(self.balls[-1] - self.balls[-2]) / constants.CONTROL_DT < motion.REST_SPEED
+            if (distance > closest + motion.CLOSEST_PASSED or resting
+                    or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS):
+                return None
+            if self.advance(_REST):
+                return "fell"
 
 
 _REST = np.zeros(4, np.float32)  # no walk, no kick: the robot stands
@@ -240,7 +256,7 @@ class Replay:
 
     outcome: str  # 'scored', 'missed', 'fell' or 'late' (a kick had not begun within its approach time)
     kicked_to_target: bool
-    poses: np.ndarray  # [n, 3] the torso's (x, y, yaw) after each step done (a kick: when its motion ended)
+    poses: np.ndarray  # [n, 3] the torso's (x, y, yaw) after each step done (a kick: once the ball was left)
     balls: np.ndarray  # [n, 2] the ball after each step (a kick that scored: where it passed nearest the target)
     time: np.ndarray  # [T] s, after each control tick
     base: np.ndarray  # [T, 3]
@@ -261,9 +277,11 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
                 break
         else:
             outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius)
+            if outcome == "scored":  # the robot's pose as the plan has it: where the search left the kick
+                outcome = world.leave_ball() or outcome
             if outcome not in ("scored", "missed"):
                 break
-        poses.append(world.kicked_pose if PRIMITIVES[step.action].kind == "kick" else world.sim.torso())
+        poses.append(world.sim.torso())
         balls.append(world.closest_ball if outcome == "scored" else world.sim.ball)
     return Replay(outcome=outcome, kicked_to_target=outcome == "scored", poses=np.array(poses).reshape(-1, 3),
                   balls=np.array(balls).reshape(-1, 2), time=np.array(world.times),

@@ -32,6 +32,7 @@ APPROACH_STEPS = 2.0  # steps over which the approach means to close the distanc
 APPROACH_SECONDS = 4.0  # s within which the kick must have begun (walked up to the ball), else it failed
 REST_SPEED = 0.01  # m/s: the kicked ball is at rest below this speed
 ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
+CLOSEST_PASSED = 0.01  # m: a kicked ball has passed its closest approach to the target once this much farther
 
 
 class MotionState(NamedTuple):

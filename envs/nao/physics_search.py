@@ -29,7 +29,6 @@ from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
 
 REACH_SIGMAS = 4.0  # the bound's premises: a walking primitive does at most its calibrated mean and this many sigmas
-_CLOSEST_PASSED = 0.01  # m: the ball has passed its closest approach to the target once it is this much farther
 # m: a rolling ball whose line passes this much farther from the target than its radius misses it (the ball rolls
 # straight; the margin covers what bends its path), so it need not be followed to rest when misses are of no use.
 _MISS_MARGIN = 0.25
@@ -142,7 +141,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
         ended[active[kick_ended]] = elapsed[active[kick_ended]]
         phase[active[began]], phase[active[kick_ended]] = 1, 2
         speed = np.linalg.norm(tick.ball - previous, axis=1) / dt
-        passed = distance > closest[active] + _CLOSEST_PASSED
+        passed = distance > closest[active] + motion.CLOSEST_PASSED
         rolling = phase[active] == 2
         settled = rolling & ((speed < motion.REST_SPEED) | (elapsed[active] - ended[active] >= roll_ticks)
                              | (passed & ((closest[active] <= radius) | (not follow_misses))))
