@@ -48,7 +48,9 @@ print(json.dumps({"seconds": time.perf_counter() - start, "status": plan.status,
 
 def machine() -> dict:
     return {"platform": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version(),
-            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "date": time.strftime("%Y-%m-%d")}
+            "jax": jax.__version__, "devices": [str(d) for d in jax.devices()], "date": time.strftime("%Y-%m-%d"),
+            "commit": subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                     cwd=Path(__file__).parent).stdout.strip()}
 
 
 def _angle(a: float) -> float:
@@ -77,7 +79,8 @@ def run_one(index: int, scenario, physics, table_planner) -> dict:
     start = time.perf_counter()
     run = execute(scenario, plan, planner=physics)
     row.update(execute_seconds=time.perf_counter() - start, outcome=run.outcome, replans=run.replans,
-               reasons=list(run.reasons), replan_falls=sum(p.falls for p in run.plans[1:]))
+               reasons=list(run.reasons), replan_falls=sum(p.falls for p in run.plans[1:]),
+               ball_closest=float(np.min(np.linalg.norm(run.ball - np.asarray(scenario.target), axis=1))))
     table = execute(scenario, planner=table_planner)
     row.update(table_outcome=table.outcome, table_replans=table.replans)
     return row
@@ -99,7 +102,8 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
     within = [p <= 0.15 and h <= 0.15 for p, h in zip(end_position, end_heading)]
     # Where the kick's ball passed nearest the target, replayed against predicted (plans whose replay scored).
     kick_ball = [math.dist(r["replayed_balls"][-1], r["predicted_balls"][-1]) for r in executed
-                 if r["replay_outcome"] == "scored" and len(r["replayed_balls"]) == len(r["predicted_balls"])]
+                 if "replayed_balls" in r  # (rows of first_run/, written before these fields, have none)
+                 and r["replay_outcome"] == "scored" and len(r["replayed_balls"]) == len(r["predicted_balls"])]
     before_kick = [max(r["replay_position_error"][:-1], default=0.0) for r in executed if r["replay_position_error"]]
     seconds = [r["plan_seconds"] for r in rows if r["cpus"] == header["machine"]["cpus"]]
     elsewhere = {}
@@ -125,10 +129,11 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                                                   float(max(v)), len(v)] for cpus, v in elsewhere.items()},
                    falls_in_search=sum(r["falls"] for r in rows),
                    rollouts=sum(r["rollouts"] for r in rows), beyond_reach=sum(r["beyond_reach"] for r in rows),
-                   failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:]}
-                             for r in executed if r["outcome"] != "scored"])
+                   failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:],
+                              "ball_closest": r.get("ball_closest")} for r in executed if r["outcome"] != "scored"])
     lines = [f"# Physics plans checked in full physics ({header['machine']['date']})", "",
-             f"Machine: {header['machine']['platform']}, {header['machine']['cpus']} CPUs; engine "
+             f"Machine: {header['machine']['platform']}, {header['machine']['cpus']} CPUs; summarised at commit "
+             f"{header['machine']['commit']}; engine "
              f"{header['engine']}; config {header['config']}.", "",
              "| quantity | value |", "|---|---|",
              f"| random scenarios (seed {header['seed']}) | {len(rows)} |",
@@ -155,8 +160,10 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
         lines.append(f"| the paper's {name.replace('_', ' ')}, planned in a fresh process | {paper['status']}, "
                      f"{len(paper['actions'])} actions, {paper['seconds']:.0f} s with the compile |")
     if summary["failures"]:
-        lines += ["", "Failures:", ""] + [f"- scenario {f['index']}: {f['outcome']}: {'; '.join(f['reasons'])}"
-                                          for f in summary["failures"]]
+        lines += ["", "Failures (the monitor's last re-plan reasons; where the ball passed nearest the target):", ""]
+        lines += [f"- scenario {f['index']}: {f['outcome']}: {'; '.join(f['reasons']) or 'no re-plan'}"
+                  + (f"; the ball passed {f['ball_closest']:.2f} m from the target" if f["ball_closest"] else "")
+                  for f in summary["failures"]]
     return summary, "\n".join(lines) + "\n"
 
 
