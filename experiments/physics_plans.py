@@ -1,8 +1,9 @@
 """Plans from the physics-built search, checked in full physics: how often they score, how well they predict.
 
 For random scenarios (`nao_plan.random_scenarios`; by default the robot 0.3-2 m from the ball and the target 2-6 m
-from it, as `execute_plans.py` draws them) the physics planner plans each from the robot standing at its pose; every plan found is then (1) replayed open loop in MuJoCo's C engine from the same
-start (`nao_plan.envs.replay`), and the end of each step compared with the plan's prediction, and (2) executed with
+from it, as `execute_plans.py` draws them) the physics planner plans each from the robot standing at its pose;
+every plan found is then (1) replayed open loop in MuJoCo's C engine from the same start (`nao_plan.envs.replay`),
+and the end of each step compared with the plan's prediction, and (2) executed with
 the monitor, re-planning in physics from the robot's state as it is (`execute(..., model="physics")`).  For
 comparison the same scenarios are executed with the table planner (`execute(..., model="table")`).  Also: the
 paper's two scenarios planned in physics in a fresh process, compile included.  Results are appended scenario by
@@ -60,7 +61,8 @@ def _angle(a: float) -> float:
 def run_one(index: int, scenario, physics, table_planner) -> dict:
     from nao_plan.envs import execute, replay
 
-    row = {"index": index, "cpus": os.cpu_count(), "robot": scenario.robot, "ball": scenario.ball, "target": scenario.target}
+    row = {"index": index, "cpus": os.cpu_count(), "robot": scenario.robot, "ball": scenario.ball,
+           "target": scenario.target}
     start, costs = time.perf_counter(), []
     plan = physics.plan(scenario, progress=costs.append)
     row.update(plan_seconds=time.perf_counter() - start, status=plan.status, actions=plan.actions,
