@@ -145,35 +145,24 @@ class _World:
         self.kick_ended = self.sim.time
         return None
 
-    def follow_ball(self, radius: float) -> str:
+    def follow_ball(self, radius: float, past_closest: bool = False) -> str:
         """After a kick, the ball followed until its path comes within `radius` of the target ('scored') or it comes
-        to rest ('missed'); 'fell' if the robot falls meanwhile."""
+        to rest ('missed'); 'fell' if the robot falls meanwhile.  `past_closest`: a ball that scored is followed on
+        to where the physics search leaves a kick's rollout (and reads the robot's pose): past its closest approach
+        to the target, at rest, or `motion.ROLL_SECONDS` after the kick.  `closest_ball`: where it passed nearest."""
         distances = np.linalg.norm(np.array(self.balls[self.kick_began:]) - self.target, axis=1)  # since it began
         closest = float(distances.min())
         self.closest_ball = self.balls[self.kick_began + int(np.argmin(distances))]
-        while closest > radius:
-            resting = np.linalg.norm(self.balls[-1] - self.balls[-2]) / constants.CONTROL_DT < motion.REST_SPEED
-            if resting or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS:
-                return "missed"
-            if self.advance(_REST):
-                return "fell"
-            if np.linalg.norm(self.balls[-1] - self.target) < closest:
-                closest, self.closest_ball = float(np.linalg.norm(self.balls[-1] - self.target)), self.balls[-1]
-        return "scored"
-
-    def leave_ball(self) -> str | None:
-        """After a kick that scored, the ball followed on to where the physics search leaves a kick's rollout (and
-        reads the robot's pose): past its closest approach to the target (kept as `closest_ball`), at rest, or
-        `motion.ROLL_SECONDS` after the kick.  'fell' or None."""
-        closest = float(np.linalg.norm(self.closest_ball - self.target))
         while True:
             distance = float(np.linalg.norm(self.balls[-1] - self.target))
             if distance < closest:
                 closest, self.closest_ball = distance, self.balls[-1]
+            scored = closest <= radius
+            if scored and not (past_closest and distance <= closest + motion.CLOSEST_PASSED):
+                return "scored"
             resting = np.linalg.norm(self.balls[-1] - self.balls[-2]) / constants.CONTROL_DT < motion.REST_SPEED
-            if (distance > closest + motion.CLOSEST_PASSED or resting
-                    or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS):
-                return None
+            if resting or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS:
+                return "scored" if scored else "missed"
             if self.advance(_REST):
                 return "fell"
 
@@ -276,9 +265,9 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
                 outcome = "fell"
                 break
         else:
-            outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius)
-            if outcome == "scored":  # the robot's pose as the plan has it: where the search left the kick
-                outcome = world.leave_ball() or outcome
+            # The robot's pose as the plan has it: where the search left the kick.
+            outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius,
+                                                                              past_closest=True)
             if outcome not in ("scored", "missed"):
                 break
         poses.append(world.sim.torso())
