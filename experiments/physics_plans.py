@@ -68,12 +68,13 @@ def run_one(index: int, scenario, physics, table_planner) -> dict:
     row.update(plan_seconds=time.perf_counter() - start, status=plan.status, actions=plan.actions,
                duration=plan.duration if plan.found else None, falls=plan.falls,
                rollouts=sum(c.rollouts for c in costs), physics_steps=sum(c.physics_steps for c in costs),
-               beyond_reach=sum(c.beyond_reach for c in costs))
+               beyond_reach=sum(c.beyond_reach for c in costs), pushes=sum(c.pushes for c in costs))
     if not plan.found:
         return row
     replayed = replay(scenario, plan)
     predicted = np.array([s.pose for s in plan.steps])[:len(replayed.poses)]
-    row.update(predicted_poses=predicted.tolist(), predicted_balls=[list(s.ball) for s in plan.steps],
+    row.update(feet=[s.foot for s in plan.steps], predicted_poses=predicted.tolist(),
+               predicted_balls=[list(s.ball) for s in plan.steps],
                replayed_poses=replayed.poses.tolist(), replayed_balls=replayed.balls.tolist(),
                replay_outcome=replayed.outcome,
                replay_position_error=np.hypot(*(replayed.poses[:, :2] - predicted[:, :2]).T).tolist(),

@@ -104,7 +104,7 @@ def _plan_json(plan: Plan) -> dict:
             "success_probability": plan.success_probability, "nodes_expanded": plan.nodes_expanded,
             "start": plan.start,
             "steps": [{"action": s.action, "duration": s.duration, "pose": s.pose, "ball": s.ball,
-                       "propositions": s.propositions} for s in plan.steps]}
+                       "propositions": s.propositions, "foot": s.foot} for s in plan.steps]}
 
 
 def _describe(plan: Plan) -> str:

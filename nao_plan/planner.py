@@ -83,6 +83,9 @@ class Step:
     pose: tuple[float, float, float]  # predicted pose after the action
     ball: tuple[float, float]  # predicted ball after the action
     propositions: dict  # HaBall, BallDir, BallTarg after the action
+    # A kick's foot where the plan names it, 'left' or 'right' (the physics search's: the foot its rollout kicked
+    # with, which a replay must use to come out the same); None: the robot kicks with the foot on the ball's side.
+    foot: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,6 +126,7 @@ class PlanBatch:
 
     PLANNED, NO_PLAN, TRUNCATED = 0, 1, 2
     STATUS_NAMES = ("planned", "no_plan", "truncated")
+    FOOT_NAMES = (None, "left", "right")  # `Step.foot`: unnamed (a walk, or a kick with the ball's side), named
 
     action_names: tuple[str, ...]
     start: np.ndarray  # [B, 3]
@@ -139,6 +143,7 @@ class PlanBatch:
     nodes_expanded: np.ndarray  # [B]
     nodes_generated: np.ndarray  # [B]
     falls: np.ndarray  # [B] rollouts whose robot fell (the physics-built search; zero for the table model)
+    feet: np.ndarray  # [B, D] int8: each step's kick foot as the plan names it, an index into FOOT_NAMES
 
     @property
     def solved(self) -> np.ndarray:
@@ -154,7 +159,8 @@ class PlanBatch:
         steps = tuple(
             Step(acts[k], durations[k], tuple(float(v) for v in self.poses[i, k + 1]),
                  tuple(float(v) for v in self.ball[i, k + 1]),
-                 {p: bool(self.props[i, k + 1, j]) for j, p in enumerate(PROPOSITIONS)})
+                 {p: bool(self.props[i, k + 1, j]) for j, p in enumerate(PROPOSITIONS)},
+                 self.FOOT_NAMES[self.feet[i, k]])
             for k in range(n))
         return Plan(status=self.STATUS_NAMES[self.status[i]], found=bool(self.found[i]), actions=acts,
                     durations=durations, steps=steps, start=tuple(float(v) for v in self.start[i]),
@@ -260,8 +266,9 @@ class Planner:
         def finish():
             part, result = running.popleft()
             out, pool_cut = jax.device_get(result)
+            arrays = {k: np.asarray(v)[:len(part)] for k, v in out.items()}
             parts.append(PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
-                                   **{k: np.asarray(v)[:len(part)] for k, v in out.items()}))
+                                   feet=np.zeros(arrays["actions"].shape, np.int8), **arrays))
             cut.append(np.asarray(pool_cut)[:len(part)])
             if progress is not None:
                 progress(int((~cut[-1]).sum()))

@@ -39,6 +39,21 @@ def test_control_vmaps_over_robots():
     assert bool(states.kick_left[1])
 
 
+def test_a_kick_that_names_its_foot_kicks_with_it_wherever_the_ball_lies():
+    states = jax.vmap(lambda _: motion.init(WALK))(jnp.arange(3))
+    actions = jnp.stack([jnp.asarray(motion.primitive_action("kick", foot)) for foot in ("right", "left", None)])
+    balls = jnp.array([[0.16, 0.07], [0.16, -0.07], [0.16, -0.07]])  # the first two on the other foot's side
+    step = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0)))
+    states, _ = step(WALK, KICK, states, actions, balls, jnp.zeros((3, 3)))
+    assert np.asarray(states.kick_left).tolist() == [False, True, False]
+    # The named feet walk to their spots; the ball already lies at the right foot's spot for the third robot.
+    assert np.asarray(states.approaching).tolist() == [True, True, False] and bool(states.kicking[2])
+    with pytest.raises(ValueError, match="foot: must be None, or one of"):
+        motion.primitive_action("straight", "left")
+    with pytest.raises(ValueError, match="foot: must be None, or one of"):
+        motion.primitive_action("kick", "both")
+
+
 def _kick_from(ball, asked=KICK_ASKED, seconds=8.0, then=(0.0, 0.0, 0.0, 0.0)):
     ticks, asked_ticks = round(seconds / constants.CONTROL_DT), round(asked / constants.CONTROL_DT)
     actions = np.tile(np.array(then, np.float32), (ticks, 1))

@@ -2,7 +2,7 @@
 
 A robot one straight walk and a kick from scoring is planned in physics, the plan replayed in the C engine and
 executed with the monitor; the two rollout engines give the same successors; no rollout beats the bound's premises;
-a robot that falls gives no successor and is counted; bad input is refused before anything runs.
+a robot that falls, or a walk that pushes the ball, gives no successor; bad input is refused before anything runs.
 """
 
 import dataclasses
@@ -51,6 +51,18 @@ def test_the_plan_replays_in_the_c_engine_as_predicted(one_step_plan):
     np.testing.assert_allclose(replayed.poses[:, :2], predicted[:, :2], atol=0.03)
     np.testing.assert_allclose(np.remainder(replayed.poses[:, 2] - predicted[:, 2] + np.pi, 2 * np.pi) - np.pi, 0,
                                atol=0.03)
+
+
+def test_the_plan_names_the_foot_its_kick_was_rolled_out_with(one_step_plan):
+    """The ball lies on the robot's axis, where the ball's side of a kick flips with millimetres: the plan names the
+    foot its rollout kicked with, and only with that foot does the replay turn as predicted (the feet turn the robot
+    about 0.3 rad apart)."""
+    walk_step, kick_step = one_step_plan.steps
+    assert walk_step.foot is None and kick_step.foot in ("left", "right"), one_step_plan.steps
+    other = dataclasses.replace(kick_step, foot="right" if kick_step.foot == "left" else "left")
+    swapped = replay(ONE_STEP, dataclasses.replace(one_step_plan, steps=(walk_step, other)))
+    turned = abs(math.remainder(swapped.poses[-1, 2] - kick_step.pose[2], 2 * math.pi))
+    assert turned > 0.15, turned
 
 
 def test_execute_plans_and_replans_in_physics(monkeypatch, planner):
@@ -115,6 +127,25 @@ def test_a_robot_that_falls_gives_no_successor_and_is_counted():
                              engine=rollouts.CEngine(weak, threads=1))
     plan = falling.plan(Scenario(robot=(-0.75, 0.0, 0.0), ball=(0.0, 0.0), target=(4.5, 0.0)))
     assert not plan.found and plan.falls == 2  # both walks fell; the kick was not applicable
+
+
+def test_a_walk_that_pushes_the_ball_gives_no_successor(planner):
+    """Walking into the ball pushes it, and so does a kick's approach that overruns it: no successor.  Turning
+    beside it, or walking while a ball rolls freely elsewhere, is no push."""
+    engine = planner.engine
+    start = engine.standing(np.array([[-0.25, 0.0, 0.0], [-0.25, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+                            np.array([[0.0, 0.0], [0.0, 0.0], [3.0, 3.0]]))
+    start.physics[2, 1 + engine.model.nq + engine.addresses.ball_qvel] = 1.0  # rolling along +x at 1 m/s
+    rolled = physics_search.roll_walks(engine, start, ["straight", "turn_left", "straight"])
+    assert rolled.pushed.tolist() == [True, False, False] and rolled.done.tolist() == [False, True, True]
+    assert rolled.ball[0, 0] > 0.02 and rolled.ball[2, 0] > 3.3  # the pushed ball and the rolling one moved
+    # After a straight walk the gait carries the robot on: from 0.2 m behind the ball the kick's approach pushes
+    # it (that kick is not done), from 0.35 m it stops at the kick spot and kicks.
+    walked = physics_search.roll_walks(engine, engine.standing(np.array([[-0.55, 0.0, 0.0], [-0.7, 0.0, 0.0]]),
+                                                               np.zeros((2, 2))), ["straight", "straight"])
+    kicked = physics_search.roll_kicks(engine, walked.robots, np.array([[4.5, 0.0], [4.5, 0.0]]), 1.0, False)
+    assert not walked.pushed.any() and kicked.pushed.tolist() == [True, False], (walked.torso, kicked.ball)
+    assert kicked.done.tolist() == [False, True]
 
 
 def test_bad_input_is_refused_before_anything_runs():

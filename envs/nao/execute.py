@@ -3,7 +3,8 @@
 The robot starts standing with its torso at the scenario's pose and the ball at its place.  The plan's
 primitives run one after the other through the motion controller (`motion.control`), the walk carrying
 on from one primitive to the next as in a game: a walking primitive for its duration, a kick until the
-robot has walked up to the ball, kicked and stands again.  After each walking primitive the monitor
+robot has walked up to the ball, kicked (with the foot the plan names, else the one on the ball's side)
+and stands again.  After each walking primitive the monitor
 compares the world with the plan's prediction and re-plans, from the measured torso pose and ball, when
 
 - the ball lies more than `Monitor.ball_moved` from where the plan has it,
@@ -128,10 +129,11 @@ class _World:
         action = motion.primitive_action(step.action)
         return any(self.advance(action) for _ in range(round(step.duration / constants.CONTROL_DT)))
 
-    def kick(self, approach_seconds: float) -> str | None:
-        """The kick primitive: walk up to the ball until the kick begins, then kick.  'fell', 'late' (the kick had
-        not begun `approach_seconds` after it was asked for) or None (it was done)."""
-        action = motion.primitive_action("kick")
+    def kick(self, step, approach_seconds: float) -> str | None:
+        """The kick primitive (with the foot `step` names, else the one on the ball's side): walk up to the ball
+        until the kick begins, then kick.  'fell', 'late' (the kick had not begun `approach_seconds` after it was
+        asked for) or None (it was done)."""
+        action = motion.primitive_action("kick", step.foot)
         asked = self.sim.time
         while not bool(self.state.kicking):
             if self.sim.time - asked >= approach_seconds:
@@ -207,7 +209,7 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
                 if reason is not None:
                     break
                 continue
-            kicked = world.kick(monitor.approach_seconds)
+            kicked = world.kick(step, monitor.approach_seconds)
             if kicked == "fell":
                 return finish("fell")
             if kicked == "late":
@@ -241,7 +243,8 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
 
 @dataclasses.dataclass(frozen=True)
 class Replay:
-    """A plan run open loop in the C engine: its primitives in order from its start, nothing checked."""
+    """A plan run open loop in the C engine: its primitives in order from its start (a kick with the foot the plan
+    names), nothing checked."""
 
     outcome: str  # 'scored', 'missed', 'fell' or 'late' (a kick had not begun within its approach time)
     kicked_to_target: bool
@@ -266,7 +269,7 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
                 break
         else:
             # The robot's pose as the plan has it: where the search left the kick.
-            outcome = world.kick(motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius,
+            outcome = world.kick(step, motion.APPROACH_SECONDS) or world.follow_ball(tolerances.target_radius,
                                                                               past_closest=True)
             if outcome not in ("scored", "missed"):
                 break

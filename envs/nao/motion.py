@@ -2,8 +2,9 @@
 
 An action is (forward m/s, left m/s, turn rad/s, kick). While the kick component is <= 0.5 the walk
 engine follows the twist. A kick (component > 0.5) is the planner's kick primitive: the robot first
-walks (without turning) until the ball lies at the kick spot of the foot on the ball's side, chosen
-when the kick is first asked for; the kick begins at a foot exchange where both feet stand in their
+walks (without turning) until the ball lies at the kick spot of the kicking foot, chosen when the kick
+is first asked for: the foot the component names (`KICK_LEFT`, `KICK_RIGHT`), else the foot on the
+ball's side (`KICK_BALL_SIDE`); the kick begins at a foot exchange where both feet stand in their
 nominal places with the ball within `SPOT_TOLERANCE` of the spot, and ends standing, when the walk
 takes over again. A kick still asked for after it ended begins the next one; a kick asked for while
 kicking changes nothing, and taking the ask back during a kick does not stop it (a kick cut short
@@ -33,6 +34,11 @@ APPROACH_SECONDS = 4.0  # s within which the kick must have begun (walked up to 
 REST_SPEED = 0.01  # m/s: the kicked ball is at rest below this speed
 ROLL_SECONDS = 15.0  # s: the longest the ball is followed after a kick (an 8 m kick rolls about 7 s)
 CLOSEST_PASSED = 0.01  # m: a kicked ball has passed its closest approach to the target once this much farther
+# The kick component of an action: which foot kicks.  The ball's side flips with millimetres for a ball on the
+# torso's axis, and the two feet turn the robot about 0.3 rad apart, so a plan that is to be run again as it was
+# rolled out (the physics search's) names the foot its rollout used.
+KICK_BALL_SIDE, KICK_LEFT, KICK_RIGHT = 1.0, 2.0, 3.0
+FEET = {"left": KICK_LEFT, "right": KICK_RIGHT}
 
 
 class MotionState(NamedTuple):
@@ -43,10 +49,14 @@ class MotionState(NamedTuple):
     kick_left: jax.Array  # [] bool, the kick (asked for, or under way) is with the left foot
 
 
-def primitive_action(name: str) -> np.ndarray:
-    """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.PRIMITIVES`)."""
+def primitive_action(name: str, foot: str | None = None) -> np.ndarray:
+    """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.PRIMITIVES`); a kick with `foot`
+    ('left' or 'right'), or with the foot on the ball's side (None)."""
     spec = PRIMITIVES[name]
-    return np.array([spec.forward, spec.lateral, spec.turn, 1.0 if spec.kind == "kick" else 0.0], np.float32)
+    if foot is not None and (spec.kind != "kick" or foot not in FEET):
+        raise ValueError(f"foot: must be None, or one of {tuple(FEET)} for a kick (got {foot!r} for {name!r})")
+    kick_component = (KICK_BALL_SIDE if foot is None else FEET[foot]) if spec.kind == "kick" else 0.0
+    return np.array([spec.forward, spec.lateral, spec.turn, kick_component], np.float32)
 
 
 def init(walk_params: walk.WalkParams) -> MotionState:
@@ -70,7 +80,9 @@ def control(walk_params: walk.WalkParams, kick_params: kick.KickParams, state: M
     ball = jnp.asarray(ball, jnp.float32)
     kick_asked = action[3] > 0.5
     starting = kick_asked & ~state.approaching & ~state.kicking
-    kick_left = jnp.where(starting, ball[1] >= 0, state.kick_left)
+    named = action[3] > 0.5 * (KICK_BALL_SIDE + KICK_LEFT)
+    foot_left = jnp.where(named, action[3] < 0.5 * (KICK_LEFT + KICK_RIGHT), ball[1] >= 0)
+    kick_left = jnp.where(starting, foot_left, state.kick_left)
     approaching = kick_asked & ~state.kicking
     command = jnp.where(approaching, approach_command(walk_params, kick_params, ball, kick_left), action[:3])
     walk_state, walk_targets = walk.control(walk_params, state.walk, jnp.where(state.kicking, 0.0, command), gyro)

@@ -97,11 +97,11 @@ class PhysicsPlanner:
     def _search(self, batch: ScenarioBatch, robots: rollouts.Robots, progress) -> PlanBatch:
         problems = layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
                                    target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
-        result, falls, _ = physics_search.search(
+        searched = physics_search.search(
             self.engine, self.model, problems, robots, self.effects.names, self.effects.kinds, self.reach,
             depth=self.config.depth, capacity=self.config.capacity, options=self.options,
             follow_misses=self._follow_misses, progress=progress)
-        arrays = jax.device_get(plan_arrays(result, self._log_survival))
-        return PlanBatch(self.effects.names, start=batch.robot, falls=falls.astype(np.int32),
-                         **{k: np.asarray(v) for k, v in arrays.items()})
+        arrays = jax.device_get(plan_arrays(searched.result, self._log_survival))
+        return PlanBatch(self.effects.names, start=batch.robot, falls=searched.falls.astype(np.int32),
+                         feet=searched.feet, **{k: np.asarray(v) for k, v in arrays.items()})
 

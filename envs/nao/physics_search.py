@@ -6,10 +6,12 @@ of every applicable action from every kept node of layer d (`search`).  The prim
 runs in `execute`: a walking primitive for its quantum through the walk engine, carrying on from the node's gait;
 the kick walks up to the ball, kicks, and the ball is followed until it rests or has passed its closest approach
 to the target (the table model's kicked ball stops at that point when it is within the target's radius, so the two
-models' goals mean the same).  A rollout whose robot fell, or whose kick did not begin within
-`motion.APPROACH_SECONDS`, gives no successor.  Propositions, rules, bound, goal test, tie-break, capacity and
-the statuses are the search's own (`nao_plan.layered`); the bound is built from what the robot was measured to do
-at most (`physics_reach`), so that it stays admissible for the physics.
+models' goals mean the same).  A rollout whose robot fell or that pushed the ball before a kick (`PUSH_SPEED`),
+or a kick that did not begin within `motion.APPROACH_SECONDS`, gives no successor.  The kick takes the foot on the
+ball's side, and the plan names the foot each of its kicks was rolled out with (`Searched.feet`), so that running
+the plan again does what the search saw.  Propositions, rules, bound, goal test, tie-break, capacity and the statuses are the search's own
+(`nao_plan.layered`); the bound is built from what the robot was measured to do at most (`physics_reach`), so that
+it stays admissible for the physics.
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ REACH_SIGMAS = 4.0  # the bound's premises: a walking primitive does at most its
 # m: a rolling ball whose line passes this much farther from the target than its radius misses it (the ball rolls
 # straight; the margin covers what bends its path), so it need not be followed to rest when misses are of no use.
 _MISS_MARGIN = 0.25
+# m/s: a walk during which the ball gains more speed than this within a tick pushed it (a free ball only slows down).
+# It gives no successor: in the domain only a kick moves the ball (the schema's walks leave it where it lies), and
+# where a pushed ball goes hangs on millimetres of contact, so a plan built on a push does not come out the same
+# when it runs again.
+PUSH_SPEED = 0.05
 
 
 @pytree_dataclass
@@ -71,8 +78,9 @@ class Rolled(NamedTuple):
     robots: rollouts.Robots
     torso: np.ndarray  # [R, 3] x, y, yaw at the end
     ball: np.ndarray  # [R, 2] (a kick that reached the target: where the ball passed nearest its centre)
-    done: np.ndarray  # [R] bool: the primitive was done (no fall; a kick began in time)
+    done: np.ndarray  # [R] bool: the primitive was done (no fall, a walk did not push the ball, a kick began in time)
     fell: np.ndarray  # [R] bool
+    pushed: np.ndarray  # [R] bool: a walk, or a kick's approach, pushed the ball (PUSH_SPEED)
     duration: np.ndarray  # [R] s (a kick: from its ask until it ended, the approach included)
     path: np.ndarray  # [R, S, 2] the torso along the primitive
     ticks: int  # control ticks rolled out, summed over the robots
@@ -90,18 +98,22 @@ def roll_walks(engine, robots: rollouts.Robots, names) -> Rolled:
     actions = np.stack([motion.primitive_action(n) for n in names])
     ticks = np.array([round(PRIMITIVES[n].duration / constants.CONTROL_DT) for n in names])
     torso, ball, path = np.zeros((count, 3)), np.zeros((count, 2)), np.zeros((count, PATH_SAMPLES, 2))
-    fell = np.zeros(count, bool)
+    fell, pushed = np.zeros(count, bool), np.zeros(count, bool)
+    ball_before, speed_before = engine.read(robots).ball, np.linalg.norm(engine.ball_velocity(robots), axis=-1)
     parts, order = [], []
     for length in np.unique(ticks):  # the primitives of one quantum together
         rows = np.flatnonzero(ticks == length)
         group, trace = engine.run(rollouts.take(robots, rows), actions[rows], int(length))
         fell[rows] = trace.fallen.any(0)
+        moves = np.diff(np.concatenate([ball_before[rows][None], trace.ball]), axis=0)  # [T, R, 2] per tick
+        speeds = np.concatenate([speed_before[rows][None], np.linalg.norm(moves, axis=-1) / constants.CONTROL_DT])
+        pushed[rows] = (np.diff(speeds, axis=0) > PUSH_SPEED).any(0)
         torso[rows], ball[rows] = trace.torso[-1], trace.ball[-1]
         path[rows] = np.stack([_path(list(trace.torso[:, j]), int(length)) for j in range(len(rows))])
         parts.append(group)
         order.append(rows)
     robots_after = rollouts.take(rollouts.concatenate(parts), np.argsort(np.concatenate(order)))
-    return Rolled(robots=robots_after, torso=torso, ball=ball, done=~fell, fell=fell,
+    return Rolled(robots=robots_after, torso=torso, ball=ball, done=~fell & ~pushed, fell=fell, pushed=pushed,
                   duration=ticks * constants.CONTROL_DT, path=path, ticks=int(ticks.sum()))
 
 
@@ -109,7 +121,8 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     """Each robot runs the kick primitive: walks up to the ball until the kick begins (within
     `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come within
     `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless `follow_misses`, a
-    ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal)."""
+    ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal).
+    An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done."""
     dt = constants.CONTROL_DT
     count = len(robots)
     approach_ticks, roll_ticks = round(motion.APPROACH_SECONDS / dt), round(motion.ROLL_SECONDS / dt)
@@ -117,7 +130,8 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     ask, rest = motion.primitive_action("kick"), np.zeros(4, np.float32)
     phase = np.zeros(count, int)  # 0: walking up to the ball, 1: kicking, 2: the ball rolls
     elapsed, ended = np.zeros(count, int), np.zeros(count, int)
-    done, fell = np.zeros(count, bool), np.zeros(count, bool)
+    done, fell, pushed = np.zeros(count, bool), np.zeros(count, bool), np.zeros(count, bool)
+    ball_speed = np.linalg.norm(engine.ball_velocity(robots), axis=-1)
     closest, nearest = np.full(count, np.inf), np.zeros((count, 2))
     torso, ball = np.zeros((count, 3)), engine.read(robots).ball
     trajectories = [[] for _ in range(count)]
@@ -141,6 +155,9 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
         ended[active[kick_ended]] = elapsed[active[kick_ended]]
         phase[active[began]], phase[active[kick_ended]] = 1, 2
         speed = np.linalg.norm(tick.ball - previous, axis=1) / dt
+        pushing = (phase[active] == 0) & (speed - ball_speed[active] > PUSH_SPEED)
+        ball_speed[active] = speed
+        pushed[active] |= pushing
         passed = distance > closest[active] + motion.CLOSEST_PASSED
         rolling = phase[active] == 2
         settled = rolling & ((speed < motion.REST_SPEED) | (elapsed[active] - ended[active] >= roll_ticks)
@@ -153,7 +170,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
             settled |= rolling & (closest[active] > radius) & ((aside > radius + _MISS_MARGIN) | away)
         late = (phase[active] == 0) & (elapsed[active] >= approach_ticks)
         fell[active] |= tick.fallen
-        stop = settled | late | tick.fallen
+        stop = settled | late | pushing | tick.fallen
         done[active[settled & ~tick.fallen]] = True
         if stop.any():
             finished.append(active[stop])
@@ -163,8 +180,8 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     reached = closest <= radius
     ball = np.where(reached[:, None], nearest, ball)
     path = np.stack([_path(t, len(t)) if t else np.zeros((PATH_SAMPLES, 2)) for t in trajectories])
-    return Rolled(robots=robots_after, torso=torso, ball=ball, done=done, fell=fell, duration=ended * dt,
-                  path=path, ticks=ticks)
+    return Rolled(robots=robots_after, torso=torso, ball=ball, done=done, fell=fell, pushed=pushed,
+                  duration=ended * dt, path=path, ticks=ticks)
 
 
 class LayerCost(NamedTuple):
@@ -176,6 +193,7 @@ class LayerCost(NamedTuple):
     physics_steps: int
     seconds: float
     beyond_reach: int  # walking rollouts that moved or turned more than the bound's `Reach` allows (it should be 0)
+    pushes: int  # walks and kick approaches that pushed the ball (no successor)
 
 
 def _beyond_reach(reach: layered.Reach, kinds, layer, pairs, torso) -> int:
@@ -190,12 +208,22 @@ def _beyond_reach(reach: layered.Reach, kinds, layer, pairs, torso) -> int:
     return int(beyond.sum())
 
 
+class _LayerRollout(NamedTuple):
+    """A layer's rollouts: every applicable (action, slot) pair of the layer above."""
+
+    successors: Successors  # [A, N]
+    robots: rollouts.Robots | None  # [R] after each pair, in the order of `pairs` (None: nothing was applicable)
+    pairs: np.ndarray  # [R, 2] (action, slot)
+    fell: np.ndarray  # [A, N] bool
+    ticks: int  # control ticks rolled out
+    beyond_reach: int  # walks that went beyond the bound's `Reach`
+    pushes: int  # walks and kick approaches that pushed the ball
+
+
 def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, names, kinds, radius: float,
-                   follow_misses: bool, reach: layered.Reach):
+                   follow_misses: bool, reach: layered.Reach) -> _LayerRollout:
     """Every applicable (action, slot) pair of `layer` (host arrays; `applicable` [A, N]) rolled out from the slot's
-    robot (`robots` row j: slot j).  Returns the successors as [A, N] arrays, the robots after each pair (in the
-    order of `pairs`), the pairs [R, 2] (action, slot), the falls [A, N], the ticks rolled out and how many walks
-    went beyond `reach`."""
+    robot (`robots` row j: slot j)."""
     num_actions, slots = applicable.shape
     pairs = np.argwhere(applicable)
     x, y, theta = (np.zeros((num_actions, slots)) for _ in range(3))
@@ -204,7 +232,7 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
     duration = np.zeros((num_actions, slots))
     path = np.zeros((num_actions, slots, PATH_SAMPLES, 2))
     is_kick = np.array([kinds[a] == "kick" for a in pairs[:, 0]], bool)
-    parts, order, ticks, beyond = [], [], 0, 0
+    parts, order, ticks, beyond, pushes = [], [], 0, 0, 0
     for kicks in (False, True):
         chosen = pairs[is_kick == kicks]
         if not len(chosen):
@@ -219,6 +247,7 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
         x[a, n], y[a, n], theta[a, n] = rolled.torso.T
         ball[a, n], done[a, n], fell[a, n] = rolled.ball, rolled.done, rolled.fell
         duration[a, n], path[a, n] = rolled.duration, rolled.path
+        pushes += int(rolled.pushed.sum())
         parts.append(rolled.robots)
         order.append(np.flatnonzero(is_kick == kicks))
         ticks += rolled.ticks
@@ -229,7 +258,8 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
                             ball_y=f32(ball[..., 1]), done=jnp.asarray(done), duration=f32(duration),
                             path_x=f32(path[..., 0]), path_y=f32(path[..., 1]))
     after = rollouts.take(rollouts.concatenate(parts), np.argsort(np.concatenate(order))) if parts else None
-    return successors, after, pairs, fell, ticks, beyond
+    return _LayerRollout(successors=successors, robots=after, pairs=pairs, fell=fell, ticks=ticks,
+                         beyond_reach=beyond, pushes=pushes)
 
 
 class _Steps(NamedTuple):
@@ -254,15 +284,37 @@ def _steps(options, depth: int, capacity: int, pool: int) -> _Steps:
     return _COMPILED[key]
 
 
+class Searched(NamedTuple):
+    """What a physics search gives."""
+
+    result: layered.SearchResult
+    falls: np.ndarray  # [B] rollouts whose robot fell
+    feet: np.ndarray  # [B, D] int8: the foot each plan's kicks were rolled out with (`PlanBatch.FOOT_NAMES`)
+    costs: list  # [LayerCost] per layer built
+
+
+def _plan_feet(carry: layered.Carry, kick_left: list, kinds, depth: int) -> np.ndarray:
+    """[B, D] the foot of each plan's kicks (1 left, 2 right; 0 a walk), read back through the parents from each goal;
+    `kick_left[d]` [N]: whether the robot in each slot of layer d last kicked with its left foot."""
+    tree, found, found_at, goal_slot = jax.device_get((carry.tree, carry.found, carry.found_at, carry.goal_slot))
+    feet = np.zeros((len(found), depth), np.int8)
+    for b in np.flatnonzero(found):
+        slot = goal_slot[b]
+        for d in range(found_at[b], 0, -1):
+            if kinds[tree.action[d, slot]] == "kick":
+                feet[b, d - 1] = 1 if kick_left[d][slot] else 2
+            slot = tree.parent[d, slot]
+    return feet
+
+
 def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollouts.Robots, names, kinds,
            reach: layered.Reach, *, depth: int, capacity: int, options: layered.SearchOptions, follow_misses: bool,
-           progress=None):
+           progress=None) -> Searched:
     """Plan a batch of scenarios in physics, each from its robot's state (`robots` row b: scenario b's start).
 
     Each layer keeps at most `capacity` nodes of a scenario (the pool has room for every scenario's capacity: a
     second pass, as the table planner's, would roll everything out again).  `progress(LayerCost)` after each
-    layer (`reach`: what the bound assumes, checked against every walking rollout).  Returns the `SearchResult`
-    and, per scenario, the rollouts whose robot fell [B]; and the layers' costs.
+    layer (`reach`: what the bound assumes, checked against every walking rollout).
     """
     batch = problems.robot.shape[0]
     pool = batch * capacity
@@ -271,6 +323,7 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
     targets = np.asarray(problems.target, float)
     radius = options.tolerances.target_radius
     falls, costs = np.zeros(batch, int), []
+    kick_left = [np.asarray(robots.motion.kick_left)]  # per layer, of the robot in each slot
     for d in range(depth):
         searching = np.asarray(carry.searching)
         if not searching.any():
@@ -281,19 +334,23 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
         expanding = layer.valid & searching[owner]
         # Only what the preconditions allow is rolled out (the rules would drop the rest).
         applicable = np.asarray(layered.applicable(model.rules, layer.props)) & expanding[None, :]
-        successors, after, pairs, fell, ticks, beyond = _rollout_layer(
-            engine, layer, robots, applicable, targets[owner], names, kinds, radius, follow_misses, reach)
-        np.add.at(falls, owner[pairs[:, 1]], fell[pairs[:, 0], pairs[:, 1]])
-        carry, source_node, source_action = steps.layer(model, problems, carry, successors)
+        rolled = _rollout_layer(engine, layer, robots, applicable, targets[owner], names, kinds, radius,
+                                follow_misses, reach)
+        pairs = rolled.pairs
+        np.add.at(falls, owner[pairs[:, 1]], rolled.fell[pairs[:, 0], pairs[:, 1]])
+        carry, source_node, source_action = steps.layer(model, problems, carry, rolled.successors)
         filled = np.asarray(carry.layer.valid)
-        if after is not None and filled.any():
+        if rolled.robots is not None and filled.any():
             index = np.full(applicable.shape, -1)
             index[pairs[:, 0], pairs[:, 1]] = np.arange(len(pairs))
-            robots = rollouts.take(after, index[np.asarray(source_action)[filled], np.asarray(source_node)[filled]])
+            kept = index[np.asarray(source_action)[filled], np.asarray(source_node)[filled]]
+            robots = rollouts.take(rolled.robots, kept)
+        kick_left.append(np.asarray(robots.motion.kick_left) if filled.any() else np.zeros(0, bool))
         cost = LayerCost(depth=d + 1, nodes=int(expanding.sum()), rollouts=len(pairs),
-                         physics_steps=ticks * engine.addresses.substeps, seconds=time.perf_counter() - start,
-                         beyond_reach=beyond)
+                         physics_steps=rolled.ticks * engine.addresses.substeps, seconds=time.perf_counter() - start,
+                         beyond_reach=rolled.beyond_reach, pushes=rolled.pushes)
         costs.append(cost)
         if progress is not None:
             progress(cost)
-    return steps.result(carry), falls, costs
+    return Searched(result=steps.result(carry), falls=falls, feet=_plan_feet(carry, kick_left, kinds, depth),
+                    costs=costs)

@@ -116,6 +116,11 @@ class _Engine:
         return Tick(torso=np.stack([x, y, yaw], -1), ball=qpos[:, a.ball_qpos:a.ball_qpos + 2].copy(),
                     fallen=base.fallen(qpos), kicking=np.asarray(robots.motion.kicking))
 
+    def ball_velocity(self, robots: Robots) -> np.ndarray:
+        """[R, 2] each ball's velocity (x, y), m/s."""
+        a = self.addresses
+        return robots.physics[:, self._qvel][:, a.ball_qvel:a.ball_qvel + 2]
+
     def tick(self, robots: Robots, actions) -> tuple[Robots, Tick]:
         """One control tick of every robot with its action [R, 4]."""
         robots, trace = self.run(robots, actions, 1)

@@ -1,7 +1,8 @@
 """The soccer scene as a Brax `PipelineEnv` (MJX backend) whose actions are motion-primitive commands.
 
 An action [4] is (forward m/s, left m/s, turn rad/s, kick): the twist of a `nao_plan.effects.PRIMITIVES`
-entry and, for the kick, a last component > 0.5 (`primitive_command`). Each `step` is one 20 ms control
+entry and, for the kick, a last component > 0.5 (`primitive_command`; `motion.KICK_LEFT` or `KICK_RIGHT` name
+the kicking foot, which is otherwise the one on the ball's side). Each `step` is one 20 ms control
 tick of `motion.control` (the walk engine, or the kick primitive: approach the kick spot, then kick),
 which turns the action into leg joint targets, followed by the physics steps of that tick. The motion
 state rides in `state.info["motion"]`, the gyro reading for the next tick (the mean rate over the tick,
