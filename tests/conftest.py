@@ -1,10 +1,19 @@
+import atexit
 import functools
 import os
+import shutil
+import tempfile
 
 # The tests compile many searches and MJX rollouts and run each for a moment: XLA's CPU backend without its LLVM
 # optimisations compiles them in half the time (the programs' answers are the same; the tests check those, the
 # benchmarks in experiments/ measure speed with the default flags).  Set before JAX starts its backend.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):  # xdist workers inherit it
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+# One compilation cache for the run's processes (the first sets it, the xdist workers inherit it): a program that
+# another planner, CLI call or worker compiled already is read back rather than compiled again.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="nao_plan_tests_jax_cache_")
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -35,6 +44,17 @@ def _planner(table: str, config: tuple) -> nao_plan.Planner:
     else:
         raise ValueError(f"table: must be 'analytic' or 'calibrated' (got {table!r})")
     return nao_plan.Planner(effects, nao_plan.PlannerConfig(**dict(config)))
+
+
+ORACLE_DEPTH = 6  # the depth of the searches compared with the reference
+BATCH = 64  # every batch test plans this many: one compiled shape per configuration
+
+
+def exact_planner(schema="relaxed", actions="paper", table="analytic", **kw):
+    """A planner whose capacity holds every node of the searches of the tests (depth `ORACLE_DEPTH` unless told),
+    so that the reference comparisons are exact; one per configuration (see `planner`)."""
+    return planner(table, schema=schema, actions=actions, depth=kw.pop("depth", ORACLE_DEPTH),
+                   capacity=kw.pop("capacity", 4096), **kw)
 
 
 def near_ball_scenarios(seed: int, n: int) -> nao_plan.ScenarioBatch:

@@ -30,6 +30,7 @@ from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
 # `execute.EXECUTION_CONFIG`), depth 10, one scenario per batch call.
 PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=None, tolerances=Tolerances(kick_near=0.15),
                                chunk=64)
+_plan_arrays = jax.jit(plan_arrays)  # one compile, where its operations one by one compile dozens
 
 
 class PhysicsPlanner:
@@ -101,7 +102,7 @@ class PhysicsPlanner:
             self.engine, self.model, problems, robots, self.effects.names, self.effects.kinds, self.reach,
             depth=self.config.depth, capacity=self.config.capacity, options=self.options,
             follow_misses=self._follow_misses, progress=progress)
-        arrays = jax.device_get(plan_arrays(searched.result, self._log_survival))
+        arrays = jax.device_get(_plan_arrays(searched.result, self._log_survival))
         return PlanBatch(self.effects.names, start=batch.robot, falls=searched.falls.astype(np.int32),
                          feet=searched.feet, **{k: np.asarray(v) for k, v in arrays.items()})
 

@@ -263,8 +263,10 @@ def _rollout_layer(engine, layer, robots: rollouts.Robots, applicable, targets, 
 
 
 class _Steps(NamedTuple):
-    """The search's compiled stages for one batch shape and configuration."""
+    """The search's compiled stages for one configuration (each compiles once per batch shape)."""
 
+    root: object  # problems -> carry
+    applicable: object  # (rules, props [N, P]) -> [A, N] bool
     layer: object  # (model, problems, carry, inputs) -> (carry, source node [N], source action [N])
     result: object  # carry -> SearchResult
 
@@ -280,7 +282,10 @@ def _steps(options, depth: int, capacity: int, pool: int) -> _Steps:
                                                   inputs, depth=depth, capacity=capacity, pool=pool)
             return layered.advance(carry, selection, depth), selection.source_node, selection.source_action
 
-        _COMPILED[key] = _Steps(layer=jax.jit(layer), result=jax.jit(lambda c: layered.result(c, depth)))
+        _COMPILED[key] = _Steps(
+            root=jax.jit(lambda problems: layered.root(problems, options, depth=depth, capacity=capacity, pool=pool)),
+            applicable=jax.jit(layered.applicable), layer=jax.jit(layer),
+            result=jax.jit(lambda c: layered.result(c, depth)))
     return _COMPILED[key]
 
 
@@ -319,7 +324,7 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
     batch = problems.robot.shape[0]
     pool = batch * capacity
     steps = _steps(options, depth, capacity, pool)
-    carry = layered.root(problems, options, depth=depth, capacity=capacity, pool=pool)
+    carry = steps.root(problems)
     targets = np.asarray(problems.target, float)
     radius = options.tolerances.target_radius
     falls, costs = np.zeros(batch, int), []
@@ -333,7 +338,7 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
         owner = np.where(layer.valid, layer.scenario, 0)
         expanding = layer.valid & searching[owner]
         # Only what the preconditions allow is rolled out (the rules would drop the rest).
-        applicable = np.asarray(layered.applicable(model.rules, layer.props)) & expanding[None, :]
+        applicable = np.asarray(steps.applicable(model.rules, layer.props)) & expanding[None, :]
         rolled = _rollout_layer(engine, layer, robots, applicable, targets[owner], names, kinds, radius,
                                 follow_misses, reach)
         pairs = rolled.pairs

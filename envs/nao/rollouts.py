@@ -5,8 +5,9 @@ A tick is what `c_engine.Simulation.tick` does for one robot: the motion control
 jitted, vmapped call for the whole batch) turns each robot's action, its view of the ball and its gyro reading
 into leg targets; the physics runs the tick's substeps; the gyro reading for the next tick is the mean rate over
 them.  Between calls a robot is a row of host arrays (`Robots`): MuJoCo's `mjSTATE_FULLPHYSICS` vector (time, qpos,
-qvel), the motion controller's state and the gyro reading, whichever engine rolls it out.  Batches are padded to
-powers of two for the compiled parts, so that each size compiles once.
+qvel), the motion controller's state and the gyro reading, whichever engine rolls it out.  The compiled parts see
+few shapes, so that a planner compiles them once: the C engine's motion controller runs in blocks of
+`CONTROL_BLOCK` robots, MJX's batches are padded to powers of two (or to a fixed batch).
 """
 
 from __future__ import annotations
@@ -23,9 +24,13 @@ import numpy as np
 from nao_plan.envs.nao import base, kick, model as nao_model, motion, walk
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_MIN_PAD = 16  # the smallest padded batch of the compiled parts
-# The motion controller of a batch, one tick; compiled once per padded size for every engine.
+_MIN_PAD = 16  # the smallest padded batch of MJX
+# Robots per call of the C engine's compiled motion controller: one shape, one compile (about 5 s on a 2-core CPU),
+# and a layer of the physics search is a few calls a tick.
+CONTROL_BLOCK = 64
+# The motion controller of a block of robots, one tick.
 _control = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0)))
+_init = jax.jit(motion.init)  # one compile, where its operations one by one compile dozens
 
 
 class Robots(NamedTuple):
@@ -80,6 +85,7 @@ class _Engine:
         self._qpos = slice(1, 1 + self.model.nq)  # in mjSTATE_FULLPHYSICS
         self._qvel = slice(1 + self.model.nq, 1 + self.model.nq + self.model.nv)
         self._ctrl = nao_model.standing_data(self.model).ctrl.copy()  # the arms' and the head's targets
+        self._start = jax.device_get(_init(self.walk_params))  # the motion controller of a standing robot
 
     def standing_data(self, pose, ball) -> mujoco.MjData:
         """The C engine's data of a robot standing with its torso at `pose` (x, y, yaw), the ball at `ball` (x, y),
@@ -89,7 +95,7 @@ class _Engine:
         data.qpos[3:7] = (math.cos(pose[2] / 2), 0.0, 0.0, math.sin(pose[2] / 2))  # about the vertical
         a = self.addresses
         data.qpos[a.ball_qpos:a.ball_qpos + 2] = ball
-        data.ctrl[a.legs] = np.asarray(walk.init(self.walk_params).targets)
+        data.ctrl[a.legs] = self._start.walk.targets
         mujoco.mj_forward(self.model, data)
         return data
 
@@ -104,8 +110,7 @@ class _Engine:
     def standing(self, poses, balls) -> Robots:
         """Robots standing at `poses` [R, 3], their balls at `balls` [R, 2], about to walk."""
         datas = [self.standing_data(p, b) for p, b in zip(np.asarray(poses, float), np.asarray(balls, float))]
-        start = motion.init(self.walk_params)
-        states = jax.tree.map(lambda v: np.repeat(np.asarray(v)[None], len(datas), 0), start)
+        states = jax.tree.map(lambda v: np.repeat(np.asarray(v)[None], len(datas), 0), self._start)
         return self.of_data(datas, states, [d.sensordata[self.addresses.gyro] for d in datas])
 
     def read(self, robots: Robots) -> Tick:
@@ -147,7 +152,7 @@ class CEngine(_Engine):
         self._rollout.close()
 
     def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
-        count, size = len(robots), _padded(len(robots))
+        count = len(robots)
         actions = np.asarray(actions, np.float32)
         a, steps = self.addresses, self.addresses.substeps
         ctrl = np.repeat(self._ctrl[None], count, 0)
@@ -155,16 +160,27 @@ class CEngine(_Engine):
         for _ in range(ticks):
             now = self.read(robots)
             seen = _seen(now)
-            state, targets = jax.device_get(_control(
-                self.walk_params, self.kick_params, _pad(robots.motion, size), _pad(actions, size),
-                _pad(seen.astype(np.float32), size), _pad(robots.gyro.astype(np.float32), size)))
-            ctrl[:, a.legs] = targets[:count]
+            state, targets = _controlled(self.walk_params, self.kick_params, robots.motion, actions,
+                                         seen.astype(np.float32), robots.gyro.astype(np.float32))
+            ctrl[:, a.legs] = targets
             states, sensors = self._rollout.rollout(self.model, self._datas, robots.physics,
                                                     np.repeat(ctrl[:, None], steps, 1), nstep=steps)
-            robots = Robots(physics=states[:, -1], motion=take(state, slice(0, count)),
+            robots = Robots(physics=states[:, -1], motion=state,
                             gyro=sensors[:, :, a.gyro].mean(1))
             trace.append(self.read(robots))
         return robots, jax.tree.map(lambda *v: np.stack(v), *trace)
+
+
+def _controlled(walk_params, kick_params, states: motion.MotionState, actions, seen, gyros):
+    """One tick of R robots' motion controllers, `CONTROL_BLOCK` robots a call (the last block padded): their new
+    states [R] and leg targets [R, 12] (numpy)."""
+    count, parts = len(actions), []
+    for start in range(0, count, CONTROL_BLOCK):
+        rows = slice(start, min(start + CONTROL_BLOCK, count))
+        block = _pad(take((states, actions, seen, gyros), rows), CONTROL_BLOCK)
+        state, targets = jax.device_get(_control(walk_params, kick_params, *block))
+        parts.append(take((state, targets), slice(0, rows.stop - rows.start)))
+    return concatenate(parts)
 
 
 def _seen(now: Tick) -> np.ndarray:

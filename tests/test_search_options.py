@@ -1,0 +1,183 @@
+"""The search's options and its batching change no answer: each pruning off alone, the beam, chunks, a small shared
+pool, the batch a scenario is planned in, two CPU devices; compiles happen once per configuration; the pooled tree
+is well formed."""
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+import pytest
+
+import nao_plan
+from nao_plan import PlannerConfig, Reference
+from conftest import BATCH, ORACLE_DEPTH, exact_planner, near_ball_scenarios, planner
+
+
+def test_pruning_keeps_the_optimum():
+    """Each pruning switched off alone (and duplicate pruning on) gives the same answers; the bounds prune."""
+    scenarios = near_ball_scenarios(21, BATCH)
+    default = exact_planner(pool=None).plan(scenarios)  # one pass each: one compile per configuration
+    for change in (dict(cone_bound=False), dict(time_bound=False), dict(graphplan_bound=False),
+                   dict(dedup_cell=(1e-3, 1e-3))):
+        other = exact_planner(pool=None, **change).plan(scenarios)
+        np.testing.assert_array_equal(other.found, default.found, err_msg=str(change))
+        np.testing.assert_array_equal(np.where(default.found, other.depth, 0), np.where(default.found, default.depth, 0))
+        np.testing.assert_allclose(np.where(default.found, other.duration, 0),
+                                   np.where(default.found, default.duration, 0))
+        if "dedup_cell" in change:
+            assert other.nodes_generated.sum() <= default.nodes_generated.sum()
+        else:
+            assert other.nodes_generated.sum() > default.nodes_generated.sum(), change
+
+
+def test_a_beam_keeps_what_its_estimate_prefers_and_says_it_was_cut():
+    """`SearchOptions.beam`: a capacity of 4 chosen by the estimate rather than the bound; every plan it finds is a
+    plan of the model, it is as short as the exhaustive search's or longer, and an answer it calls exact is the
+    exhaustive search's."""
+    from nao_plan import layered
+
+    chosen = exact_planner()
+    scenarios = near_ball_scenarios(22, BATCH)
+    options = dataclasses.replace(chosen.options, beam=True)
+    beam = jax.device_get(jax.jit(functools.partial(layered.search, depth=ORACLE_DEPTH, capacity=4, options=options))(
+        chosen.model, chosen.problems(scenarios)))
+    full = exact_planner().plan(scenarios)
+    reference = Reference(chosen.effects, chosen.schema)
+    assert not beam.exact.all() and beam.found.any()
+    for i in np.flatnonzero(beam.found):
+        actions = tuple(chosen.effects.names[a] for a in beam.actions[i, :beam.depth[i]])
+        states = reference.replay(scenarios[i], actions)
+        assert states is not None and states[-1].props["BallTarg"], i
+        assert beam.depth[i] >= full.depth[i]
+    exact = beam.exact
+    np.testing.assert_array_equal(beam.found[exact], full.found[exact])
+    np.testing.assert_array_equal(np.where(full.found, beam.depth, 0)[exact], np.where(full.found, full.depth, 0)[exact])
+
+
+def test_batch_chunks_give_the_same_plans():
+    scenarios = near_ball_scenarios(51, BATCH)
+    whole = exact_planner().plan(scenarios)
+    chunked = exact_planner(chunk=16).plan(scenarios)
+    np.testing.assert_array_equal(whole.actions, chunked.actions)
+    np.testing.assert_array_equal(whole.status, chunked.status)
+
+
+# A tiny pool and capacity, so that both limits bind in a batch of random scenarios (depth 10).
+TIGHT = dict(depth=10, capacity=16, pool=2)
+
+
+def _tight_search(scenarios):
+    """The whole search of `TIGHT` for a batch, tree included."""
+    chosen = planner(**TIGHT)
+    return jax.device_get(chosen._tree(chosen.model, chosen.problems(scenarios), pool=TIGHT["pool"] * len(scenarios)))
+
+
+def test_a_small_shared_pool_changes_no_answer():
+    """Two slots per scenario shared by the batch, then room for the capacity where that cut: the statuses, depths,
+    durations and plans of the capacity alone."""
+    scenarios = nao_plan.random_scenarios(jax.random.key(61), BATCH)
+    alone = planner(**dict(TIGHT, pool=None)).plan(scenarios)
+    first = _tight_search(scenarios)
+    assert not bool(first.pool_exact.all())  # the small pool alone cannot prove everything
+    again = planner(**TIGHT).plan(scenarios)
+    for field in ("status", "depth", "duration", "actions"):
+        np.testing.assert_array_equal(getattr(again, field), getattr(alone, field), err_msg=field)
+
+
+@pytest.mark.parametrize("dedup_cell", [None, (1e-3, 1e-3)])
+def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
+    """Not on the pool it shares, nor on the duplicate pruning's hash table, which the batch fills."""
+    scenarios = nao_plan.random_scenarios(jax.random.key(62), BATCH)
+    chosen = planner(**TIGHT, dedup_cell=dedup_cell)
+    batch = chosen.plan(scenarios)
+    for i in range(0, BATCH, 8):
+        one = chosen.plan(scenarios[i])
+        assert (one.status, one.actions, one.duration) == (batch[i].status, batch[i].actions, batch[i].duration), i
+
+
+def test_warm_up_compiles_every_pass():
+    # A configuration of its own, three actions (it compiles faster).
+    fresh = nao_plan.Planner(config=PlannerConfig(depth=4, pool=8, capacity=64, actions=("straight", "turn_left",
+                                                                                          "kick")))
+    compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()}, "single": fresh._single._cache_size()}
+    for size in (1, 4):
+        fresh.warm_up(size)
+        sizes = compiled()
+        scenarios = near_ball_scenarios(71, size)
+        fresh.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
+        assert compiled() == sizes, size
+    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
+    assert compiled() == {8: 1, 64: 1, "single": 1}
+    # A second planner of the configuration compiles nothing, whatever its effect table.
+    twin = nao_plan.Planner(nao_plan.analytic_effects(), fresh.config)
+    twin.plan(near_ball_scenarios(72, 4))
+    assert compiled() == {8: 1, 64: 1, "single": 1}
+
+
+_TWO_DEVICES = """
+import sys
+import numpy as np
+import nao_plan
+sys.path.insert(0, sys.argv[2])
+from conftest import near_ball_scenarios
+nao_plan.use_cpu_cores(2)
+planner = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=6, capacity=4096, chunk=32))
+assert len(planner.devices) == 2, planner.devices
+plans = planner.plan(near_ball_scenarios(81, 128))
+np.savez(sys.argv[1], status=plans.status, actions=plans.actions, duration=plans.duration, poses=plans.poses)
+"""
+
+
+def test_a_batch_spread_over_two_cpu_devices_gives_the_same_plans(tmp_path):
+    """Each call of a batch runs a chunk on every device (`use_cpu_cores`); the plans are those of one device.
+    In a fresh process, as JAX fixes its devices when it starts."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = tmp_path / "plans.npz"
+    subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out), str(Path(__file__).parent)], check=True,
+                   timeout=600)
+    spread = np.load(out)
+    plans = exact_planner().plan(near_ball_scenarios(81, 2 * BATCH))
+    assert (plans.status == plans.TRUNCATED).sum() < 2 * BATCH and plans.found.any()
+    for field in ("status", "actions", "duration", "poses"):
+        np.testing.assert_array_equal(spread[field], getattr(plans, field), err_msg=field)
+
+
+def test_use_cpu_cores_refuses_once_jax_has_started():
+    jax.devices()
+    with pytest.raises(RuntimeError, match="use_cpu_cores: JAX has started"):
+        nao_plan.use_cpu_cores(2)
+    with pytest.raises(ValueError, match="count"):
+        nao_plan.use_cpu_cores(0)
+
+
+def test_the_pooled_tree_is_well_formed():
+    """Each layer: valid slots first, grouped by scenario in order, none over its capacity; every node's parent is a
+    node of the same scenario one layer up, and its pose that parent's moved by its action."""
+    from nao_plan import layered
+
+    batch = BATCH
+    result = _tight_search(nao_plan.random_scenarios(jax.random.key(5), batch))
+    tree = result.tree
+    assert not result.pool_exact.all() and not result.exact.all()  # both limits bind somewhere
+    delta = np.asarray(planner(**TIGHT).effects.mean)
+    for d in range(tree.valid.shape[0]):
+        valid, owner = tree.valid[d], tree.scenario[d]
+        n = int(valid.sum())
+        assert valid[:n].all() and not valid[n:].any(), d
+        assert (owner[n:] == layered.NO_SCENARIO).all() and (tree.parent[d, n:] == layered.NO_PARENT).all()
+        assert ((owner[:n] >= 0) & (owner[:n] < batch)).all() and (np.diff(owner[:n]) >= 0).all(), d
+        assert np.bincount(owner[:n], minlength=batch).max() <= TIGHT["capacity"], d
+        if d == 0 or not n:
+            continue
+        parent = tree.parent[d, :n]
+        assert tree.valid[d - 1, parent].all() and (tree.scenario[d - 1, parent] == owner[:n]).all(), d
+        x, y, th = tree.pose[d - 1, parent].T
+        move = delta[tree.action[d, :n]]
+        expected = np.stack([x + np.cos(th) * move[:, 0] - np.sin(th) * move[:, 1],
+                             y + np.sin(th) * move[:, 0] + np.cos(th) * move[:, 1]], 1)
+        np.testing.assert_allclose(tree.pose[d, :n, :2], expected, atol=1e-4)
+
