@@ -132,6 +132,11 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                                                   float(max(v)), len(v)] for cpus, v in elsewhere.items()},
                    falls_in_search=sum(r["falls"] for r in rows),
                    rollouts=sum(r["rollouts"] for r in rows), beyond_reach=sum(r["beyond_reach"] for r in rows),
+                   pushes=sum(r.get("pushes", 0) for r in rows),  # (rows of runs before the push rule have none)
+                   replay_outliers=[{"index": r["index"], "position": r["replay_position_error"][-1],
+                                     "heading": r["replay_heading_error"][-1]} for r in executed
+                                    if r["replay_position_error"] and (r["replay_position_error"][-1] > 0.15
+                                                                       or r["replay_heading_error"][-1] > 0.15)],
                    failures=[{"index": r["index"], "outcome": r["outcome"], "reasons": r["reasons"][-3:],
                               "ball_closest": r.get("ball_closest")} for r in executed if r["outcome"] != "scored"])
     lines = [f"# Physics plans checked in full physics ({header['machine']['date']})", "",
@@ -158,10 +163,15 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
     lines += [f"| the same on a {cpus}-CPU machine (scenarios run there) | {v[:3]} s ({v[3]} scenarios) |"
               for cpus, v in summary["plan_seconds_elsewhere"].items()]
     lines += [f"| rollouts that fell during the searches | {summary['falls_in_search']} of {summary['rollouts']} |",
-             f"| walking rollouts beyond the bound's reach | {summary['beyond_reach']} |"]
+             f"| walking rollouts beyond the bound's reach | {summary['beyond_reach']} |",
+             f"| walks and kick approaches that pushed the ball (no successor) | {summary['pushes']} |"]
     for name, paper in header.get("paper_scenarios", {}).items():
         lines.append(f"| the paper's {name.replace('_', ' ')}, planned in a fresh process | {paper['status']}, "
                      f"{len(paper['actions'])} actions, {paper['seconds']:.0f} s with the compile |")
+    if summary["replay_outliers"]:
+        lines += ["", "Replays ending farther than 0.15 m or 0.15 rad from the prediction:", ""]
+        lines += [f"- scenario {o['index']}: {o['position']:.3f} m, {o['heading']:.3f} rad"
+                  for o in summary["replay_outliers"]]
     if summary["failures"]:
         lines += ["", "Failures (the monitor's last re-plan reasons; where the ball passed nearest the target):", ""]
         lines += [f"- scenario {f['index']}: {f['outcome']}: {'; '.join(f['reasons']) or 'no re-plan'}"

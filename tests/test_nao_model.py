@@ -100,6 +100,8 @@ def test_stands_for_ten_seconds_in_the_c_engine(mj_model):
     assert abs(d.qpos[2] - z0) < 0.02 and up[2] > math.cos(math.radians(5)), (d.qpos[:3], up)
 
 
+# Slow for MJX's own compile: the fast selection compares the engines walking (test_soccer_env, test_physics_search).
+@pytest.mark.slow
 def test_mjx_matches_the_c_engine_while_standing(mj_model):
     """0.5 s from the same state: MJX and the C engine agree on the torso within 2 mm.
 

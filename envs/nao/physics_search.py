@@ -9,9 +9,9 @@ to the target (the table model's kicked ball stops at that point when it is with
 models' goals mean the same).  A rollout whose robot fell or that pushed the ball before a kick (`PUSH_SPEED`),
 or a kick that did not begin within `motion.APPROACH_SECONDS`, gives no successor.  The kick takes the foot on the
 ball's side, and the plan names the foot each of its kicks was rolled out with (`Searched.feet`), so that running
-the plan again does what the search saw.  Propositions, rules, bound, goal test, tie-break, capacity and the statuses are the search's own
-(`nao_plan.layered`); the bound is built from what the robot was measured to do at most (`physics_reach`), so that
-it stays admissible for the physics.
+the plan again does what the search saw.  Propositions, rules, bound, goal test, tie-break, capacity and the
+statuses are the search's own (`nao_plan.layered`); the bound is built from what the robot was measured to do at
+most (`physics_reach`), so that it stays admissible for the physics.
 """
 
 from __future__ import annotations
