@@ -66,7 +66,7 @@ MUTATIONS = (
     Mutation("monitor: a fall while walking not noticed", "envs/nao/execute.py",
              "return any(self.advance(action) for _", "return any(self.advance(action) and False for _", MONITOR),
     Mutation("monitor: a miss reported as a goal", "envs/nao/execute.py",
-             'return "missed"', 'return "scored"', MONITOR),
+             'return "scored" if scored else "missed"', 'return "scored"', MONITOR),
     Mutation("monitor: a re-plan without a plan carries on", "envs/nao/execute.py",
              "if not plans[-1].found:", "if not plans[0].found:", MONITOR),
     # The bound.
@@ -143,6 +143,16 @@ MUTATIONS = (
     Mutation("plan table: positions not advanced", "nao_plan/planner.py",
              "(x, y, th), elapsed = step.pose, elapsed + step.duration", "elapsed = elapsed + step.duration",
              ("test_search.py::test_predicted_poses_follow_the_effect_table",)),
+    # The physics-built search.
+    Mutation("physics: the replay kicks with the ball's side, not the plan's foot", "envs/nao/execute.py",
+             'motion.primitive_action("kick", step.foot)', 'motion.primitive_action("kick")',
+             ("test_physics_search.py::test_the_plan_names_the_foot_its_kick_was_rolled_out_with",)),
+    Mutation("physics: a walk that pushes the ball still gives a successor", "envs/nao/physics_search.py",
+             "done=~fell & ~pushed", "done=~fell",
+             ("test_physics_search.py::test_a_walk_that_pushes_the_ball_gives_no_successor",)),
+    Mutation("physics: a kick's approach that pushes the ball still kicks", "envs/nao/physics_search.py",
+             "stop = settled | late | pushing | tick.fallen", "stop = settled | late | tick.fallen",
+             ("test_physics_search.py::test_a_walk_that_pushes_the_ball_gives_no_successor",)),
 )
 
 

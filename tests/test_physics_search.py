@@ -139,9 +139,9 @@ def test_a_walk_that_pushes_the_ball_gives_no_successor(planner):
     rolled = physics_search.roll_walks(engine, start, ["straight", "turn_left", "straight"])
     assert rolled.pushed.tolist() == [True, False, False] and rolled.done.tolist() == [False, True, True]
     assert rolled.ball[0, 0] > 0.02 and rolled.ball[2, 0] > 3.3  # the pushed ball and the rolling one moved
-    # After a straight walk the gait carries the robot on: from 0.2 m behind the ball the kick's approach pushes
-    # it (that kick is not done), from 0.35 m it stops at the kick spot and kicks.
-    walked = physics_search.roll_walks(engine, engine.standing(np.array([[-0.55, 0.0, 0.0], [-0.7, 0.0, 0.0]]),
+    # After a straight walk the gait carries the robot on: from 0.25 m behind the ball the kick's approach pushes
+    # it (that kick is not done, though it would go on to score), from 0.35 m it stops at the kick spot and kicks.
+    walked = physics_search.roll_walks(engine, engine.standing(np.array([[-0.6, 0.0, 0.0], [-0.7, 0.0, 0.0]]),
                                                                np.zeros((2, 2))), ["straight", "straight"])
     kicked = physics_search.roll_kicks(engine, walked.robots, np.array([[4.5, 0.0], [4.5, 0.0]]), 1.0, False)
     assert not walked.pushed.any() and kicked.pushed.tolist() == [True, False], (walked.torso, kicked.ball)

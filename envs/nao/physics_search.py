@@ -78,7 +78,7 @@ class Rolled(NamedTuple):
     robots: rollouts.Robots
     torso: np.ndarray  # [R, 3] x, y, yaw at the end
     ball: np.ndarray  # [R, 2] (a kick that reached the target: where the ball passed nearest its centre)
-    done: np.ndarray  # [R] bool: the primitive was done (no fall, a walk did not push the ball, a kick began in time)
+    done: np.ndarray  # [R] bool: done (no fall, no push of the ball before a kick, a kick began in time)
     fell: np.ndarray  # [R] bool
     pushed: np.ndarray  # [R] bool: a walk, or a kick's approach, pushed the ball (PUSH_SPEED)
     duration: np.ndarray  # [R] s (a kick: from its ask until it ended, the approach included)
