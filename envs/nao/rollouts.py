@@ -1,8 +1,8 @@
 """Batches of NAOs in physics, advanced control tick by control tick: MuJoCo's C engine across the cores
 (`CEngine`) or MJX (`MjxEngine`), behind one interface.
 
-A tick is what `c_engine.Simulation.tick` does for one robot: the motion controller (`motion.control`, one
-jitted, vmapped call for the whole batch) turns each robot's action, its view of the ball and its gyro reading
+A tick is what `c_engine.Simulation.tick` does for one robot: the motion controller (`motion.control`,
+jitted and vmapped over the batch) turns each robot's action, its view of the ball and its gyro reading
 into leg targets; the physics runs the tick's substeps; the gyro reading for the next tick is the mean rate over
 them.  Between calls a robot is a row of host arrays (`Robots`): MuJoCo's `mjSTATE_FULLPHYSICS` vector (time, qpos,
 qvel), the motion controller's state and the gyro reading, whichever engine rolls it out.  The compiled parts see
