@@ -29,6 +29,7 @@ from nao_plan.effects import PRIMITIVES, EffectModel
 from nao_plan.envs.nao import constants, motion, rollouts
 from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
+from nao_plan.planner import PlanBatch
 
 REACH_SIGMAS = 4.0  # the bound's premises: a walking primitive does at most its calibrated mean and this many sigmas
 # m: a rolling ball whose line passes this much farther from the target than its radius misses it (the ball rolls
@@ -299,15 +300,16 @@ class Searched(NamedTuple):
 
 
 def _plan_feet(carry: layered.Carry, kick_left: list, kinds, depth: int) -> np.ndarray:
-    """[B, D] the foot of each plan's kicks (1 left, 2 right; 0 a walk), read back through the parents from each goal;
-    `kick_left[d]` [N]: whether the robot in each slot of layer d last kicked with its left foot."""
+    """[B, D] the foot of each plan's kicks (an index into `PlanBatch.FOOT_NAMES`; 0, None, for a walk), read back
+    through the parents from each goal; `kick_left[d]` [N]: whether the robot in each slot of layer d last kicked
+    with its left foot."""
     tree, found, found_at, goal_slot = jax.device_get((carry.tree, carry.found, carry.found_at, carry.goal_slot))
     feet = np.zeros((len(found), depth), np.int8)
     for b in np.flatnonzero(found):
         slot = goal_slot[b]
         for d in range(found_at[b], 0, -1):
             if kinds[tree.action[d, slot]] == "kick":
-                feet[b, d - 1] = 1 if kick_left[d][slot] else 2
+                feet[b, d - 1] = PlanBatch.FOOT_NAMES.index("left" if kick_left[d][slot] else "right")
             slot = tree.parent[d, slot]
     return feet
 
