@@ -50,6 +50,7 @@ class PlannerConfig:
     time_bound: bool = True
     cone_bound: bool = True  # see `nao_plan.SearchOptions`
     graphplan_bound: bool = True
+    table_bound: bool = True
     dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
     chunk: int = 1024  # scenarios per device and compiled call when planning a batch
 
@@ -200,7 +201,8 @@ class Planner:
         self.config = config
         self.schema = schema_lib.get(config.schema)
         self.options = search_options(config)
-        self.model = layered.make_model(self.effects, self.schema)  # raises on a schema without a kind's row
+        # Raises on a schema without a row for one of the table's kinds.
+        self.model = layered.make_model(self.effects, self.schema, config.tolerances if config.table_bound else None)
         log_survival = log_survival_rates(self.effects)
         shared = config.pool
         # Slots per scenario of each pass: the shared pool first, then room for the whole capacity.
@@ -317,7 +319,7 @@ def search_options(config: PlannerConfig) -> layered.SearchOptions:
     """The search's static options of a configuration."""
     return layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
                                  cone_bound=config.cone_bound, graphplan_bound=config.graphplan_bound,
-                                 dedup_cell=config.dedup_cell)
+                                 table_bound=config.table_bound, dedup_cell=config.dedup_cell)
 
 
 def log_survival_rates(effects: EffectModel) -> jax.Array:

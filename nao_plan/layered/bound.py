@@ -7,7 +7,8 @@ Two parts, the larger counts:
   primitive can do at most (its `Reach`), plus the kick.  Where every primitive turns one way, the turn is
   counted the long way round when the short way is the other way, and a full turn more when the directions the
   robot can travel in while turning less (a cone, as the turn is monotone) miss the disc (`cone_bound`);
-- the planning-graph level of the node's propositions (`graphplan_bound`).
+- the planning-graph level of the node's propositions (`graphplan_bound`);
+- for a model that has one, the walking primitives still needed by the table of `cost_to_go` (`table_bound`).
 
 The bound holds for any successor model whose every walking step stays within the `Reach` it was built from:
 the table model's means exactly (`Reach.of_table`), or what the robot was measured to do at most in physics.
@@ -25,6 +26,7 @@ import numpy as np
 
 from nao_plan import geometry, graphplan
 from nao_plan.effects import EffectModel
+from nao_plan.layered.cost_to_go import CostToGo, lookup
 from nao_plan.layered.types import BIG, SearchOptions, pytree_dataclass
 from nao_plan.schema import Schema
 
@@ -61,10 +63,12 @@ class Bound:
     travel_cone: jax.Array  # [2] the least and the largest direction of travel from the heading, in the turn sign
     kick_needs_ball: jax.Array  # [] bool: the schema's kick requires HaBall
     kick_needs_heading: jax.Array  # [] bool: the schema's kick requires BallDir
+    cost: CostToGo | None  # the tabulated bound of the model's own walks; None: none
 
 
-def make_bound(reach: Reach, schema: Schema, kinds) -> Bound:
-    """The bound for a schema and primitives of these `kinds` whose walking ones stay within `reach`."""
+def make_bound(reach: Reach, schema: Schema, kinds, cost: CostToGo | None = None) -> Bound:
+    """The bound for a schema and primitives of these `kinds` whose walking ones stay within `reach`; `cost`: the
+    table of `cost_to_go` for walks that do exactly the displacements it was built from (the table model)."""
     low, high = reach.turn[:, 0], reach.turn[:, 1]
     turn_sign = 0.0  # both ways (or none)
     if np.all(low >= 0) and np.any(high > 0):
@@ -78,12 +82,15 @@ def make_bound(reach: Reach, schema: Schema, kinds) -> Bound:
     turn = np.maximum(np.abs(low), np.abs(high))
     # The distance and heading bounds hold only if the kick needs the ball in the zone and the heading aligned.
     kick_pre = dict(schema.row("kick").pre)  # every effect table holds a kick
+    # The table counts the walks up to a kick pose: a bound only if the kick needs the ball in the zone, aligned.
+    if kick_pre.get("HaBall") is not True or kick_pre.get("BallDir") is not True:
+        cost = None
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     return Bound(goal_level=jnp.asarray(graphplan.goal_levels(schema, set(kinds)), jnp.int32),
                  step_dual=f32(step_lp_vertices(reach.step, turn)), can_move=jnp.asarray(bool(np.any(moving))),
                  can_turn=jnp.asarray(bool(np.any(turn > 0))), turn_sign=f32(turn_sign), travel_cone=f32(travel_cone),
                  kick_needs_ball=jnp.asarray(kick_pre.get("HaBall") is True),
-                 kick_needs_heading=jnp.asarray(kick_pre.get("BallDir") is True))
+                 kick_needs_heading=jnp.asarray(kick_pre.get("BallDir") is True), cost=cost)
 
 
 def step_lp_vertices(step: np.ndarray, turn: np.ndarray) -> np.ndarray:
@@ -157,6 +164,8 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
                                             for v in range(bound.step_dual.shape[0])])
         stuck = ((distance > 0) & ~bound.can_move) | ((turn > 0) & ~bound.can_turn)
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
+    if _has_table(bound, options):
+        h = jnp.maximum(h, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[0])
     if options.graphplan_bound:
         # The 8-entry table by selects, not a gather (cheaper per element on a CPU).
         level = bound.goal_level
@@ -164,3 +173,20 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
                                                                                              level[t]))
         h = jnp.maximum(h, jnp.where(tg, pick(4), pick(0)))
     return jnp.where(tg, 0, h)
+
+
+def _has_table(bound: Bound, options: SearchOptions) -> bool:
+    if not options.table_bound or bound.cost is None:
+        return False
+    if bound.cost.tolerances != options.tolerances:
+        raise ValueError(f"options.tolerances: must be those the bound's table was built for, "
+                         f"{bound.cost.tolerances} (got {options.tolerances})")
+    return True
+
+
+def seconds_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, tg):
+    """Admissible lower bound (float32 scalar) on the seconds still needed from a node, kick included: the table's
+    (`cost_to_go`) where the model has one, else 0."""
+    if not _has_table(bound, options):
+        return jnp.float32(0.0)
+    return jnp.where(tg, 0.0, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[1])

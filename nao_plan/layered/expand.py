@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
-from nao_plan.layered.bound import actions_to_go
+from nao_plan.layered.bound import actions_to_go, seconds_to_go
 from nao_plan.layered.rules import Rules
 from nao_plan.layered.types import BIG, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
@@ -39,6 +39,7 @@ class Expansion(NamedTuple):
     tg: jax.Array  # bool, BallTarg
     allowed: jax.Array  # bool: a successor of the model that the rules allow
     priority: jax.Array  # int32: depth plus bound; BIG where not allowed
+    seconds: jax.Array  # float32: elapsed plus the bound on the seconds to go (`bound.seconds_to_go`)
     duration: jax.Array  # [A, N] or [A] s
     rank: jax.Array | None  # float32: depth plus the beam's estimate (`SearchOptions.beam`), else None
 
@@ -61,8 +62,9 @@ def _action_rules(rules: Rules) -> dict:
 
 def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstacles, to_target, succ: Successors,
            act: dict, kick: bool):
-    """The successors of one action ([N] each): propositions, whether the rules allow each, its bound and (for
-    `SearchOptions.beam`) its estimate.  `obstacles`: (x, y, radius) [N, K] each, of the node's scenario."""
+    """The successors of one action ([N] each): propositions, whether the rules allow each, its bounds on the actions
+    and the seconds to go and (for `SearchOptions.beam`) its estimate.  `obstacles`: (x, y, radius) [N, K] each, of
+    the node's scenario."""
     tol = options.tolerances
     # The successor's heading by rotation: no trigonometric call per node.
     cos = nodes.cos * succ.turn_cos - nodes.sin * succ.turn_sin
@@ -91,9 +93,12 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
     bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11)(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1],
         to_target[2], *new_props)
+    seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9)(
+        rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1], to_target[2],
+        new_props[2])
     estimate = (heuristic.actions_estimate(rules.pace, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y,
                                            to_target[1], to_target[2], new_props[2]) if options.beam else None)
-    return new_props, allowed, bound, estimate
+    return new_props, allowed, bound, seconds, estimate
 
 
 def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expanding, d, inputs) -> Expansion:
@@ -115,14 +120,14 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
 
         def successors(kick: bool):
             succ = model.successors(nodes, model_inputs, kick, options)
-            props, allowed, bound, estimate = _judge(model.rules, options, nodes, expanding, obstacles, to_target,
-                                                     succ, act, kick)
+            props, allowed, bound, to_go, estimate = _judge(model.rules, options, nodes, expanding, obstacles,
+                                                            to_target, succ, act, kick)
             # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
             # bound: a second one (whether it is kept) would have XLA compute the bound twice.
             return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,
                              ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0], dr=props[1], tg=props[2],
                              allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
-                             duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
+                             seconds=layer.elapsed + succ.duration + to_go, duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
 
         # One branch runs per action: a walk's skips the kicked ball's arithmetic.
         return None, jax.lax.cond(act["is_kick"], lambda: successors(True), lambda: successors(False))

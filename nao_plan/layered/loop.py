@@ -8,7 +8,6 @@ stages itself, a layer at a time: `root`, `expand_and_select`, `advance` and `re
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -17,9 +16,9 @@ import jax.numpy as jnp
 
 from nao_plan import geometry, propositions
 from nao_plan.layered.expand import expand
-from nao_plan.layered.select import Selection, select
-from nao_plan.layered.types import BIG, MAX_DEPTH, NO_ACTION, NO_PARENT, NO_SCENARIO, TREE_FIELDS, Layer, Problem, \
-    SearchOptions, SearchResult, Tree
+from nao_plan.layered.select import Dropped, Selection, select
+from nao_plan.layered.types import MAX_DEPTH, NO_ACTION, NO_PARENT, NO_SCENARIO, TREE_FIELDS, Layer, Problem, \
+    SearchOptions, SearchResult, TIE_SECONDS, Tree
 from nao_plan.propositions import BALL_TARG
 
 _SHRINK = 4  # a layer whose nodes fit into 1 / _SHRINK of the pool is expanded from that part alone
@@ -35,8 +34,8 @@ class Carry(NamedTuple):
     found: jax.Array  # [B] bool
     found_at: jax.Array  # [B] int32: the goal layer
     goal_slot: jax.Array  # [B] int32: the best goal's slot in it
-    dropped: jax.Array  # [B] int32: the smallest depth-plus-bound dropped (capacity or pool); BIG if none
-    pool_dropped: jax.Array  # [B] int32: the same for lack of pool room alone
+    dropped: Dropped  # [B] what was dropped (capacity or pool)
+    pool_dropped: Dropped  # [B] what was dropped for lack of pool room alone
     expanded: jax.Array  # [B] int32
     generated: jax.Array  # [B] int32
     deepest: jax.Array  # [B] int32: the deepest layer holding a node of the scenario
@@ -80,9 +79,10 @@ def root(problems: Problem, options: SearchOptions, *, depth: int, capacity: int
     tree = Tree(**{k: jnp.concatenate([getattr(first, k)[None], jnp.full(
         (depth,) + getattr(first, k).shape, empty.get(k, 0), getattr(first, k).dtype)]) for k in TREE_FIELDS})
     at_goal = first.props[:batch, BALL_TARG]
-    zeros, none = jnp.zeros(batch, jnp.int32), jnp.full(batch, BIG, jnp.int32)
+    zeros = jnp.zeros(batch, jnp.int32)
     return Carry(d=jnp.int32(0), tree=tree, layer=first, searching=~at_goal, found=at_goal, found_at=zeros,
-                 goal_slot=jnp.arange(batch, dtype=jnp.int32), dropped=none, pool_dropped=none, expanded=zeros,
+                 goal_slot=jnp.arange(batch, dtype=jnp.int32), dropped=Dropped.none(batch),
+                 pool_dropped=Dropped.none(batch), expanded=zeros,
                  generated=zeros, deepest=zeros)
 
 
@@ -106,8 +106,8 @@ def advance(carry: Carry, selection: Selection, depth: int) -> Carry:
                  found=carry.found | selection.found,
                  found_at=jnp.where(selection.found, d, carry.found_at),  # only a searching scenario finds a goal
                  goal_slot=jnp.where(selection.found, selection.goal_slot, carry.goal_slot),
-                 dropped=jnp.minimum(carry.dropped, selection.dropped),
-                 pool_dropped=jnp.minimum(carry.pool_dropped, selection.pool_dropped),
+                 dropped=carry.dropped.merge(selection.dropped),
+                 pool_dropped=carry.pool_dropped.merge(selection.pool_dropped),
                  expanded=carry.expanded + selection.expanded, generated=carry.generated + selection.generated,
                  deepest=jnp.where(selection.alive, d, carry.deepest))
 
@@ -138,11 +138,21 @@ def result(carry: Carry, depth: int) -> SearchResult:
     result_depth = jnp.where(carry.found, carry.found_at, carry.deepest)
     acts, rows = jax.vmap(functools.partial(_read_plan, max_depth=depth), in_axes=(None, 0, 0, 0))(
         carry.tree, carry.found, result_depth, carry.goal_slot)
-    dropped = jnp.minimum(carry.dropped, carry.pool_dropped)
-    proven = lambda drop: jnp.where(carry.found, drop > result_depth, drop > depth)
+    dropped = carry.dropped.merge(carry.pool_dropped)
+    seconds = jnp.take_along_axis(rows["elapsed"], result_depth[:, None], 1)[:, 0]
+
+    def proven(drop: Dropped):
+        # A found plan is optimal if nothing dropped could give a shorter one, or one as short and faster (by more
+        # than half the tie's resolution).  One as short and as fast may have been dropped: the tie-break among
+        # equals (the ball nearer the target) is then among those kept.
+        shortest = (drop.priority > result_depth) | (
+            (drop.priority == result_depth) & (drop.seconds >= seconds - TIE_SECONDS / 2))
+        return jnp.where(carry.found, shortest, drop.priority > depth)
+
     return SearchResult(tree=carry.tree, found=carry.found, exact=proven(dropped), pool_exact=proven(carry.pool_dropped),
                         depth=result_depth.astype(jnp.int32), actions=acts, poses=rows["pose"], ball=rows["ball"],
-                        props=rows["props"], elapsed=rows["elapsed"], min_dropped_bound=dropped,
+                        props=rows["props"], elapsed=rows["elapsed"], min_dropped_bound=dropped.priority,
+                        min_dropped_seconds=dropped.seconds,
                         nodes_expanded=carry.expanded, nodes_generated=carry.generated)
 
 

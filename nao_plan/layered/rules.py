@@ -9,6 +9,7 @@ import jax.numpy as jnp
 from nao_plan.effects import EffectModel
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import Bound, Reach, make_bound
+from nao_plan.layered.cost_to_go import CostToGo
 from nao_plan.layered.types import pytree_dataclass
 from nao_plan.schema import Schema
 
@@ -25,12 +26,14 @@ class Rules:
     pace: jax.Array  # [3] the beam's estimate's speeds (`heuristic.pace`)
 
 
-def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None) -> Rules:
-    """The rules of `effects`' actions under `schema`; the bound from `reach` (default: the table's own means)."""
+def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None, cost: CostToGo | None = None
+               ) -> Rules:
+    """The rules of `effects`' actions under `schema`; the bound from `reach` (default: the table's own means) and
+    `cost` (see `make_bound`)."""
     compiled = schema.compile(effects)  # raises on a schema without a row for one of the kinds
     return Rules(pre_mask=jnp.asarray(compiled.pre_mask), pre_value=jnp.asarray(compiled.pre_value),
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
-                 bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds),
+                 bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds, cost),
                  pace=jnp.asarray(heuristic.pace(effects)))
 
 

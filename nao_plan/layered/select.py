@@ -1,8 +1,10 @@
 """Selection and compaction: from a layer's successors ([A, N]) to the next layer's `pool` slots.
 
 Per scenario: its best goal (shortest elapsed time, then the ball nearest the target, both at the resolution of
-`TIE_SECONDS` and `TIE_METRES`, then pool order); at most `capacity` successors, smallest depth-plus-bound first;
-and at most `pool` for the whole batch.  "Pool order" is node-major (slot, then action), which keeps each
+`TIE_SECONDS` and `TIE_METRES`, then pool order); at most `capacity` successors, smallest depth-plus-bound first,
+then smallest bound on the plan's seconds (to `SECONDS_BUCKET`); and at most `pool` for the whole batch.  What is
+dropped is recorded by its least depth-plus-bound and, among those of that bound, its least seconds: an answer is
+proven when nothing dropped could have been shorter or faster.  "Pool order" is node-major (slot, then action), which keeps each
 scenario's successors together, as its slots are.  The work on all M = N * A successors is a few elementwise
 passes: what is reduced per scenario is reduced over each slot's actions first, ranks in pool order come from a
 prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
@@ -22,6 +24,31 @@ from nao_plan.layered.types import BIG, NO_ACTION, NO_PARENT, NO_SCENARIO, TIE_M
     SearchOptions
 
 
+# Successors of a scenario's threshold priority are kept by their bound on the plan's seconds, counted in buckets of
+# this width (the fastest first): the dropped ones are then the slow ones, which a found plan may prove
+# irrelevant.
+SECONDS_BUCKET = 0.05  # s
+_BUCKETS = 512  # the last holds every bound from 25.6 s on
+
+
+class Dropped(NamedTuple):
+    """What a selection dropped, per scenario [B]: the least depth-plus-bound (BIG if none) and the least bound on
+    the seconds of a plan among the dropped of that depth-plus-bound (inf if none)."""
+
+    priority: jax.Array
+    seconds: jax.Array
+
+    @classmethod
+    def none(cls, batch: int) -> "Dropped":
+        return cls(jnp.full(batch, BIG, jnp.int32), jnp.full(batch, jnp.inf, jnp.float32))
+
+    def merge(self, other: "Dropped") -> "Dropped":
+        """Both drops together."""
+        seconds = jnp.where(self.priority < other.priority, self.seconds, jnp.where(
+            other.priority < self.priority, other.seconds, jnp.minimum(self.seconds, other.seconds)))
+        return Dropped(jnp.minimum(self.priority, other.priority), seconds)
+
+
 class Selection(NamedTuple):
     """The next layer, where its slots came from, and what the selection found and dropped per scenario."""
 
@@ -30,8 +57,8 @@ class Selection(NamedTuple):
     source_action: jax.Array  # [pool] int32: by this action (both 0 where the slot is empty)
     found: jax.Array  # [B] bool: the scenario's first goal is in this layer
     goal_slot: jax.Array  # [B] int32: its best goal's slot in the next layer (0 where none)
-    dropped: jax.Array  # [B] int32: the smallest depth-plus-bound dropped for capacity or pool; BIG if none
-    pool_dropped: jax.Array  # [B] int32: the same for lack of pool room alone
+    dropped: Dropped  # dropped for the capacity or the pool
+    pool_dropped: Dropped  # dropped for lack of pool room alone
     expanded: jax.Array  # [B] int32: nodes expanded
     generated: jax.Array  # [B] int32: successors the rules allowed
     alive: jax.Array  # [B] bool: the scenario has a node in the next layer
@@ -113,33 +140,55 @@ def _slot_min(value, mask):
     return functools.reduce(jnp.minimum, [jnp.where(mask[a], value[a], BIG) for a in range(value.shape[0])])
 
 
-def _cap_per_scenario(priority, keep, slot_owner, limit, levels: int):
-    """At most `limit[b]` of scenario b's kept successors, smallest priority first, then in pool order.
+def _dropped(priority, seconds, dropped, slot_owner, batch: int) -> Dropped:
+    """`Dropped` of the successors `dropped` [A, N]."""
+    least = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, dropped), mode="drop")
+    at_least = dropped & (priority == jnp.append(least, BIG)[slot_owner][None, :])
+    slot_seconds = functools.reduce(jnp.minimum, [jnp.where(at_least[a], seconds[a], jnp.inf)
+                                                  for a in range(seconds.shape[0])])
+    return Dropped(least, jnp.full(batch, jnp.inf, jnp.float32).at[slot_owner].min(slot_seconds, mode="drop"))
+
+
+def _buckets(seconds):
+    return jnp.clip(jnp.floor(seconds * (1 / SECONDS_BUCKET)), 0, _BUCKETS - 1).astype(jnp.int32)
+
+
+def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
+    """At most `limit[b]` of scenario b's kept successors, smallest priority first, then smallest `seconds` bucket,
+    then in pool order.
 
     [A, N] arrays, `slot_owner` [N]: each slot's scenario (the batch size where none); the slots are grouped
-    by scenario.  Returns the chosen ones and, per scenario, the smallest priority dropped (BIG if none).
-    What depends on the scenario is gathered per slot ([N]), not per successor.
+    by scenario.  Returns the chosen ones and what was dropped.  What depends on the scenario is gathered per
+    slot ([N]), not per successor.
     """
     batch = limit.shape[0]
-    counts = jnp.zeros(batch * levels, jnp.int32).at[jnp.where(keep, slot_owner[None, :], batch) * levels
-                                                     + priority].add(1, mode="drop").reshape(batch, levels)
-    threshold, room = _fill(counts, limit)  # [B]
-    at_counts = jnp.where(threshold < levels, jnp.take_along_axis(
-        counts, jnp.minimum(threshold, levels - 1)[:, None], 1)[:, 0], 0)
     of = jnp.minimum(slot_owner, batch - 1)
-    slot_threshold, slot_room = threshold[of][None, :], room[of][None, :]  # [1, N]
-    slot_before = (jnp.cumsum(at_counts) - at_counts)[of][None, :]  # at-threshold successors of earlier scenarios
-    at = keep & (priority == slot_threshold)
-    rank = _rank_in_pool_order(at) - slot_before  # 1-based, within the scenario
-    chosen = keep & ((priority < slot_threshold) | (at & (rank <= slot_room)))
-    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, keep & ~chosen), mode="drop")
-    return chosen, dropped
+
+    def fill(level, mask, limit, size):
+        """Per scenario, the `level` [A, N] at which `limit` runs out among `mask` ([1, N]), the room left at it
+        ([B]), the successors at it, and how many of those earlier scenarios hold ([1, N])."""
+        owners = jnp.where(mask, slot_owner[None, :], batch)
+        counts = jnp.zeros(batch * size, jnp.int32).at[owners * size + level].add(1, mode="drop").reshape(batch, size)
+        threshold, room = _fill(counts, limit)  # [B]
+        at_counts = jnp.where(threshold < size, jnp.take_along_axis(
+            counts, jnp.minimum(threshold, size - 1)[:, None], 1)[:, 0], 0)
+        slot_threshold = threshold[of][None, :]  # [1, N]
+        before = (jnp.cumsum(at_counts) - at_counts)[of][None, :]  # at-threshold successors of earlier scenarios
+        at = mask & (level == slot_threshold)
+        return slot_threshold, room, at, before
+
+    threshold, room, at, _ = fill(priority, keep, limit, levels)
+    bucket = _buckets(seconds)
+    seconds_threshold, seconds_room, at_seconds, before = fill(bucket, at, room, _BUCKETS)
+    rank = _rank_in_pool_order(at_seconds) - before  # 1-based, within the scenario
+    chosen = keep & ((priority < threshold) | (at & (bucket < seconds_threshold))
+                     | (at_seconds & (rank <= seconds_room[of][None, :])))
+    return chosen, _dropped(priority, seconds, keep & ~chosen, slot_owner, batch)
 
 
-def _cap_by_estimate(priority, estimate, keep, slot_owner, limit):
+def _cap_by_estimate(priority, seconds, estimate, keep, slot_owner, limit):
     """At most `limit[b]` of scenario b's kept successors, smallest `estimate` first (then in action-major order):
-    the beam of `SearchOptions.beam`.  [A, N] arrays; returns the chosen ones and, per scenario, the smallest
-    priority dropped (BIG if none)."""
+    the beam of `SearchOptions.beam`.  [A, N] arrays; returns the chosen ones and what was dropped."""
     batch = limit.shape[0]
     owner = jnp.where(keep, slot_owner[None, :], batch)  # [A, N]; the others after every scenario
     order = jnp.lexsort((jnp.where(keep, estimate, 0.0).reshape(-1), owner.reshape(-1)))
@@ -148,20 +197,24 @@ def _cap_by_estimate(priority, estimate, keep, slot_owner, limit):
     before = jnp.append(jnp.cumsum(kept) - kept, 0)  # kept successors of earlier scenarios
     within = position.reshape(keep.shape) - before[owner]  # 0-based, within the scenario
     chosen = keep & (within < jnp.append(limit, 0)[owner])
-    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, keep & ~chosen), mode="drop")
-    return chosen, dropped
+    return chosen, _dropped(priority, seconds, keep & ~chosen, slot_owner, batch)
 
 
-def _cap_pool(priority, chosen, slot_owner, limit, batch: int, levels: int):
-    """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
-    first).  [A, N] arrays; returns the selected ones and the smallest priority dropped per scenario."""
-    counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
-    threshold, room = _fill(counts[None], limit)
-    at = chosen & (priority == threshold[0])
-    selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
-    dropped = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, chosen & ~selected),
-                                                                 mode="drop")
-    return selected, dropped
+def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: int):
+    """At most `limit` of all chosen successors, smallest priority first, then smallest `seconds` bucket, then in
+    pool order (earlier scenarios first).  [A, N] arrays; returns the selected ones and what was dropped."""
+
+    def fill(level, mask, limit, size):
+        counts = jnp.zeros(size, jnp.int32).at[level].add(mask.astype(jnp.int32), mode="drop")
+        threshold, room = _fill(counts[None], limit)
+        return threshold[0], room[0], mask & (level == threshold[0])
+
+    threshold, room, at = fill(priority, chosen, limit, levels)
+    bucket = _buckets(seconds)
+    seconds_threshold, seconds_room, at_seconds = fill(bucket, at, room, _BUCKETS)
+    selected = chosen & ((priority < threshold) | (at & (bucket < seconds_threshold))
+                         | (at_seconds & (_rank_in_pool_order(at_seconds) <= seconds_room)))
+    return selected, _dropped(priority, seconds, chosen & ~selected, slot_owner, batch)
 
 
 def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion, target, *, depth: int,
@@ -216,14 +269,16 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     kept = jnp.zeros(batch, jnp.int32).at[slot_owner].add(node_kept, mode="drop")  # before duplicates: a bound
     limit = capacity - found.astype(jnp.int32)  # [B]
     room = pool - jnp.sum(found)
-    no_drops = jnp.full(batch, BIG, jnp.int32)
+    no_drops = Dropped.none(batch)
+    seconds = expansion.seconds
     chosen, dropped = jax.lax.cond(
         jnp.any(kept > limit), lambda: (
-            _cap_per_scenario(priority, keep, slot_owner, limit, levels) if expansion.rank is None
-            else _cap_by_estimate(priority, expansion.rank, keep, slot_owner, limit)), lambda: (keep, no_drops))
+            _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels) if expansion.rank is None
+            else _cap_by_estimate(priority, seconds, expansion.rank, keep, slot_owner, limit)),
+        lambda: (keep, no_drops))
     selected, pool_dropped = jax.lax.cond(
-        jnp.sum(jnp.minimum(kept, limit)) > room, lambda: _cap_pool(priority, chosen, slot_owner, room, batch, levels),
-        lambda: (chosen, no_drops))
+        jnp.sum(jnp.minimum(kept, limit)) > room,
+        lambda: _cap_pool(priority, seconds, chosen, slot_owner, room, batch, levels), lambda: (chosen, no_drops))
     selected = selected.at[best_action, best_node].set(True, mode="drop")
 
     # Compaction: slot j of the next layer takes the (j + 1)-th selected successor in pool order.
@@ -250,8 +305,8 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
                        valid=filled)
     goal_slot = jnp.where(found, position[best_action, jnp.minimum(best_node, slots - 1)] - 1, 0)
     # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
-    dropped = jnp.where(found, BIG, dropped)
-    pool_dropped = jnp.where(found, BIG, pool_dropped)
+    dropped = jax.tree.map(lambda v, none: jnp.where(found, none, v), dropped, no_drops)
+    pool_dropped = jax.tree.map(lambda v, none: jnp.where(found, none, v), pool_dropped, no_drops)
     count = lambda mask, owners, weight=1: jnp.zeros(batch, jnp.int32).at[jnp.where(mask, owners, batch)].add(
         weight, mode="drop")
     return Selection(layer=next_layer, source_node=src_node, source_action=src_action, found=found, goal_slot=goal_slot,

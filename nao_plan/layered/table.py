@@ -14,6 +14,8 @@ import numpy as np
 
 from nao_plan import geometry, propositions
 from nao_plan.effects import EffectModel, displacement_twist, twist_displacement
+from nao_plan.propositions import Tolerances
+from nao_plan.layered import cost_to_go
 from nao_plan.layered.bound import Reach
 from nao_plan.layered.rules import Rules, make_rules
 from nao_plan.layered.types import Nodes, SearchOptions, Successors, pytree_dataclass
@@ -62,13 +64,15 @@ class TableModel:
                           duration=act["duration"], path_x=px, path_y=py)
 
 
-def make_model(effects: EffectModel, schema: Schema) -> TableModel:
-    """The table model of an effect table under a schema, built once per table and schema."""
+def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None) -> TableModel:
+    """The table model of an effect table under a schema, built once per table and schema; with the `tolerances`
+    it will be searched with, its bound has the table of `cost_to_go` too (built once per table and tolerances)."""
     fractions = np.arange(1, PATH_SAMPLES + 1) / PATH_SAMPLES
     # Intermediate poses: the constant twist that produces the mean displacement, held for part of the time.
     path = np.stack([[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in effects.mean])
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], 1))
-    return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects)), delta=f32(effects.mean),
+    cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances)
+    return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(effects.mean),
                       turn_cs=cos_sin(effects.mean[:, 2]), kick_cs=cos_sin(effects.kick[:, 1]),
                       duration=f32(effects.duration), kick_distance=f32(effects.kick[:, 0]), path=f32(path))

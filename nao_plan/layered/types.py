@@ -38,6 +38,7 @@ class SearchOptions:
     time_bound: bool = True  # prune by the distance to the kick poses and the heading error (`bound.actions_to_go`)
     cone_bound: bool = True  # with one-way turning, the full turn more when the travel cone misses the kick poses
     graphplan_bound: bool = True  # prune by the planning-graph level of the propositions
+    table_bound: bool = True  # prune by the tabulated walks to a kick pose (`cost_to_go`), where the model has one
     # Duplicate pruning on a grid of (m, rad), e.g. (1e-3, 1e-3); None: none.  Off by default: on random scenarios
     # it removes 0.2 % (paper actions) to 1.3 % (full) of the nodes and doubles the time of a layer.
     dedup_cell: tuple[float, float] | None = None
@@ -147,5 +148,6 @@ class SearchResult:
     props: jax.Array  # [B, D+1, P] bool
     elapsed: jax.Array  # [B, D+1]
     min_dropped_bound: jax.Array  # [B] int32: smallest depth-plus-bound dropped (capacity or pool); BIG if none
+    min_dropped_seconds: jax.Array  # [B] the least bound on a plan's seconds among those dropped of that bound
     nodes_expanded: jax.Array  # [B] int32: nodes whose successors were generated
     nodes_generated: jax.Array  # [B] int32: successors that passed preconditions, effects and obstacles

@@ -1,0 +1,195 @@
+"""A tabulated admissible bound: the fewest walking primitives from a pose to a kick pose, over a grid of poses
+relative to the ball and the kick direction.
+
+The robot's pose in the kick frame (origin at the ball, x axis from the ball to the target) is all that decides
+how many walking primitives of a table still stand before a kick can start: the ball does not move while the
+robot walks, and the kick needs the ball in the kick zone and the heading aligned.  Value iteration over a grid
+of such poses (u, v, phi) counts them.  To stay a lower bound for every pose of a cell, not only its centre, each
+cell is a goal where any of its poses may be a kick pose, and a primitive takes a cell to every cell its poses may
+reach: the successor of the centre, widened by the cell's half-diagonal plus the primitive's chord times the
+cell's half-width in heading (the chord turns with the start heading).  The value of a cell is then at most the
+fewest primitives from any of its poses, so `lookup` never exceeds the truth.
+
+The geometric bound of `bound.actions_to_go` counts distance and turn apart; this table counts them together
+(facing the ball before walking up, walking round it, aligning at the end), which is what separates a proven
+answer from a truncated one with the full action set.  Poses off the grid get 0 (the geometric bound holds
+there).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nao_plan import geometry
+from nao_plan.effects import EffectModel
+from nao_plan.layered.types import MAX_DEPTH
+from nao_plan.propositions import Tolerances
+
+_EPS = 1e-4  # m, rad and s of slack for float32 arithmetic (the search's lookup, the tables' sums)
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """The poses tabulated: a square of half-width `extent` around the ball, `cells` to a side, `headings` bins."""
+
+    extent: float = 3.0  # m
+    cells: int = 120
+    headings: int = 72
+
+    @property
+    def cell(self) -> float:
+        return 2 * self.extent / self.cells
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=("steps", "seconds", "kick_seconds"),
+                   meta_fields=("extent", "tolerances"))
+@dataclasses.dataclass(frozen=True)
+class CostToGo:
+    """The tables: lower bounds on the walking primitives and their time before the kick, per cell, for a kick zone
+    and heading tolerance (static: a search with other tolerances must not use it)."""
+
+    steps: jax.Array  # [H, X, X] int8: H heading bins from -pi, X cells from -extent (u, then v)
+    seconds: jax.Array  # [H, X, X] float32: a lower bound on the walking time to a kick pose
+    kick_seconds: jax.Array  # [] the shortest kick
+    extent: float  # m
+    tolerances: Tolerances
+
+
+def _widen(values, window: int, width: int):
+    """[H * X * X] -> the least value over `window` cells either side in u and v (the grid's cells only) and over
+    the `width` heading bins from each bin on (periodic)."""
+    out = jax.lax.reduce_window(values, jnp.inf, jax.lax.min, (1, 2 * window + 1, 2 * window + 1), (1, 1, 1),
+                                ((0, 0), (window, window), (window, window)))
+    return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
+
+
+@functools.partial(jax.jit, static_argnames=("shape", "cap"))
+def _iterate(groups: dict, goal, shape, cap: int):
+    """Value iteration from below: each iterate of a monotone Bellman operator started at 0 is a lower bound, so
+    the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4 `cap` rounds)."""
+
+    def bellman(values):
+        steps, seconds = values
+        best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
+        for (window, width), moves in groups.items():
+            wide_steps = _widen(steps.reshape(shape), window, width)
+            wide_seconds = _widen(seconds.reshape(shape), window, width)
+
+            def one(best, move):
+                index, inside, off_steps, off_seconds, duration = move
+                at_steps, at_seconds = wide_steps[index], wide_seconds[index]
+                return (jnp.minimum(best[0], 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps))),
+                        jnp.minimum(best[1], duration + jnp.where(inside, at_seconds,
+                                                                  jnp.minimum(at_seconds, off_seconds)))), None
+
+            (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), moves)
+        return jnp.where(goal, 0.0, jnp.minimum(best_steps, cap)), jnp.where(goal, 0.0, best_seconds)
+
+    def body(carry):
+        values, _, rounds = carry
+        updated = bellman(values)
+        changed = jnp.any(updated[0] != values[0]) | jnp.any(updated[1] != values[1])
+        return updated, changed, rounds + 1
+
+    zeros = jnp.zeros(goal.shape, jnp.float32)
+    (steps, seconds), _, _ = jax.lax.while_loop(lambda c: c[1] & (c[2] < 4 * cap), body,
+                                                ((zeros, zeros), jnp.bool_(True), 0))
+    return steps, seconds
+
+
+def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float, tolerances: Tolerances,
+          grid: Grid = Grid()) -> CostToGo:
+    """The table for walking primitives of these mean `displacements` [W, 3] (dx, dy, dtheta in the robot frame at
+    the start) and `durations` [W] s, and a kick of at least `kick_seconds` that needs the ball in the zone of
+    `tolerances` and the heading aligned."""
+    tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
+    dh = 2 * math.pi / nh
+    cap = MAX_DEPTH + 1  # "more than the deepest search"
+    centre = -grid.extent + (np.arange(n) + 0.5) * h
+    phi = -math.pi + (np.arange(nh) + 0.5) * dh
+    u, v = centre[None, :, None], centre[None, None, :]  # [1, X, 1], [1, 1, X]
+    c, s = np.cos(phi)[:, None, None], np.sin(phi)[:, None, None]  # [H, 1, 1]
+    # Any pose of a cell lies within `half_diagonal` of its centre and `half_bin` of its heading (the lookup's
+    # float32 slack included); the ball's coordinates in the robot frame then move by at most `spread`.
+    half_diagonal, half_bin = h / math.sqrt(2) + _EPS, dh / 2 + _EPS + geometry.ATAN2_ERROR
+    spread = half_diagonal + (np.hypot(u, v) + half_diagonal) * half_bin
+    ahead, left = -(c * u + s * v), s * u - c * v
+    goal = ((ahead >= tol.kick_near - spread) & (ahead <= tol.kick_far + spread)
+            & (np.abs(left) <= tol.kick_half_width + spread) & (np.abs(phi)[:, None, None] <= tol.heading + half_bin))
+
+    # Each primitive's successor cell of every cell (its centre's successor), the window around it that the
+    # successors of the cell's poses may reach, and bounds for successors off the grid: the distance to the disc
+    # of kick poses over the longest step (as `bound.actions_to_go` counts it) and over the top speed.
+    walks = np.asarray(displacements, np.float64)
+    length = np.hypot(walks[:, 0], walks[:, 1])
+    longest, top_speed = max(float(length.max()), 1e-6), max(float((length / durations).max()), 1e-6)
+    moves = []
+    for (dx, dy, dth), seconds in zip(walks, np.asarray(durations, np.float64)):
+        reach = half_diagonal + math.hypot(dx, dy) * 2 * math.sin(half_bin / 2)
+        su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
+        i, j = np.floor((su + grid.extent) / h).astype(np.int64), np.floor((sv + grid.extent) / h).astype(np.int64)
+        # The heading bins the successors may fall in: k + lo ... k + lo + width - 1 for every bin k.
+        lo = int(np.floor((-half_bin + dth) / dh + 0.5))
+        width = int(np.floor((half_bin + dth) / dh + 0.5)) - lo + 1
+        window = int(math.ceil(reach / h))
+        # A window that crosses the grid's edge may hold poses off the grid: the off-grid bounds cover those.
+        inside = (i >= window) & (i < n - window) & (j >= window) & (j < n - window)
+        gap = np.maximum(np.hypot(su + tol.kick_centre, sv) - tol.kick_disc - reach, 0.0)
+        k = (np.arange(nh) + lo) % nh
+        index = ((k[:, None, None] * n + np.clip(i, 0, n - 1)) * n + np.clip(j, 0, n - 1)).astype(np.int32)
+        moves.append(((window, width), index.ravel(), inside.ravel(),
+                      np.ceil(gap / longest - 1e-6).ravel().astype(np.float32),
+                      (gap / top_speed).ravel().astype(np.float32), np.float32(seconds)))
+
+    groups = {}  # the moves by the shape of their window, each group widened once per iteration
+    for shape, *arrays in moves:
+        groups.setdefault(shape, []).append(arrays)
+    groups = {shape: tuple(jnp.asarray(np.stack(column)) for column in zip(*rows)) for shape, rows in groups.items()}
+    steps, seconds = _iterate(groups, jnp.asarray(goal.ravel()), (nh, n, n), cap)
+    steps, seconds = np.asarray(steps).reshape(nh, n, n), np.asarray(seconds).reshape(nh, n, n)
+    # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
+    return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
+                    kick_seconds=jnp.float32(kick_seconds - _EPS),
+                    extent=float(grid.extent), tolerances=tolerances)
+
+
+def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) -> CostToGo | None:
+    """`build` for an effect table's walking primitives and its shortest kick (None if it has no walk), cached:
+    planners of one table and tolerances share it (seconds to build)."""
+    walking = np.array([k != "kick" for k in effects.kinds])
+    if not walking.any():
+        return None
+    walks = np.concatenate([effects.mean[walking], effects.duration[walking, None]], 1)
+    kick = float(effects.duration[~walking].min())
+    return _cached(walks.tobytes(), walks.shape, kick, tolerances, grid)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, grid: Grid) -> CostToGo:
+    walks = np.frombuffer(data, np.float64).reshape(shape)
+    return build(walks[:, :3], walks[:, 3], kick_seconds, tolerances, grid)
+
+
+def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy):
+    """The tables' bounds for the robot at (x, y) heading (c, s), the ball at (bx, by) and (ux, uy) the unit vector
+    from the ball to the target: the actions (int32) and the seconds (float32) still needed, kick included; the
+    kick alone off the grid."""
+    nh, n = table.steps.shape[0], table.steps.shape[1]
+    dx, dy = x - bx, y - by
+    u, v = dx * ux + dy * uy, -dx * uy + dy * ux
+    phi = geometry.atan2_fast(s * ux - c * uy, c * ux + s * uy)
+    inv_cell = n / (2 * table.extent)
+    i = jnp.floor((u + table.extent) * inv_cell).astype(jnp.int32)
+    j = jnp.floor((v + table.extent) * inv_cell).astype(jnp.int32)
+    k = jnp.floor((phi + jnp.pi) * (nh / (2 * jnp.pi))).astype(jnp.int32)
+    inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
+    flat = (jnp.clip(k, 0, nh - 1) * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)
+    steps = jnp.where(inside, table.steps.reshape(-1)[flat].astype(jnp.int32), 0)
+    seconds = jnp.where(inside, table.seconds.reshape(-1)[flat], 0.0)
+    return steps + 1, seconds + table.kick_seconds

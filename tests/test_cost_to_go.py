@@ -1,0 +1,88 @@
+"""The tabulated bound (`nao_plan.layered.cost_to_go`) holds for every pose, not only the cells' centres: a kick pose
+needs one action, one walk lowers the table by at most one action and its duration, and on scenarios the recursive
+reference solves neither table exceeds what the reference finds."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from nao_plan import Reference, Tolerances, propositions
+from nao_plan.layered import cost_to_go, seconds_to_go
+from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+from conftest import near_kick_scenarios, planner
+
+CASES = [("paper", "analytic", Tolerances()), ("full", "calibrated", EXECUTION_CONFIG.tolerances)]
+
+
+def _lookup(table, robot, ball, target):
+    """The table's (actions, seconds) for [N] states, in float32 as the search computes them."""
+
+    def one(r, b, t):
+        _, ux, uy = propositions.ball_to_target(b[0], b[1], t[0], t[1])
+        return cost_to_go.lookup(table, r[0], r[1], jnp.cos(r[2]), jnp.sin(r[2]), b[0], b[1], ux, uy)
+
+    steps, seconds = jax.jit(jax.vmap(one))(*(jnp.asarray(a, jnp.float32) for a in (robot, ball, target)))
+    return np.asarray(steps), np.asarray(seconds)
+
+
+@pytest.mark.parametrize("actions,table,tolerances", CASES, ids=[f"{a}-{t}" for a, t, _ in CASES])
+def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(actions, table, tolerances):
+    """At random continuous poses (near the ball, where the table is finest) and their successors by every walking
+    primitive: the consistency that value iteration over widened cells guarantees, and admissibility rests on."""
+    chosen = planner(table, actions=actions, tolerances=tolerances)
+    cost = chosen.model.rules.bound.cost
+    rng = np.random.default_rng(7)
+    n = 40_000
+    ball = np.zeros((n, 2))
+    target = np.tile([3.0, 0.0], (n, 1))
+    robot = np.concatenate([rng.uniform(-2.5, 2.5, (n, 2)), rng.uniform(-np.pi, np.pi, (n, 1))], 1)
+    steps, seconds = _lookup(cost, robot, ball, target)
+    effects = chosen.effects
+    checked = 0
+    for a, kind in enumerate(effects.kinds):
+        if kind == "kick":
+            continue
+        dx, dy, dth = effects.mean[a]
+        c, s = np.cos(robot[:, 2]), np.sin(robot[:, 2])
+        after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
+        next_steps, next_seconds = _lookup(cost, after, ball, target)
+        on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
+        assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), effects.names[a]
+        assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), effects.names[a]
+        checked += on_grid.sum()
+    assert checked > n
+    # A kick pose (the ball anywhere in the kick zone, the heading within the tolerance) needs the kick alone.
+    ahead = rng.uniform(tolerances.kick_near, tolerances.kick_far, n)
+    left = rng.uniform(-tolerances.kick_half_width, tolerances.kick_half_width, n)
+    phi = rng.uniform(-tolerances.heading, tolerances.heading, n)
+    kick_pose = np.stack([-(np.cos(phi) * ahead - np.sin(phi) * left), -(np.sin(phi) * ahead + np.cos(phi) * left),
+                          phi], 1)
+    assert np.all(_lookup(cost, kick_pose, ball, target)[0] == 1)
+
+
+@pytest.mark.parametrize("actions,table,tolerances,depth", [c + (d,) for c, d in zip(CASES, (5, 3))],
+                         ids=[f"{a}-{t}" for a, t, _ in CASES])
+def test_neither_table_exceeds_the_reference(actions, table, tolerances, depth):
+    chosen = planner(table, actions=actions, tolerances=tolerances, depth=depth)
+    cost = chosen.model.rules.bound.cost
+    scenarios = near_kick_scenarios(31, 120, tolerances)
+    steps, _ = _lookup(cost, scenarios.robot, scenarios.ball, scenarios.target)
+
+    def seconds(r, b, t):
+        _, ux, uy = propositions.ball_to_target(b[0], b[1], t[0], t[1])
+        return seconds_to_go(chosen.model.rules.bound, chosen.options, r[0], r[1], jnp.cos(r[2]), jnp.sin(r[2]),
+                             b[0], b[1], ux, uy, False)
+
+    to_go = np.asarray(jax.vmap(seconds)(*(jnp.asarray(a, jnp.float32) for a in (
+        scenarios.robot, scenarios.ball, scenarios.target))))
+    reference = Reference(chosen.effects, chosen.schema, tolerances)
+    solved = tight = 0
+    for i in range(len(scenarios)):
+        want = reference.plan(scenarios[i], depth)
+        if want.found and want.duration > 0:
+            solved += 1
+            assert steps[i] <= want.depth, (i, steps[i], want.actions)
+            assert to_go[i] <= want.duration + 1e-5, (i, to_go[i], want.duration, want.actions)
+            tight += steps[i] == want.depth
+    assert solved >= 10 and tight >= 5, (solved, tight)
