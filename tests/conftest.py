@@ -14,6 +14,11 @@ if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):  #
 if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="nao_plan_tests_jax_cache_")
     atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+# The bound's tables too (`nao_plan.layered.cost_to_go.cache_dir`): built once per run, shared by the workers, and
+# never read from a user's cache.
+if "NAO_PLAN_CACHE" not in os.environ:
+    os.environ["NAO_PLAN_CACHE"] = tempfile.mkdtemp(prefix="nao_plan_tests_tables_")
+    atexit.register(shutil.rmtree, os.environ["NAO_PLAN_CACHE"], ignore_errors=True)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

@@ -20,7 +20,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -69,7 +73,6 @@ def _widen(values, window: int, width: int):
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
 
 
-@functools.partial(jax.jit, static_argnames=("shape", "cap"))
 def _iterate(groups: dict, goal, shape, cap: int):
     """Value iteration from below: each iterate of a monotone Bellman operator started at 0 is a lower bound, so
     the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4 `cap` rounds)."""
@@ -151,7 +154,11 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     for shape, *arrays in moves:
         groups.setdefault(shape, []).append(arrays)
     groups = {shape: tuple(jnp.asarray(np.stack(column)) for column in zip(*rows)) for shape, rows in groups.items()}
-    steps, seconds = _iterate(groups, jnp.asarray(goal.ravel()), (nh, n, n), cap)
+    goal = jnp.asarray(goal.ravel())
+    # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
+    # one-off numerical precomputation, four times slower without them.
+    iterate = jax.jit(_iterate, static_argnames=("shape", "cap")).lower(groups, goal, shape=(nh, n, n), cap=cap)
+    steps, seconds = iterate.compile({"xla_backend_optimization_level": 3})(groups, goal)
     steps, seconds = np.asarray(steps).reshape(nh, n, n), np.asarray(seconds).reshape(nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
     return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
@@ -160,8 +167,8 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
 
 
 def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) -> CostToGo | None:
-    """`build` for an effect table's walking primitives and its shortest kick (None if it has no walk), cached:
-    planners of one table and tolerances share it (seconds to build)."""
+    """`build` for an effect table's walking primitives and its shortest kick (None if it has no walk), cached in
+    the process and in `cache_dir()`: planners of one table and tolerances share it (seconds to build)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
@@ -170,10 +177,42 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) 
     return _cached(walks.tobytes(), walks.shape, kick, tolerances, grid)
 
 
+def cache_dir() -> Path | None:
+    """Where built tables are kept between processes: $NAO_PLAN_CACHE (empty: nowhere), else
+    $XDG_CACHE_HOME/nao_plan or ~/.cache/nao_plan."""
+    if "NAO_PLAN_CACHE" in os.environ:
+        return Path(os.environ["NAO_PLAN_CACHE"]) if os.environ["NAO_PLAN_CACHE"] else None
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "nao_plan"
+
+
 @functools.lru_cache(maxsize=8)
 def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, grid: Grid) -> CostToGo:
     walks = np.frombuffer(data, np.float64).reshape(shape)
-    return build(walks[:, :3], walks[:, 3], kick_seconds, tolerances, grid)
+    # The key holds this module's source: a table built by other code is never read back.
+    key = hashlib.sha256(b"".join([data, repr((shape, kick_seconds, tolerances, grid)).encode(),
+                                   Path(__file__).read_bytes()])).hexdigest()[:32]
+    folder = cache_dir()
+    path = None if folder is None else folder / f"cost_to_go_{key}.npz"
+    if path is not None and path.exists():
+        try:
+            with np.load(path) as saved:
+                return CostToGo(steps=jnp.asarray(saved["steps"]), seconds=jnp.asarray(saved["seconds"]),
+                                kick_seconds=jnp.float32(saved["kick_seconds"]), extent=float(grid.extent),
+                                tolerances=tolerances)
+        except (OSError, KeyError, ValueError):
+            pass  # unreadable (a partial copy, say): built again and rewritten below
+    table = build(walks[:, :3], walks[:, 3], kick_seconds, tolerances, grid)
+    if path is not None:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            # Written aside and renamed: processes building the same table at once never read half a file.
+            with tempfile.NamedTemporaryFile(dir=folder, suffix=".npz", delete=False) as f:
+                np.savez(f, steps=np.asarray(table.steps), seconds=np.asarray(table.seconds),
+                         kick_seconds=np.asarray(table.kick_seconds))
+            os.replace(f.name, path)
+        except OSError:
+            pass  # a read-only home: the table is kept in this process only
+    return table
 
 
 def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy):
