@@ -113,9 +113,9 @@ def main() -> None:
     part = scenarios.slice(0, 1000)
     variants = {"default (bounds, no duplicate pruning)": {},
                 "with duplicate pruning (1 mm x 1 mrad)": {"dedup_cell": (1e-3, 1e-3)},
-                "no cone bound": {"cone_bound": False}, "no time bound": {"time_bound": False},
-                "no planning-graph bound": {"graphplan_bound": False},
-                "none": {"time_bound": False, "graphplan_bound": False}}
+                "no tabulated bound": {"table_bound": False}, "no cone bound": {"cone_bound": False},
+                "no time bound": {"time_bound": False}, "no planning-graph bound": {"graphplan_bound": False},
+                "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
     for name, change in variants.items():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
         p = nao_plan.Planner(config=PlannerConfig(pool=None, **change)).plan(part)

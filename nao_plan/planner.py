@@ -50,7 +50,7 @@ class PlannerConfig:
     time_bound: bool = True
     cone_bound: bool = True  # see `nao_plan.SearchOptions`
     graphplan_bound: bool = True
-    table_bound: bool = True
+    table_bound: bool = True  # the tabulated cost-to-go (`nao_plan.layered.cost_to_go`); see `nao_plan.SearchOptions`
     dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
     chunk: int = 1024  # scenarios per device and compiled call when planning a batch
 

@@ -22,7 +22,8 @@ the fastest first), and `SearchResult.exact` says whether the answer is still pr
 `SearchResult.pool_exact` whether the shared pool was what cut it.
 
 The stages, one file each: `types` (problem, layer, successors, tree, result), `rules` (what judges a successor),
-`bound`, `cost_to_go` (the tabulated part of the bound), `table` (the effect-table successor model), `expand`, `select` (goals, capacity, compaction) and `loop`.
+`bound`, `cost_to_go` (the tabulated part of the bound), `table` (the effect-table successor model), `expand`,
+`select` (goals, capacity, compaction) and `loop`.
 A successor model gives `action_inputs()` (a pytree with a leading axis of actions, scanned over) and
 `successors(layer, target, inputs, kick, options)` (a `Successors` of one action for every node), holds its
 `rules`, and says whether its walks may move the ball (`walks_move_ball`), as mctx's search takes a
@@ -39,7 +40,8 @@ from nao_plan.layered.types import BIG, MAX_DEPTH, NO_ACTION, NO_PARENT, NO_SCEN
     Layer, Problem, SearchOptions, SearchResult, Successors, Tree
 
 __all__ = [
-    "BIG", "Bound", "Carry", "CostToGo", "Layer", "MAX_DEPTH", "NO_ACTION", "NO_PARENT", "NO_SCENARIO", "Problem", "Reach",
+    "BIG", "Bound", "Carry", "CostToGo", "Layer", "MAX_DEPTH", "NO_ACTION", "NO_PARENT", "NO_SCENARIO", "Problem",
+    "Reach",
     "Rules", "SearchOptions", "SearchResult", "Successors", "TIE_METRES", "TIE_SECONDS", "TableModel", "Tree",
     "actions_to_go", "advance", "applicable", "expand_and_select", "make_bound", "make_model", "make_rules", "result",
     "root", "search", "seconds_to_go",

@@ -164,7 +164,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
                                             for v in range(bound.step_dual.shape[0])])
         stuck = ((distance > 0) & ~bound.can_move) | ((turn > 0) & ~bound.can_turn)
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
-    if _has_table(bound, options):
+    if has_table(bound, options):
         h = jnp.maximum(h, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[0])
     if options.graphplan_bound:
         # The 8-entry table by selects, not a gather (cheaper per element on a CPU).
@@ -175,7 +175,8 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
     return jnp.where(tg, 0, h)
 
 
-def _has_table(bound: Bound, options: SearchOptions) -> bool:
+def has_table(bound: Bound, options: SearchOptions) -> bool:
+    """The bound has the tabulated part and the options use it (raises if it was built for other tolerances)."""
     if not options.table_bound or bound.cost is None:
         return False
     if bound.cost.tolerances != options.tolerances:
@@ -187,6 +188,6 @@ def _has_table(bound: Bound, options: SearchOptions) -> bool:
 def seconds_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, tg):
     """Admissible lower bound (float32 scalar) on the seconds still needed from a node, kick included: the table's
     (`cost_to_go`) where the model has one, else 0."""
-    if not _has_table(bound, options):
+    if not has_table(bound, options):
         return jnp.float32(0.0)
     return jnp.where(tg, 0.0, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[1])

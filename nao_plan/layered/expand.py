@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
-from nao_plan.layered.bound import actions_to_go, seconds_to_go
+from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
 from nao_plan.layered.rules import Rules
 from nao_plan.layered.types import BIG, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
@@ -39,7 +39,9 @@ class Expansion(NamedTuple):
     tg: jax.Array  # bool, BallTarg
     allowed: jax.Array  # bool: a successor of the model that the rules allow
     priority: jax.Array  # int32: depth plus bound; BIG where not allowed
-    seconds: jax.Array  # float32: elapsed plus the bound on the seconds to go (`bound.seconds_to_go`)
+    # float32: elapsed plus the bound on the seconds to go (`bound.seconds_to_go`), for a model with the tabulated
+    # bound; else None (the capacity then keeps in pool order and an answer is proven by its actions alone)
+    seconds: jax.Array | None
     duration: jax.Array  # [A, N] or [A] s
     rank: jax.Array | None  # float32: depth plus the beam's estimate (`SearchOptions.beam`), else None
 
@@ -95,7 +97,7 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
         to_target[2], *new_props)
     seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9)(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1], to_target[2],
-        new_props[2])
+        new_props[2]) if has_table(rules.bound, options) else None
     estimate = (heuristic.actions_estimate(rules.pace, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y,
                                            to_target[1], to_target[2], new_props[2]) if options.beam else None)
     return new_props, allowed, bound, seconds, estimate
@@ -127,7 +129,8 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
             return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,
                              ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0], dr=props[1], tg=props[2],
                              allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
-                             seconds=layer.elapsed + succ.duration + to_go, duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
+                             seconds=None if to_go is None else layer.elapsed + succ.duration + to_go,
+                             duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
 
         # One branch runs per action: a walk's skips the kicked ball's arithmetic.
         return None, jax.lax.cond(act["is_kick"], lambda: successors(True), lambda: successors(False))

@@ -149,7 +149,8 @@ def result(carry: Carry, depth: int) -> SearchResult:
             (drop.priority == result_depth) & (drop.seconds >= seconds - TIE_SECONDS / 2))
         return jnp.where(carry.found, shortest, drop.priority > depth)
 
-    return SearchResult(tree=carry.tree, found=carry.found, exact=proven(dropped), pool_exact=proven(carry.pool_dropped),
+    return SearchResult(tree=carry.tree, found=carry.found, exact=proven(dropped),
+                        pool_exact=proven(carry.pool_dropped),
                         depth=result_depth.astype(jnp.int32), actions=acts, poses=rows["pose"], ball=rows["ball"],
                         props=rows["props"], elapsed=rows["elapsed"], min_dropped_bound=dropped.priority,
                         min_dropped_seconds=dropped.seconds,

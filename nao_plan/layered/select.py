@@ -2,10 +2,11 @@
 
 Per scenario: its best goal (shortest elapsed time, then the ball nearest the target, both at the resolution of
 `TIE_SECONDS` and `TIE_METRES`, then pool order); at most `capacity` successors, smallest depth-plus-bound first,
-then smallest bound on the plan's seconds (to `SECONDS_BUCKET`); and at most `pool` for the whole batch.  What is
-dropped is recorded by its least depth-plus-bound and, among those of that bound, its least seconds: an answer is
-proven when nothing dropped could have been shorter or faster.  "Pool order" is node-major (slot, then action), which keeps each
-scenario's successors together, as its slots are.  The work on all M = N * A successors is a few elementwise
+then (for a model with the tabulated bound) smallest bound on the plan's seconds (to `SECONDS_BUCKET`), then pool
+order; and at most `pool` for the whole batch.  What is dropped is recorded by its least depth-plus-bound and,
+among those of that bound, its least seconds: an answer is proven when nothing dropped could have been shorter or
+faster.  "Pool order" is node-major (slot, then action), which keeps each scenario's successors together, as its
+slots are.  The work on all M = N * A successors is a few elementwise
 passes: what is reduced per scenario is reduced over each slot's actions first, ranks in pool order come from a
 prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
 `lax.cond` branches only when they occur.
@@ -25,10 +26,10 @@ from nao_plan.layered.types import BIG, NO_ACTION, NO_PARENT, NO_SCENARIO, TIE_M
 
 
 # Successors of a scenario's threshold priority are kept by their bound on the plan's seconds, counted in buckets of
-# this width (the fastest first): the dropped ones are then the slow ones, which a found plan may prove
-# irrelevant.
+# this width from the fastest of them (the fastest first): the dropped ones are then the slow ones, which a found
+# plan may prove irrelevant.
 SECONDS_BUCKET = 0.05  # s
-_BUCKETS = 512  # the last holds every bound from 25.6 s on
+_BUCKETS = 64  # the last holds every bound from 3.15 s beyond the fastest on
 
 
 class Dropped(NamedTuple):
@@ -141,16 +142,20 @@ def _slot_min(value, mask):
 
 
 def _dropped(priority, seconds, dropped, slot_owner, batch: int) -> Dropped:
-    """`Dropped` of the successors `dropped` [A, N]."""
+    """`Dropped` of the successors `dropped` [A, N]; without `seconds` (None) a dropped plan may be of any
+    duration (-inf)."""
     least = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, dropped), mode="drop")
+    if seconds is None:
+        return Dropped(least, jnp.where(least < BIG, -jnp.inf, jnp.inf).astype(jnp.float32))
     at_least = dropped & (priority == jnp.append(least, BIG)[slot_owner][None, :])
     slot_seconds = functools.reduce(jnp.minimum, [jnp.where(at_least[a], seconds[a], jnp.inf)
                                                   for a in range(seconds.shape[0])])
     return Dropped(least, jnp.full(batch, jnp.inf, jnp.float32).at[slot_owner].min(slot_seconds, mode="drop"))
 
 
-def _buckets(seconds):
-    return jnp.clip(jnp.floor(seconds * (1 / SECONDS_BUCKET)), 0, _BUCKETS - 1).astype(jnp.int32)
+def _buckets(seconds, fastest):
+    """Each successor's bucket of `seconds` [A, N] from `fastest` ([] or [1, N])."""
+    return jnp.clip(jnp.floor((seconds - fastest) * (1 / SECONDS_BUCKET)), 0, _BUCKETS - 1).astype(jnp.int32)
 
 
 def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
@@ -177,8 +182,13 @@ def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
         at = mask & (level == slot_threshold)
         return slot_threshold, room, at, before
 
-    threshold, room, at, _ = fill(priority, keep, limit, levels)
-    bucket = _buckets(seconds)
+    threshold, room, at, before = fill(priority, keep, limit, levels)
+    if seconds is None:  # pool order at the threshold
+        chosen = keep & ((priority < threshold) | (at & (_rank_in_pool_order(at) - before <= room[of][None, :])))
+        return chosen, _dropped(priority, seconds, keep & ~chosen, slot_owner, batch)
+    slot_fastest = functools.reduce(jnp.minimum, [jnp.where(at[a], seconds[a], jnp.inf) for a in range(at.shape[0])])
+    fastest = jnp.full(batch, jnp.inf, jnp.float32).at[slot_owner].min(slot_fastest, mode="drop")
+    bucket = _buckets(seconds, fastest[of][None, :])
     seconds_threshold, seconds_room, at_seconds, before = fill(bucket, at, room, _BUCKETS)
     rank = _rank_in_pool_order(at_seconds) - before  # 1-based, within the scenario
     chosen = keep & ((priority < threshold) | (at & (bucket < seconds_threshold))
@@ -201,19 +211,13 @@ def _cap_by_estimate(priority, seconds, estimate, keep, slot_owner, limit):
 
 
 def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: int):
-    """At most `limit` of all chosen successors, smallest priority first, then smallest `seconds` bucket, then in
-    pool order (earlier scenarios first).  [A, N] arrays; returns the selected ones and what was dropped."""
-
-    def fill(level, mask, limit, size):
-        counts = jnp.zeros(size, jnp.int32).at[level].add(mask.astype(jnp.int32), mode="drop")
-        threshold, room = _fill(counts[None], limit)
-        return threshold[0], room[0], mask & (level == threshold[0])
-
-    threshold, room, at = fill(priority, chosen, limit, levels)
-    bucket = _buckets(seconds)
-    seconds_threshold, seconds_room, at_seconds = fill(bucket, at, room, _BUCKETS)
-    selected = chosen & ((priority < threshold) | (at & (bucket < seconds_threshold))
-                         | (at_seconds & (_rank_in_pool_order(at_seconds) <= seconds_room)))
+    """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
+    first: a scenario the pool cut is searched again with its whole capacity, see `search`).  [A, N] arrays;
+    returns the selected ones and what was dropped."""
+    counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
+    threshold, room = _fill(counts[None], limit)
+    at = chosen & (priority == threshold[0])
+    selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
     return selected, _dropped(priority, seconds, chosen & ~selected, slot_owner, batch)
 
 
