@@ -1,19 +1,20 @@
-"""A tabulated admissible bound: the fewest walking primitives from a pose to a kick pose, over a grid of poses
-relative to the ball and the kick direction.
+"""A tabulated admissible bound: the fewest walking primitives, and their least time, from a pose to a kick pose,
+over a grid of poses relative to the ball and the kick direction.
 
 The robot's pose in the kick frame (origin at the ball, x axis from the ball to the target) is all that decides
 how many walking primitives of a table still stand before a kick can start: the ball does not move while the
 robot walks, and the kick needs the ball in the kick zone and the heading aligned.  Value iteration over a grid
-of such poses (u, v, phi) counts them.  To stay a lower bound for every pose of a cell, not only its centre, each
-cell is a goal where any of its poses may be a kick pose, and a primitive takes a cell to every cell its poses may
-reach: the successor of the centre, widened by the cell's half-diagonal plus the primitive's chord times the
-cell's half-width in heading (the chord turns with the start heading).  The value of a cell is then at most the
-fewest primitives from any of its poses, so `lookup` never exceeds the truth.
+of such poses (u, v, phi) counts them, and sums their durations.  To stay a lower bound for every pose of a cell,
+not only its centre, each cell is a goal where any of its poses may be a kick pose, and a primitive takes a cell to
+every cell its poses may reach: the successor of the centre, widened by the cell's half-diagonal plus the
+primitive's chord times the cell's half-width in heading (the chord turns with the start heading).  The value of a
+cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds the
+truth.
 
 The geometric bound of `bound.actions_to_go` counts distance and turn apart; this table counts them together
 (facing the ball before walking up, walking round it, aligning at the end), which is what separates a proven
-answer from a truncated one with the full action set.  Poses off the grid get 0 (the geometric bound holds
-there).
+answer from a truncated one with the full action set; and its seconds let the search prove that what it dropped
+was no faster than what it found.  Off the grid `lookup` counts the kick alone (the geometric bound holds there).
 """
 
 from __future__ import annotations
