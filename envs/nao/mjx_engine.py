@@ -12,7 +12,6 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import mujoco
-import numpy as np
 
 from nao_plan.envs.nao import base, constants, kick, model as nao_model, walk
 
