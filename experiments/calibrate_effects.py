@@ -1,18 +1,18 @@
-"""Calibrate the planner's effect table from physics: every primitive of an action set rolled out in MuJoCo's
-C engine (`nao_plan.envs.nao.calibrate`), written in the `nao_plan.effects` format with its provenance.
+"""Calibrate the planner's effect table from physics: every primitive of an action set rolled out after every
+predecessor in MuJoCo's C engine (`nao_plan.envs.nao.calibrate`), written in the `nao_plan.effects` format with
+its sequels and provenance.
 
-    python experiments/calibrate_effects.py [--actions full] [--rollouts 100] [--seed 0] [--out FILE]
+    python experiments/calibrate_effects.py [--actions full] [--rollouts 32] [--seed 0] [--out FILE]
 
 Writes the table (default envs/nao/effects.json, the table that ships: `calibrate.default_effects()`, the
 command line's `--effects nao`) and experiments/results/calibrate_effects/effects.md: each primitive's
-calibrated effect against the analytic table's.
+calibrated effect against the analytic table's, and what each walk does after each predecessor.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import platform
 import time
@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from nao_plan.effects import action_set, analytic_effects
-from nao_plan.envs.nao import calibrate, kick, walk
+from nao_plan.effects import PRIMITIVES, action_set, analytic_effects
+from nao_plan.envs.nao import calibrate, kick, rollouts, walk
 
 OUT = Path(__file__).parent / "results" / "calibrate_effects"
 
@@ -30,7 +30,7 @@ OUT = Path(__file__).parent / "results" / "calibrate_effects"
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--actions", default="full", help="an action set of nao_plan.effects.ACTION_SETS")
-    ap.add_argument("--rollouts", type=int, default=100, help="rollouts per primitive")
+    ap.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=calibrate.EFFECTS_FILE)
     args = ap.parse_args(argv)
@@ -40,26 +40,37 @@ def main(argv=None) -> None:
 
     jobs = calibrate.jobs(names, args.rollouts, args.seed)
     start = time.time()
-    with multiprocessing.get_context("spawn").Pool(os.cpu_count()) as pool:
-        results = list(tqdm(pool.imap(calibrate.run, jobs, chunksize=2), total=len(jobs), desc="rollouts"))
-    by_name = {n: [r for j, r in zip(jobs, results) if j.name == n] for n in names}
+    engine = rollouts.CEngine()
+    results = [None] * len(jobs)
+    # Walks and kicks in two batches: a kick is followed for KICK_SECONDS, a walk for at most a few seconds.
+    for label, kicking in (("walks", False), ("kicks", True)):
+        rows = [i for i, j in enumerate(jobs) if (PRIMITIVES[j.name].kind == "kick") == kicking]
+        if not rows:
+            continue
+        with tqdm(desc=f"{label} ({len(rows)} rollouts), ticks", unit="tick") as bar:
+            done = calibrate.run([jobs[i] for i in rows], engine, progress=lambda t: bar.update(1))
+        for i, r in zip(rows, done):
+            results[i] = r
+    engine.close()
     provenance = {
         "source": "experiments/calibrate_effects.py: MuJoCo C engine rollouts (nao_plan.envs.nao.calibrate)",
-        "rollouts_per_primitive": args.rollouts, "seed": args.seed, "action_set": args.actions,
+        "rollouts_per_pair": args.rollouts, "seed": args.seed, "action_set": args.actions,
         "lead_in_s": list(calibrate.LEAD_IN), "walk_params": json.dumps(walk.default_params()._asdict()),
         "kick_params": json.dumps(kick.default_params()._asdict()),
-        "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "threads": engine.threads,
+        "date": time.strftime("%Y-%m-%d"),
         "seconds": f"{time.time() - start:.0f}"}
-    effects = calibrate.effect_model(names, by_name, provenance)
+    effects = calibrate.effect_model(names, jobs, results, provenance)
+    by_name = {n: [r for j, r in zip(jobs, results) if j.name == n] for n in names}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     effects.save(args.out)
 
     analytic = analytic_effects(names)
-    lines = [f"# Calibrated effects ({args.rollouts} rollouts per primitive, MuJoCo C engine, "
-             f"{provenance['machine']}, {provenance['date']})", "",
-             "Mean displacement over the primitive in the robot frame at its start (analytic table in brackets), "
-             "its standard deviations, the fall rate and the duration; for the kick the ball's travel and "
-             "direction from the heading.", "",
+    lines = [f"# Calibrated effects ({args.rollouts} rollouts per primitive and predecessor, MuJoCo C engine, "
+             f"{provenance['machine']}, {provenance['date']}, {provenance['seconds']} s)", "",
+             "Mean displacement over the primitive in the robot frame at its start, pooled over the predecessors "
+             "(analytic table in brackets), its standard deviations, the fall rate and the duration; for the kick "
+             "the ball's travel and direction from the heading.", "",
              "| primitive | dx m | dy m | dtheta rad | sd (dx, dy, dtheta) | fall rate | duration s | ball m | "
              "ball dir rad |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -74,6 +85,19 @@ def main(argv=None) -> None:
         lines.append(f"| {name} | {m[0]:+.3f} ({a[0]:+.3f}) | {m[1]:+.3f} ({a[1]:+.3f}) | {m[2]:+.3f} ({a[2]:+.3f}) | "
                      f"{sd[0]:.3f}, {sd[1]:.3f}, {sd[2]:.3f} | {effects.fall_rate[i]:.0%} | "
                      f"{effects.duration[i]:.2f} ({analytic.duration[i]:.2f}) | " + " | ".join(kick_cells) + " |")
+    preds = effects.predecessors()
+    lines += ["", "## After each predecessor", "",
+              "Each primitive's mean displacement after each predecessor, as `dx, dy, dtheta` (m, m, rad; the kick: "
+              "its duration in s, approach included). Rows: the primitive; columns: what came before it.", "",
+              "| primitive | " + " | ".join(preds) + " |", "|---|" + "---|" * len(preds)]
+    for i, name in enumerate(names):
+        cells = []
+        for pred in preds:
+            r = effects.row(pred)
+            m = effects.after.mean[r, i]
+            cells.append(f"{effects.after.duration[r, i]:.2f} s" if effects.kinds[i] == "kick"
+                         else f"{m[0]:+.2f}, {m[1]:+.2f}, {m[2]:+.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "effects.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

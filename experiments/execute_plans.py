@@ -2,11 +2,12 @@
 MuJoCo's C engine with the monitor (`nao_plan.envs.execute`), with both action sets (otherwise
 `execute.EXECUTION_CONFIG`).
 
-    python experiments/execute_plans.py [--n 100] [--seed 3]
+    python experiments/execute_plans.py [--n 100] [--seed 3] [--sets full,paper] [--effects FILE] [--name results]
 
 Scenarios: the ball uniform on the field, the robot 0.3-2 m from it, the target 2-6 m from the ball;
-the first `--n` that the planner plans with the full set, executed with both sets (a set that has no
-plan for a scenario counts as `no_plan`).  Writes experiments/results/execute_plans/{results.md,.json}.
+the first `--n` that the planner plans with the full set, executed with each set (a set that has no
+plan for a scenario counts as `no_plan`).  `--effects`: another effect table (default the shipped one).
+Writes experiments/results/execute_plans/{NAME.md,NAME.json}.
 """
 
 from __future__ import annotations
@@ -37,13 +38,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--sets", default="full,paper", help="action sets, comma-separated (the first picks the scenarios)")
+    ap.add_argument("--effects", type=Path, default=calibrate.EFFECTS_FILE, help="the effect table (JSON)")
+    ap.add_argument("--name", default="results", help="the results files' name")
     args = ap.parse_args()
-    effects = calibrate.default_effects()
-    planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name))
-                for name in ("full", "paper")}
+    effects = nao_plan.EffectModel.load(args.effects)
+    sets = args.sets.split(",")
+    planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name)) for name in sets}
     pool = nao_plan.random_scenarios(jax.random.key(args.seed), 20 * args.n, robot_distance=(0.3, 2.0),
                                      target_distance=(2.0, 6.0))
-    planned = planners["full"].plan(pool)
+    planned = planners[sets[0]].plan(pool)
     chosen = np.flatnonzero(planned.found)[:args.n]
     results = {}
     for name, planner in planners.items():
@@ -63,17 +67,20 @@ def main() -> None:
                          "seconds": time.perf_counter() - start}
     OUT.mkdir(parents=True, exist_ok=True)
     meta = {"n": len(chosen), "seed": args.seed, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
-            "date": time.strftime("%Y-%m-%d"), "effects": dict(effects.provenance)}
-    (OUT / "results.json").write_text(json.dumps({"meta": meta, **results}, indent=1) + "\n")
-    lines = [f"{len(chosen)} random scenarios (seed {args.seed}) that the full set plans, executed in MuJoCo's C "
-             f"engine with the monitor; {meta['date']}, {meta['machine']}.", "",
+            "date": time.strftime("%Y-%m-%d"), "effects_file": str(args.effects), "sequels": effects.after is not None,
+            "effects": dict(effects.provenance)}
+    (OUT / f"{args.name}.json").write_text(json.dumps({"meta": meta, **results}, indent=1) + "\n")
+    lines = [f"{len(chosen)} random scenarios (seed {args.seed}) that the {sets[0]} set plans, executed in MuJoCo's C "
+             f"engine with the monitor; {meta['date']}, {meta['machine']}; effect table `{args.effects.name}` "
+             f"(calibrated {meta['effects'].get('date', '?')}, {'with' if meta['sequels'] else 'without'} sequels).",
+             "",
              "| action set | " + " | ".join(OUTCOMES) + " | re-plans per run | time to kick / planned (median, "
              "scored) |", "|---" * (len(OUTCOMES) + 3) + "|"]
     for name, r in results.items():
         ratio = r["time_over_plan_median"]
         lines.append(f"| {name} | " + " | ".join(str(r["outcomes"][o]) for o in OUTCOMES)
                      + f" | {r['replans_mean']:.1f} | {'-' if ratio is None else f'{ratio:.2f}'} |")
-    (OUT / "results.md").write_text("\n".join(lines) + "\n")
+    (OUT / f"{args.name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

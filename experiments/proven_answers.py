@@ -25,7 +25,6 @@ import numpy as np
 
 import nao_plan
 from nao_plan import PlannerConfig
-from nao_plan.envs.nao import calibrate
 
 OUT = Path(__file__).parent / "results" / "proven_answers"
 
@@ -38,7 +37,7 @@ def main() -> None:
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
-    tables = {"analytic": None, "nao (calibrated)": calibrate.default_effects()}
+    tables = {"analytic": "analytic", "nao (calibrated)": "nao"}
     rows = []
     for actions in ("paper", "full"):
         for table, effects in tables.items():

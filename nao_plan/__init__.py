@@ -7,7 +7,8 @@ Planning using GraphPlan".  Each depth layer of the search tree is one
 vectorised array; many scenarios are planned in one call.
 """
 
-from nao_plan.effects import ACTION_SETS, PRIMITIVES, EffectModel, action_set, analytic_effects
+from nao_plan.effects import ACTION_SETS, PRIMITIVES, TABLES, EffectModel, Sequels, action_set, analytic_effects, \
+    named_table
 from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, Step, default_effects, plan, use_cpu_cores
 from nao_plan.propositions import Tolerances
 from nao_plan.reference import Reference
@@ -19,5 +20,5 @@ __all__ = [
     "ACTION_SETS", "ANY", "ActionSchema", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",
     "Planner", "PlannerConfig", "RELAXATIONS", "RELAXED", "Reference", "Scenario", "ScenarioBatch", "Schema",
     "SearchOptions", "SearchResult", "Step", "Tolerances", "action_set", "analytic_effects", "default_effects",
-    "make_model", "plan", "random_scenarios", "search", "use_cpu_cores",
+    "make_model", "named_table", "plan", "random_scenarios", "search", "Sequels", "TABLES", "use_cpu_cores",
 ]

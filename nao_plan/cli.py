@@ -13,11 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from nao_plan import ACTION_SETS
-from nao_plan.effects import EffectModel
+from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
 from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
+# The paper job's capacity unless given: with the nao table the full set's plan of experience 1 is proven at 4 096
+# nodes a layer (at 256 and 1 024 it is found, and reported truncated).
+PAPER_CAPACITY = 4096
 PAPER_SCENARIOS = {
     "experience_1": Scenario(robot=(-1.7, -1.11, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
     "experience_2": Scenario(robot=(-3.09, 0.37, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
@@ -50,9 +53,10 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
                    "with the table model, 16 with the physics model)")
     p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
                    f"default {PlannerConfig.pool})")
-    p.add_argument("--effects", help="an effect table (JSON file), or 'nao': the table calibrated in physics for the "
-                   "shipped NAO (default: the analytic table; the physics model takes the calibrated one's spread "
-                   "for its bound)")
+    p.add_argument("--effects", default=DEFAULT_TABLE,
+                   help="an effect table: 'nao' (the default: calibrated in physics for the shipped NAO, each "
+                   "primitive after each predecessor), 'analytic' (the unicycle table), or a JSON file; the physics "
+                   "model takes the table's spread for its bound")
     if model:
         p.add_argument("--model", default="table", choices=("table", "physics"),
                        help="successor model: 'table' composes an effect table (milliseconds a plan), 'physics' "
@@ -61,12 +65,12 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
                        help="the physics model's rollouts: MuJoCo's C engine on every core, or MJX (default c)")
 
 
-def _effects(args):
-    if args.effects == "nao":
-        from nao_plan.envs.nao import calibrate  # the physics package holds its calibrated table
-
-        return calibrate.default_effects()
-    return EffectModel.load(args.effects) if args.effects else None
+def _effects(args) -> EffectModel:
+    if args.effects in TABLES:
+        return named_table(args.effects)
+    if not Path(args.effects).is_file():
+        raise ValueError(f"--effects: must be one of {TABLES} or an effect table's JSON file (got {args.effects!r})")
+    return EffectModel.load(args.effects)
 
 
 def _planner(args):
@@ -212,6 +216,8 @@ def cmd_paper(args) -> int:
     report = ["# The paper's two experiences, re-planned", "",
               "Ball (0, 0), target (7, 0); robot heading 0 (the paper does not give it).", ""]
     results = {}
+    if args.capacity is None:
+        args.capacity = PAPER_CAPACITY
     for actions in ("paper", "full"):
         args.actions = actions
         planner = _planner(args)

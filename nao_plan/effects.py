@@ -8,31 +8,49 @@ also moves the ball: `kick` holds the mean travel distance of the ball and the
 mean offset of its direction from the robot's heading.
 
 Two sources fill the table: `analytic_effects` (a unicycle model with the
-speeds documented in `PRIMITIVES`, for tests and for users without physics)
-and the physics calibration in `nao_plan.envs`, which rolls each primitive out
-in MJX and writes the same JSON format (`save` / `load`).
+speeds documented in `PRIMITIVES`) and the physics calibration in
+`nao_plan.envs`, which rolls each primitive out in physics and writes the same
+JSON format (`save` / `load`).  Named tables (`TABLES`, `named_table`): 'nao',
+the calibration of the shipped NAO model, walk and kick (`tables/nao.json`,
+loaded without the physics), the planner's default; 'analytic'.
 
-File format (JSON, ``"format": "nao_plan.effects/1"``)::
+A walk's rate limits carry one primitive's motion into the next, so a calibrated
+table may also hold each primitive's effect after each predecessor (`Sequels`):
+the planner then composes a plan from the effects of its pairs, the first from
+standing.  The marginal fields stay what the primitive does after any predecessor.
 
-    {"format": "nao_plan.effects/1",
+File format (JSON, ``"format": "nao_plan.effects/2"``; ``/1`` files, without
+``after``, still load)::
+
+    {"format": "nao_plan.effects/2",
      "provenance": {"source": "...", ...},          # free-form strings
      "primitives": [
         {"name": "straight", "kind": "straight", "duration": 1.0,
          "mean": [dx, dy, dtheta], "cov": [[3x3]], "fall_rate": 0.0,
-         "kick": [distance, direction], "kick_cov": [[2x2]]},   # kick: zeros unless kind == "kick"
+         "kick": [distance, direction], "kick_cov": [[2x2]],   # kick: zeros unless kind == "kick"
+         "after": {"standing": {"mean": [3], "cov": [[3x3]], "duration": s},   # optional, in every
+                   "straight": {...}, ...}},                  # primitive or in none: each walk and standing
         ...]}
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-FORMAT = "nao_plan.effects/1"
+FORMAT = "nao_plan.effects/2"
+READABLE_FORMATS = ("nao_plan.effects/1", FORMAT)
+STANDING = "standing"  # the predecessor of a plan's first primitive: the robot starts standing
+TABLES_DIR = Path(__file__).parent / "tables"
+# The named effect tables: the calibration of the shipped NAO (written by experiments/calibrate_effects.py), the
+# default of the planner; and the analytic table of every primitive.
+TABLES = ("nao", "analytic")
+DEFAULT_TABLE = "nao"
 
 # The kinds of primitive the symbolic schema knows (one schema row per kind).
 KINDS = ("straight", "backward", "side", "curve", "turn", "kick")
@@ -128,6 +146,41 @@ def _check(condition: bool, field: str, allowed: str, got) -> None:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
+class Sequels:
+    """Each of A primitives' effect after each predecessor: row p < A after primitive p, row A (`STANDING_ROW`)
+    from standing.  A kick ends standing, so a kick's row is the standing row."""
+
+    mean: np.ndarray  # [A + 1, A, 3] dx, dy (m), dtheta (rad) in the robot frame at the primitive's start
+    cov: np.ndarray  # [A + 1, A, 3, 3]
+    duration: np.ndarray  # [A + 1, A] s (a kick's approach depends on how the robot arrives)
+
+    def __post_init__(self):
+        a = self.mean.shape[1] if np.ndim(self.mean) == 3 else -1
+        shapes = {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a)}
+        for field, shape in shapes.items():
+            value = np.array(getattr(self, field), dtype=np.float64)
+            _check(value.shape == shape, f"effects.after.{field}", f"of shape {shape}", value.shape)
+            _check(bool(np.all(np.isfinite(value))), f"effects.after.{field}", "finite", value)
+            value.setflags(write=False)
+            object.__setattr__(self, field, value)
+        _check(bool(np.all(self.duration > 0)), "effects.after.duration", "> 0 s", self.duration)
+        _check(bool(np.all(np.abs(self.mean[..., 2]) < math.pi)), "effects.after.mean[..., 2]",
+               "a heading change in (-pi, pi)", self.mean[..., 2])
+        ok = np.allclose(self.cov, np.swapaxes(self.cov, -1, -2)) and bool(np.all(np.linalg.eigvalsh(self.cov) >= -1e-9))
+        _check(ok, "effects.after.cov", "symmetric positive semi-definite", self.cov)
+
+    @property
+    def standing_row(self) -> int:
+        return self.mean.shape[1]
+
+    def select(self, idx) -> "Sequels":
+        """The sequels of the primitives `idx` after each other and after standing."""
+        rows = list(idx) + [self.standing_row]
+        pick = lambda v: v[rows][:, idx]
+        return Sequels(mean=pick(self.mean), cov=pick(self.cov), duration=pick(self.duration))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
 class EffectModel:
     """Per-primitive effects, A primitives.  Arrays are numpy, read-only."""
 
@@ -140,6 +193,7 @@ class EffectModel:
     kick: np.ndarray  # [A, 2] ball travel (m) and direction offset (rad); zero unless a kick
     kick_cov: np.ndarray  # [A, 2, 2]
     provenance: tuple[tuple[str, str], ...] = ()
+    after: Sequels | None = None  # the effects of pairs; None: a primitive does the same whatever came before
 
     def __post_init__(self):
         a = len(self.names)
@@ -170,6 +224,13 @@ class EffectModel:
         _check(bool(np.all(self.kick[is_kick, 0] > 0)), "effects.kick[:, 0]", "> 0 m for every kick", self.kick)
         _check(bool(np.all(self.kick[~is_kick] == 0)), "effects.kick", "zero for primitives that are not kicks",
                self.kick)
+        if self.after is not None:
+            _check(isinstance(self.after, Sequels) and self.after.mean.shape[1] == a, "effects.after",
+                   f"None or the Sequels of the {a} primitives", type(self.after).__name__)
+            kicks = [i for i in range(a) if is_kick[i]]
+            same = all(np.array_equal(getattr(self.after, f)[kicks], np.broadcast_to(
+                getattr(self.after, f)[a], getattr(self.after, f)[kicks].shape)) for f in ("mean", "cov", "duration"))
+            _check(same, "effects.after", "the standing row for a kick's row (a kick ends standing)", kicks)
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "kinds", tuple(self.kinds))
         object.__setattr__(self, "provenance", tuple((str(k), str(v)) for k, v in self.provenance))
@@ -190,24 +251,42 @@ class EffectModel:
         return EffectModel(
             names=names, kinds=tuple(self.kinds[i] for i in idx), duration=self.duration[idx],
             mean=self.mean[idx], cov=self.cov[idx], fall_rate=self.fall_rate[idx], kick=self.kick[idx],
-            kick_cov=self.kick_cov[idx], provenance=self.provenance)
+            kick_cov=self.kick_cov[idx], provenance=self.provenance,
+            after=None if self.after is None else self.after.select(idx))
+
+    def means(self) -> np.ndarray:
+        """[A, R, 3] every mean displacement of each primitive: after each predecessor (R = A + 1) with sequels,
+        else its one mean (R = 1)."""
+        return self.mean[:, None] if self.after is None else np.swapaxes(self.after.mean, 0, 1)
+
+    def predecessors(self) -> tuple[str, ...]:
+        """The rows of `after` a file names: every walking primitive, then `STANDING` (a kick's row is standing's)."""
+        return tuple(n for n, k in zip(self.names, self.kinds) if k != "kick") + (STANDING,)
+
+    def row(self, predecessor: str | None) -> int:
+        """The row of `after` for the primitive that came before (None or `STANDING`: the robot stood)."""
+        if predecessor is None or predecessor == STANDING:
+            return self.num_actions
+        i = self.index(predecessor)
+        return self.num_actions if self.kinds[i] == "kick" else i
 
     def to_json(self) -> dict:
-        return {
-            "format": FORMAT,
-            "provenance": dict(self.provenance),
-            "primitives": [
-                {"name": n, "kind": k, "duration": float(self.duration[i]), "mean": self.mean[i].tolist(),
+        prims = []
+        for i, (n, k) in enumerate(zip(self.names, self.kinds)):
+            p = {"name": n, "kind": k, "duration": float(self.duration[i]), "mean": self.mean[i].tolist(),
                  "cov": self.cov[i].tolist(), "fall_rate": float(self.fall_rate[i]),
                  "kick": self.kick[i].tolist(), "kick_cov": self.kick_cov[i].tolist()}
-                for i, (n, k) in enumerate(zip(self.names, self.kinds))
-            ],
-        }
+            if self.after is not None:
+                p["after"] = {pred: {"mean": self.after.mean[r, i].tolist(), "cov": self.after.cov[r, i].tolist(),
+                                     "duration": float(self.after.duration[r, i])}
+                              for pred in self.predecessors() for r in [self.row(pred)]}
+            prims.append(p)
+        return {"format": FORMAT, "provenance": dict(self.provenance), "primitives": prims}
 
     @classmethod
     def from_json(cls, data: dict) -> "EffectModel":
-        _check(isinstance(data, dict) and data.get("format") == FORMAT, "effects.format", repr(FORMAT),
-               data.get("format") if isinstance(data, dict) else type(data).__name__)
+        _check(isinstance(data, dict) and data.get("format") in READABLE_FORMATS, "effects.format",
+               f"one of {READABLE_FORMATS}", data.get("format") if isinstance(data, dict) else type(data).__name__)
         prims = data.get("primitives")
         _check(isinstance(prims, list) and len(prims) > 0, "effects.primitives", "a non-empty list", prims)
         fields = ("name", "kind", "duration", "mean", "cov", "fall_rate", "kick", "kick_cov")
@@ -221,11 +300,16 @@ class EffectModel:
             except (TypeError, ValueError) as err:
                 raise ValueError(f"effects.{field}: must be numbers of one shape per primitive ({err})") from None
 
-        return cls(
+        marginal = cls(
             names=tuple(p["name"] for p in prims), kinds=tuple(p["kind"] for p in prims),
             duration=column("duration"), mean=column("mean"), cov=column("cov"), fall_rate=column("fall_rate"),
             kick=column("kick"), kick_cov=column("kick_cov"),
             provenance=tuple(sorted(data.get("provenance", {}).items())))
+        with_after = [isinstance(p, dict) and "after" in p for p in prims]
+        if not any(with_after):
+            return marginal
+        _check(all(with_after), "effects.primitives[].after", "in every primitive or in none", with_after)
+        return dataclasses.replace(marginal, after=_sequels_of_json(marginal, prims))
 
     def save(self, path) -> None:
         Path(path).write_text(json.dumps(self.to_json(), indent=1) + "\n")
@@ -233,6 +317,29 @@ class EffectModel:
     @classmethod
     def load(cls, path) -> "EffectModel":
         return cls.from_json(json.loads(Path(path).read_text()))
+
+
+def _sequels_of_json(marginal: EffectModel, prims: list) -> Sequels:
+    a, preds = marginal.num_actions, marginal.predecessors()
+    fields = {"mean": np.zeros((a + 1, a, 3)), "cov": np.zeros((a + 1, a, 3, 3)), "duration": np.zeros((a + 1, a))}
+    for i, p in enumerate(prims):
+        after = p["after"]
+        _check(isinstance(after, dict) and set(after) == set(preds), f"effects.primitives[{i}].after",
+               f"an object with the keys {preds}", sorted(after) if isinstance(after, dict) else after)
+        for pred in preds:
+            entry = after[pred]
+            _check(isinstance(entry, dict) and set(entry) >= set(fields), f"effects.primitives[{i}].after.{pred}",
+                   f"an object with the keys {tuple(fields)}", entry)
+            for field, values in fields.items():
+                try:
+                    values[marginal.row(pred), i] = np.asarray(entry[field], np.float64)
+                except (TypeError, ValueError) as err:
+                    raise ValueError(f"effects.primitives[{i}].after.{pred}.{field}: must be numbers of shape "
+                                     f"{values.shape[2:]} ({err})") from None
+    for k in [i for i in range(a) if marginal.kinds[i] == "kick"]:  # a kick ends standing
+        for values in fields.values():
+            values[k] = values[a]
+    return Sequels(**fields)
 
 
 def action_set(name_or_names) -> tuple[str, ...]:
@@ -266,3 +373,24 @@ def analytic_effects(actions=tuple(PRIMITIVES)) -> EffectModel:
         mean=np.stack([twist_displacement(s.forward, s.lateral, s.turn, s.duration) for s in specs]),
         cov=np.zeros((a, 3, 3)), fall_rate=np.zeros(a), kick=kick, kick_cov=np.zeros((a, 2, 2)),
         provenance=(("source", "analytic unicycle table (nao_plan.effects.PRIMITIVES)"),))
+
+
+@functools.lru_cache(maxsize=len(TABLES))
+def named_table(name: str) -> EffectModel:
+    """The effect table named `name` (one of `TABLES`): 'nao' from `TABLES_DIR`, 'analytic' every primitive's."""
+    if name not in TABLES:
+        raise ValueError(f"effects: must be an EffectModel or one of {TABLES} (got {name!r})")
+    if name == "analytic":
+        return analytic_effects(tuple(PRIMITIVES))
+    return EffectModel.load(TABLES_DIR / f"{name}.json")
+
+
+def effect_table(effects) -> EffectModel:
+    """An `EffectModel` as given, a named table by its name (`TABLES`), or the default (None)."""
+    if effects is None:
+        return named_table(DEFAULT_TABLE)
+    if isinstance(effects, EffectModel):
+        return effects
+    if isinstance(effects, str):
+        return named_table(effects)
+    raise ValueError(f"effects: must be an EffectModel, one of {TABLES} or None (got {type(effects).__name__})")

@@ -23,7 +23,7 @@ from jax.sharding import PartitionSpec as P
 
 from nao_plan import schema as schema_lib
 from nao_plan import layered
-from nao_plan.effects import PRIMITIVES, EffectModel, action_set, analytic_effects
+from nao_plan.effects import EffectModel, action_set, effect_table
 from nao_plan.propositions import NAMES as PROPOSITIONS
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
@@ -32,6 +32,7 @@ MAX_CAPACITY = 1 << 16
 # Scenarios per call of the second pass (the few the shared pool cut), always this many padded: one compiled
 # shape, which `warm_up` compiles, rather than one per power of two of however many were cut.
 SECOND_PASS_CHUNK = 64
+NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,11 +193,14 @@ class PlanBatch:
 class Planner:
     """A configuration and an effect table, checked once; compiled searches cached per batch size."""
 
-    def __init__(self, effects: EffectModel | None = None, config: PlannerConfig = PlannerConfig(),
+    def __init__(self, effects: EffectModel | str | None = None, config: PlannerConfig = PlannerConfig(),
                  devices: Sequence[jax.Device] | None = None):
-        """`devices`: where a batch's chunks run, one chunk on each at a time (default: JAX's local devices; on
-        a CPU that is one device unless JAX was asked for more, see `use_cpu_cores`)."""
-        library = effects if effects is not None else default_effects()
+        """`effects`: an effect table, or a named one ('nao', the default, or 'analytic'; `effects.TABLES`).
+        `devices`: where a batch's chunks run, one chunk on each at a time (default: JAX's local devices; on a CPU
+        that is one device unless JAX was asked for more, see `use_cpu_cores`)."""
+        if not isinstance(config, PlannerConfig):
+            raise ValueError(f"config: must be a PlannerConfig (got {type(config).__name__})")
+        library = effect_table(effects)
         self.effects = library if config.actions is None else library.select(action_set(config.actions))
         self.config = config
         self.schema = schema_lib.get(config.schema)
@@ -229,7 +233,7 @@ class Planner:
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
         for k, pool in enumerate(self._passes(batch_size)):
             fn, size = self._call(batch_size, pool, second=k > 0)
-            jax.block_until_ready(fn(*self._arguments(probe.pad_to(size), single=batch_size == 1)))
+            jax.block_until_ready(fn(*self._arguments(probe.pad_to(size), NO_PREVIOUS, single=batch_size == 1)))
 
     def check(self, scenarios) -> ScenarioBatch:
         batch = as_batch(scenarios)
@@ -237,10 +241,19 @@ class Planner:
         validate(batch, self.config.field, tol.target_radius, tol.robot_radius)
         return batch
 
+    def previous_index(self, previous: str | None) -> int:
+        """The action index of `previous`, the primitive the robot is doing as the plan starts (None: standing)."""
+        if previous is None:
+            return NO_PREVIOUS
+        if previous not in self.effects.names:
+            raise ValueError(f"previous: must be None (standing) or one of {self.effects.names} (got {previous!r})")
+        return self.effects.index(previous)
+
     @staticmethod
-    def problems(batch: ScenarioBatch) -> layered.Problem:
+    def problems(batch: ScenarioBatch, previous: int = NO_PREVIOUS) -> layered.Problem:
         return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
-                               target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles))
+                               target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles),
+                               previous=jnp.full(len(batch.robot), previous, jnp.int32))
 
     def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
         """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: on every device
@@ -252,13 +265,13 @@ class Planner:
         chunk = min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (per_device - 1).bit_length())
         return self._batched[pool], chunk * len(self.devices)
 
-    def _arguments(self, batch: ScenarioBatch, single: bool) -> tuple:
+    def _arguments(self, batch: ScenarioBatch, previous: int, single: bool) -> tuple:
         if single:
-            return self._arrays, self.problems(batch)
-        return self._arrays_everywhere, jax.device_put(self.problems(batch), self._spread)
+            return self._arrays, self.problems(batch, previous)
+        return self._arrays_everywhere, jax.device_put(self.problems(batch, previous), self._spread)
 
-    def _plan_at(self, batch: ScenarioBatch, pool: int, progress, second: bool = False) -> tuple[PlanBatch,
-                                                                                                 np.ndarray]:
+    def _plan_at(self, batch: ScenarioBatch, previous: int, pool: int, progress, second: bool = False
+                 ) -> tuple[PlanBatch, np.ndarray]:
         """One pass over `batch` with `pool` slots per scenario, in calls: the plans, and [B] whether the pool
         may have cut each answer.  `progress(n)` gets the settled answers of each call.  The next call is
         launched before the last one's answers are read, so that the devices do not wait for the host."""
@@ -277,22 +290,26 @@ class Planner:
 
         for start in range(0, len(batch), size):
             part = batch.slice(start, start + size)
-            running.append((part, fn(*self._arguments(part.pad_to(size), single=size == 1))))
+            running.append((part, fn(*self._arguments(part.pad_to(size), previous, single=size == 1))))
             if len(running) > 1:
                 finish()
         while running:
             finish()
         return PlanBatch.concatenate(parts), np.concatenate(cut)
 
-    def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None) -> PlanBatch:
-        """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled."""
+    def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None,
+                   previous: str | None = None) -> PlanBatch:
+        """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled; `previous`:
+        the primitive every robot is doing as its plan starts (None: standing), whose sequel the first step is
+        where the effect table has `Sequels`."""
+        index = self.previous_index(previous)
         batch = self.check(scenarios)
         passes = self._passes(len(batch))
-        plans, cut = self._plan_at(batch, passes[0], progress)
+        plans, cut = self._plan_at(batch, index, passes[0], progress)
         if len(passes) > 1 and cut.any():
             again = np.flatnonzero(cut)
             # With room for every scenario's capacity nothing is cut.
-            wider, _ = self._plan_at(batch.take(again), passes[1], progress, second=True)
+            wider, _ = self._plan_at(batch.take(again), index, passes[1], progress, second=True)
             plans = plans.replace_rows(again, wider)
         return plans
 
@@ -300,16 +317,17 @@ class Planner:
         """Slots per scenario of each pass: a single scenario shares no pool."""
         return self.pools[-1:] if batch_size == 1 else self.pools
 
-    def plan(self, scenario):
-        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them."""
+    def plan(self, scenario, previous: str | None = None):
+        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them (`previous`: see `plan_batch`)."""
         if isinstance(scenario, Scenario):
-            return self.plan_batch(scenario)[0]
-        return self.plan_batch(scenario)
+            return self.plan_batch(scenario, previous=previous)[0]
+        return self.plan_batch(scenario, previous=previous)
 
-    def explore(self, scenario: Scenario) -> layered.SearchResult:
+    def explore(self, scenario: Scenario, previous: str | None = None) -> layered.SearchResult:
         """The whole search of one scenario, explored tree included (for plots and inspection)."""
+        index = self.previous_index(previous)
         batch = self.check(scenario)
-        result = jax.device_get(self._tree(self.model, self.problems(batch), pool=self.config.capacity))
+        result = jax.device_get(self._tree(self.model, self.problems(batch, index), pool=self.config.capacity))
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
         return dataclasses.replace(answers, tree=result.tree)
@@ -386,26 +404,25 @@ def use_cpu_cores(count: int | None = None) -> int:
 
 
 def default_effects() -> EffectModel:
-    """The effect table `plan` uses unless given one: for now the analytic table of every primitive."""
-    return _analytic_library()
-
-
-@functools.lru_cache(maxsize=1)
-def _analytic_library() -> EffectModel:
-    return analytic_effects(tuple(PRIMITIVES))
+    """The effect table `plan` uses unless given one: 'nao', the calibration of the shipped NAO (`effects.TABLES`)."""
+    return effect_table(None)
 
 
 @functools.lru_cache(maxsize=16)
-def _cached_planner(config: PlannerConfig) -> Planner:
-    return Planner(None, config)
+def _cached_planner(effects: str | None, config: PlannerConfig) -> Planner:
+    return Planner(effects, config)
 
 
-def plan(scenarios, effects: EffectModel | None = None, config: PlannerConfig | None = None, **overrides):
+def plan(scenarios, effects: EffectModel | str | None = None, config: PlannerConfig | None = None, **overrides):
     """Plan a `Scenario` (returns a `Plan`) or a batch (returns a `PlanBatch`).
 
-    `overrides` replace fields of `config` (default `PlannerConfig()`), e.g. ``plan(s, depth=8)``.
-    Without `effects`, the default table is used and the compiled planner is cached per configuration.
+    `effects`: an effect table, or a named one ('nao', the default, or 'analytic'); `overrides` replace fields of
+    `config` (default `PlannerConfig()`), e.g. ``plan(s, depth=8)``.  With a named table the planner is built once
+    per table and configuration and kept.
     """
+    if config is not None and not isinstance(config, PlannerConfig):
+        raise ValueError(f"config: must be a PlannerConfig or None (got {type(config).__name__})")
     config = dataclasses.replace(config or PlannerConfig(), **overrides)
-    planner = _cached_planner(config) if effects is None else Planner(effects, config)
+    named = effects is None or isinstance(effects, str)
+    planner = _cached_planner(effects, config) if named else Planner(effects, config)
     return planner.plan(scenarios)

@@ -4,7 +4,8 @@ Plain Python in float64 on the same model (effect table, schema, tolerances),
 written apart from the vectorised search on purpose: it is the oracle of the
 tests and the baseline of the benchmark.  No pruning but the model's own
 (preconditions, effects, obstacles), so it visits every node of the tree up to
-the optimal depth.
+the optimal depth.  With a table's `Sequels` each action's effect is the one after
+the action before it (the first: after the scenario's `previous`, standing by default).
 """
 
 from __future__ import annotations
@@ -13,13 +14,13 @@ import dataclasses
 import math
 
 from nao_plan import layered
-from nao_plan.effects import EffectModel, displacement_twist, twist_displacement
+from nao_plan.effects import EffectModel
+from nao_plan.layered.table import path_poses
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario
 from nao_plan.schema import ANY, Schema
 
 PROPS = ("HaBall", "BallDir", "BallTarg")
-_PATH_SAMPLES = 4  # as the vectorised search
 
 
 def _wrap(a: float) -> float:
@@ -32,6 +33,7 @@ class State:
     ball: tuple[float, float]
     props: dict  # proposition name -> bool
     elapsed: float
+    row: int  # the sequels' row of the action that led here (the table's standing row at the start)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,8 +50,11 @@ class Reference:
     def __init__(self, effects: EffectModel, schema: Schema, tol: Tolerances = Tolerances()):
         self.effects, self.schema, self.tol = effects, schema, tol
         self.rows = [schema.row(k) for k in effects.kinds]
-        fractions = [(i + 1) / _PATH_SAMPLES for i in range(_PATH_SAMPLES)]
-        self.paths = [[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in effects.mean]
+        # [R][A]: each action's mean, duration and path after each predecessor's row (one row without sequels).
+        after = effects.after
+        self.means = [effects.mean.tolist()] if after is None else after.mean.tolist()
+        self.durations = [effects.duration.tolist()] if after is None else after.duration.tolist()
+        self.paths = path_poses(self.means).tolist()
 
     def propositions(self, pose, ball, target) -> dict:
         t = self.tol
@@ -72,12 +77,13 @@ class Reference:
         def moved(d):
             return (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1], _wrap(th + d[2]))
 
-        for point in self.paths[a]:
+        sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
+        for point in self.paths[sequel][a]:
             px, py, _ = moved(point)
             if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
                    for ox, oy, r in scenario.obstacles):
                 return None
-        pose = moved(self.effects.mean[a])
+        pose = moved(self.means[sequel][a])
         ball = state.ball
         if self.effects.kinds[a] == "kick":
             ball = self._kick(state.ball, th + self.effects.kick[a, 1], self.effects.kick[a, 0], scenario.target)
@@ -89,7 +95,8 @@ class Reference:
             declared = dict(row.eff).get(p, state.props[p])  # absent: kept
             if declared is not ANY and props[p] != declared:
                 return None
-        return State(pose, ball, props, state.elapsed + float(self.effects.duration[a]))
+        return State(pose, ball, props, state.elapsed + self.durations[sequel][a],
+                     self.effects.row(self.effects.names[a]))
 
     def _kick(self, ball, direction, distance, target):
         ux, uy = math.cos(direction), math.sin(direction)
@@ -99,13 +106,15 @@ class Reference:
             return closest
         return (ball[0] + distance * ux, ball[1] + distance * uy)
 
-    def root(self, scenario: Scenario) -> State:
+    def root(self, scenario: Scenario, previous: str | None = None) -> State:
+        """The start: `previous` the action the robot is doing (None: standing)."""
         pose = (scenario.robot[0], scenario.robot[1], _wrap(scenario.robot[2]))
-        return State(pose, scenario.ball, self.propositions(pose, scenario.ball, scenario.target), 0.0)
+        return State(pose, scenario.ball, self.propositions(pose, scenario.ball, scenario.target), 0.0,
+                     self.effects.row(previous))
 
-    def replay(self, scenario: Scenario, actions) -> list[State] | None:
+    def replay(self, scenario: Scenario, actions, previous: str | None = None) -> list[State] | None:
         """The states along a plan given by action names, or None if the model forbids a step."""
-        states = [self.root(scenario)]
+        states = [self.root(scenario, previous)]
         for name in actions:
             nxt = self.successor(scenario, states[-1], self.effects.index(name))
             if nxt is None:
@@ -113,10 +122,10 @@ class Reference:
             states.append(nxt)
         return states
 
-    def plan(self, scenario: Scenario, max_depth: int) -> ReferencePlan:
+    def plan(self, scenario: Scenario, max_depth: int, previous: str | None = None) -> ReferencePlan:
         """ITERATIVE-DEEPENING-SEARCH: depth-limited search for limits 0, 1, ..., max_depth."""
         nodes = 0
-        root = self.root(scenario)
+        root = self.root(scenario, previous)
         target = scenario.target
 
         def miss(state):

@@ -40,15 +40,10 @@ def planner(table: str = "analytic", **config) -> nao_plan.Planner:
 
 @functools.cache
 def _planner(table: str, config: tuple) -> nao_plan.Planner:
-    if table == "calibrated":
-        from nao_plan.envs.nao import calibrate
-
-        effects = calibrate.default_effects()
-    elif table == "analytic":
-        effects = None
-    else:
+    names = {"calibrated": "nao", "analytic": "analytic"}
+    if table not in names:
         raise ValueError(f"table: must be 'analytic' or 'calibrated' (got {table!r})")
-    return nao_plan.Planner(effects, nao_plan.PlannerConfig(**dict(config)))
+    return nao_plan.Planner(names[table], nao_plan.PlannerConfig(**dict(config)))
 
 
 ORACLE_DEPTH = 6  # the depth of the searches compared with the reference

@@ -6,24 +6,31 @@ from nao_plan import cli
 
 
 def test_plan_json(capsys):
-    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "analytic",
+                     "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "planned" and [s["action"] for s in out["steps"]] == ["straight"] * 3 + ["kick"]
 
 
 def test_plan_table(capsys):
-    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--depth", "5"]) == 0
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--depth", "5",
+                     "--effects", "analytic"]) == 0
     assert "| 4 | kick |" in capsys.readouterr().out
 
 
 def test_plan_with_the_calibrated_table(capsys):
     assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "nao",
-                     "--json"]) == 0
+                     "--actions", "full", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     actions = [s["action"] for s in out["steps"]]
-    # The calibrated straight walk covers less than the analytic 0.6 m and the kick takes its approach's time.
-    assert out["status"] == "planned" and actions[-1] == "kick" and actions.count("straight") >= 4
+    # The calibrated walk starts slower than the analytic 0.6 m a second (0.35 m from standing) and the kick takes
+    # its approach's time.
+    assert out["status"] == "planned" and actions[-1] == "kick" and actions.count("straight") >= 3
     assert out["duration"] > len(actions) - 1 + 2.0
+    # The default table is the calibrated one; with the paper's left-only turns it has no plan from here: walking
+    # from standing veers right (0.12 rad), and only a full turn to the left could align the robot again.
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "no_plan"
     assert cli.main(["plan", "--robot", "-2,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "nope.json"]) == 2
 
 

@@ -43,14 +43,16 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     for a, kind in enumerate(effects.kinds):
         if kind == "kick":
             continue
-        dx, dy, dth = effects.mean[a]
-        c, s = np.cos(robot[:, 2]), np.sin(robot[:, 2])
-        after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
-        next_steps, next_seconds = _lookup(cost, after, ball, target)
-        on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
-        assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), effects.names[a]
-        assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), effects.names[a]
-        checked += on_grid.sum()
+        # Every displacement the walk may make: after each predecessor, where the table has sequels.
+        for row, (dx, dy, dth) in enumerate(effects.means()[a]):
+            c, s = np.cos(robot[:, 2]), np.sin(robot[:, 2])
+            after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
+            next_steps, next_seconds = _lookup(cost, after, ball, target)
+            on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
+            assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), (effects.names[a], row)
+            assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), (
+                effects.names[a], row)
+            checked += on_grid.sum()
     assert checked > n
     # A kick pose (the ball anywhere in the kick zone, the heading within the tolerance) needs the kick alone.
     ahead = rng.uniform(tolerances.kick_near, tolerances.kick_far, n)

@@ -86,3 +86,58 @@ def test_every_primitive_has_a_kind_the_relaxed_schema_covers():
     kinds = {s.kind for s in PRIMITIVES.values()}
     for k in kinds:
         nao_plan.RELAXED.row(k)
+
+
+def _with_sequels(effects: EffectModel) -> EffectModel:
+    """`effects` with made-up sequels: each primitive walks (1 + row / 10) times its mean after row's predecessor;
+    a kick's row, as every kick's, is the standing row."""
+    import dataclasses
+
+    from nao_plan.effects import Sequels
+
+    a = effects.num_actions
+    scale = 1 + np.arange(a + 1) / 10
+    kicks = [i for i, k in enumerate(effects.kinds) if k == "kick"]
+    scale[kicks] = scale[a]
+    mean = scale[:, None, None] * effects.mean[None]
+    mean[..., 2] = np.clip(mean[..., 2], -3.0, 3.0)
+    duration = np.broadcast_to(effects.duration, (a + 1, a)).copy()
+    return dataclasses.replace(effects, after=Sequels(mean=mean, cov=np.zeros((a + 1, a, 3, 3)), duration=duration))
+
+
+def test_sequels_round_trip_and_select_their_rows(tmp_path):
+    e = _with_sequels(analytic_effects("full"))
+    e.save(tmp_path / "effects.json")
+    back = EffectModel.load(tmp_path / "effects.json")
+    for field in ("mean", "cov", "duration"):
+        np.testing.assert_array_equal(getattr(back.after, field), getattr(e.after, field))
+    sub = back.select(("turn_left", "straight", "kick"))
+    t, s = e.index("turn_left"), e.index("straight")
+    # Rows: turn_left, straight, kick (= standing), standing; columns in the selected order.
+    np.testing.assert_array_equal(sub.after.mean[0, 1], e.after.mean[t, s])
+    np.testing.assert_array_equal(sub.after.mean[1, 0], e.after.mean[s, t])
+    np.testing.assert_array_equal(sub.after.mean[3, 1], e.after.mean[e.num_actions, s])
+    np.testing.assert_array_equal(sub.after.mean[2], sub.after.mean[3])
+    assert sub.row(None) == sub.row("standing") == sub.row("kick") == 3 and sub.row("straight") == 1
+    np.testing.assert_array_equal(sub.means()[1], sub.after.mean[:, 1])
+
+
+def test_a_table_without_sequels_still_loads(tmp_path):
+    data = analytic_effects("paper").to_json()
+    data["format"] = "nao_plan.effects/1"
+    back = EffectModel.from_json(data)
+    assert back.after is None and back.means().shape == (6, 1, 3)
+
+
+@pytest.mark.parametrize("change,field", [
+    (lambda p: p[0].pop("after"), r"effects\.primitives\[\]\.after"),
+    (lambda p: p[1]["after"].pop("standing"), r"effects\.primitives\[1\]\.after"),
+    (lambda p: p[2]["after"]["straight"].update(mean=[0.1, 0.0]), r"effects\.primitives\[2\]\.after\.straight\.mean"),
+    (lambda p: p[0]["after"]["standing"].update(duration=-1.0), r"effects\.after\.duration"),
+    (lambda p: p[0]["after"]["standing"].update(mean=[0.1, 0.0, 4.0]), r"effects\.after\.mean"),
+])
+def test_malformed_sequels_name_the_field(change, field):
+    data = _with_sequels(analytic_effects("paper")).to_json()
+    change(data["primitives"])
+    with pytest.raises(ValueError, match=field):
+        EffectModel.from_json(data)

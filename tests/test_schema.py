@@ -78,7 +78,7 @@ def _pyperplan(tmp_path, schema, initial):
 def test_pyperplan_parses_the_export_and_agrees_with_the_planner(tmp_path, schema):
     # One straight walk of 0.6 m puts the ball 0.25 m ahead, in the kick zone: both schemas plan it.
     scenario = nao_plan.Scenario(robot=(-0.85, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))
-    plan = nao_plan.plan(scenario, schema=schema.name, depth=6, capacity=512)
+    plan = nao_plan.plan(scenario, "analytic", schema=schema.name, depth=6, capacity=512)
     assert plan.status == "planned", plan
     start = {k: v for k, v in zip(nao_plan.propositions.NAMES, (False, True, False))}
     task, pyperplan_plan = _pyperplan(tmp_path, schema, tuple(start.values()))

@@ -35,17 +35,19 @@ def test_vectorised_search_agrees_with_the_recursive_reference(schema, scenarios
     _assert_agrees(exact_planner(schema), scenarios, ORACLE_DEPTH, min_each=10)
 
 
-@pytest.mark.parametrize("actions,table,tolerances,depth", [
-    ("paper", "calibrated", nao_plan.Tolerances(), ORACLE_DEPTH),
-    ("full", "analytic", nao_plan.Tolerances(), 3),
-    ("full", "calibrated", EXECUTION_CONFIG.tolerances, 3)], ids=["paper-calibrated", "full-analytic",
-                                                                 "full-calibrated-execution"])
-def test_other_action_sets_and_tables_agree_with_the_reference(actions, table, tolerances, depth):
+@pytest.mark.parametrize("actions,table,tolerances,depth,previous", [
+    ("paper", "calibrated", nao_plan.Tolerances(), ORACLE_DEPTH, None),
+    ("full", "analytic", nao_plan.Tolerances(), 3, None),
+    ("full", "calibrated", EXECUTION_CONFIG.tolerances, 3, None),
+    ("full", "calibrated", EXECUTION_CONFIG.tolerances, 3, "curve_left_0.5")],
+    ids=["paper-calibrated", "full-analytic", "full-calibrated-execution", "full-calibrated-walking"])
+def test_other_action_sets_and_tables_agree_with_the_reference(actions, table, tolerances, depth, previous):
     """The full set (both turning directions, side and backward steps, half quanta) and the physics-calibrated table
-    (turns and steps of every length, a kick with its approach's duration and a direction offset), with the
-    execution's tolerances: near the kick poses, where plans are short enough for the reference."""
+    (turns and steps of every length after every predecessor, a kick with its approach's duration and a direction
+    offset), with the execution's tolerances, from standing and from walking a curve: near the kick poses, where
+    plans are short enough for the reference."""
     chosen = exact_planner(actions=actions, table=table, tolerances=tolerances, depth=depth)
-    _assert_agrees(chosen, near_kick_scenarios(14, BATCH, tolerances), depth, min_each=8)
+    _assert_agrees(chosen, near_kick_scenarios(14, BATCH, tolerances), depth, min_each=8, previous=previous)
 
 
 @pytest.mark.slow
@@ -53,12 +55,12 @@ def test_agreement_with_the_reference_at_depth_eight():
     _assert_agrees(exact_planner(depth=8, capacity=8192), near_ball_scenarios(13, 40), 8, min_each=5)
 
 
-def _assert_agrees(chosen, scenarios, depth: int, min_each: int):
-    plans = chosen.plan(scenarios)
+def _assert_agrees(chosen, scenarios, depth: int, min_each: int, previous=None):
+    plans = chosen.plan(scenarios, previous=previous)
     reference = Reference(chosen.effects, chosen.schema, chosen.config.tolerances)
     outcomes = {"planned": 0, "no_plan": 0}
     for i in range(len(scenarios)):
-        got, want = plans[i], reference.plan(scenarios[i], depth)
+        got, want = plans[i], reference.plan(scenarios[i], depth, previous=previous)
         assert got.status != "truncated", i  # the capacity holds every node here: the comparison is exact
         assert got.found == want.found, (i, got, want)
         outcomes[got.status] += 1
@@ -69,7 +71,7 @@ def _assert_agrees(chosen, scenarios, depth: int, min_each: int):
             # order of the action sequences), although one computes in float32 and the other in float64.
             assert got.actions == want.actions, (i, got.actions, want.actions)
             # The vectorised plan is a plan of the reference model: replaying it in float64 scores.
-            states = reference.replay(scenarios[i], got.actions)
+            states = reference.replay(scenarios[i], got.actions, previous=previous)
             assert states is not None and states[-1].props["BallTarg"], (i, got.actions)
     # Both outcomes occur, so the agreement is not vacuous.
     assert outcomes["planned"] >= min_each and outcomes["no_plan"] >= min_each, outcomes
@@ -149,7 +151,7 @@ def test_the_same_seed_gives_the_same_scenarios_and_plans_and_another_seed_other
     np.testing.assert_array_equal(one.robot, again.robot)
     assert not np.allclose(one.robot, other.robot)
     a = exact_planner().plan(one)
-    b = nao_plan.Planner(config=exact_planner().config).plan(again)
+    b = nao_plan.Planner("analytic", exact_planner().config).plan(again)
     for field in ("status", "depth", "actions", "poses", "duration"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
 

@@ -98,8 +98,8 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     # A configuration of its own, three actions (it compiles faster).
-    fresh = nao_plan.Planner(config=PlannerConfig(depth=4, pool=8, capacity=64, actions=("straight", "turn_left",
-                                                                                          "kick")))
+    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, actions=("straight", "turn_left",
+                                                                                              "kick")))
     compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()}, "single": fresh._single._cache_size()}
     for size in (1, 4):
         fresh.warm_up(size)
@@ -109,8 +109,10 @@ def test_warm_up_compiles_every_pass():
         assert compiled() == sizes, size
     # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
     assert compiled() == {8: 1, 64: 1, "single": 1}
-    # A second planner of the configuration compiles nothing, whatever its effect table.
-    twin = nao_plan.Planner(nao_plan.analytic_effects(), fresh.config)
+    # A second planner of the configuration compiles nothing, whatever its effect table's numbers (the nao table's
+    # marginal means: a table without sequels, as the analytic one).
+    marginal = dataclasses.replace(nao_plan.effects.named_table("nao"), after=None)
+    twin = nao_plan.Planner(marginal, fresh.config)
     twin.plan(near_ball_scenarios(72, 4))
     assert compiled() == {8: 1, 64: 1, "single": 1}
 
@@ -122,7 +124,7 @@ import nao_plan
 sys.path.insert(0, sys.argv[2])
 from conftest import near_ball_scenarios
 nao_plan.use_cpu_cores(2)
-planner = nao_plan.Planner(config=nao_plan.PlannerConfig(depth=6, capacity=4096, chunk=32))
+planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(depth=6, capacity=4096, chunk=32))
 assert len(planner.devices) == 2, planner.devices
 plans = planner.plan(near_ball_scenarios(81, 128))
 np.savez(sys.argv[1], status=plans.status, actions=plans.actions, duration=plans.duration, poses=plans.poses)

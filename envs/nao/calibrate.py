@@ -1,140 +1,204 @@
-"""Effect tables from physics: each primitive rolled out in MuJoCo's C engine, measured as an `EffectModel`.
+"""Effect tables from physics: each primitive rolled out after each predecessor in MuJoCo's C engine, measured as
+an `EffectModel` with its `Sequels`.
 
-A walking primitive starts from a walking robot: one rollout stands, walks a lead-in primitive of the set
-(chosen at random, for a random `LEAD_IN` s) and then the primitive for its duration; its effect is the
-torso's displacement over the primitive, in the robot frame at its start.  The lead-in leaves the gait at
-any phase, so the sway of the torso is part of the spread, and it leaves the walk turning or moving as its
-predecessor did: the walk's rate limits carry part of one primitive's motion into the next, which the
-spread and the mean take in as a planner's random predecessor would.
+A walk's rate limits carry part of one primitive's motion into the next (a chain of straights walks 0.59 m/s
+where a straight from standing walks less), so a primitive is measured after each possible predecessor: every
+walking primitive of the set, and standing (a plan's first primitive; a kick also ends standing).  One rollout
+stands, walks a lead-in primitive of the set (chosen at random, for a random `LEAD_IN` s, which leaves the gait at
+any phase and the predecessor itself following anything), then the predecessor for its duration, then the
+primitive; from standing, the primitive starts at once.  A walk's effect is the torso's displacement over the
+primitive, in the robot frame at its start.
 
-A kick starts standing, with the ball anywhere in the planner's kick zone (`nao_plan.Tolerances`): the
-motion controller walks up to it and kicks; the kick's duration is the time until the controller has
-finished (approach included), its effect on the robot the displacement at that time, and the ball's travel
-the distance and direction (from the robot's heading at the start) at which the ball comes to rest.
+A kick starts where its predecessor ended, with the ball put anywhere in the planner's kick zone
+(`nao_plan.Tolerances`) in that frame: the motion controller walks up to it and kicks; the kick's duration is the
+time until the controller has finished (approach included), its effect on the robot the displacement at that time,
+and the ball's travel the distance and direction (from the robot's heading at the start) at which the ball comes
+to rest, `KICK_SECONDS` after the kick was asked for.
 
-A rollout falls if the torso falls during the primitive (for a walk, the lead-in too: the primitive would
-not have been reached); a fallen rollout counts in the fall rate only. Means and covariances are over the
-rollouts that stayed up.
+A rollout falls if the torso falls before the primitive ends (the lead-in too: the primitive would not have been
+reached); a fallen rollout counts in the fall rate only.  Means and covariances are over the rollouts that stayed
+up; the marginal table (`EffectModel.mean`, ...) pools every predecessor's rollouts.
+
+Every rollout of a calibration runs in one batch of `rollouts.CEngine`, tick by tick, the substeps spread over the
+cores: the same physics, controller and tick as `c_engine.Simulation`.
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import NamedTuple
 
+import jax
 import numpy as np
 
-from nao_plan.effects import PRIMITIVES, EffectModel
+from nao_plan.effects import PRIMITIVES, STANDING, TABLES_DIR, EffectModel, Sequels
 from nao_plan.envs.nao import constants
 from nao_plan.propositions import Tolerances
 
-EFFECTS_FILE = Path(__file__).parent / "effects.json"  # shipped; written by experiments/calibrate_effects.py
-LEAD_IN = (0.5, 1.5)  # s of walking before a walking primitive, uniform
-KICK_SECONDS = 12.0  # s simulated from a kick's start: the controller finishes and the ball comes to rest
+# Where experiments/calibrate_effects.py writes the table: the planner's named table 'nao', loaded without physics.
+EFFECTS_FILE = TABLES_DIR / "nao.json"
+LEAD_IN = (0.0, 1.5)  # s of walking before the predecessor, uniform
+# s simulated from a kick's start: an approach of up to `motion.APPROACH_SECONDS`, the kick, the ball's roll.
+KICK_SECONDS = 16.0
+_AWAY = (5.0, 5.0)  # m, the ball during the walks, out of the robot's way (it walks < 3 m)
 
 
 class Job(NamedTuple):
-    """One rollout: the primitive, the lead-in primitive and its ticks (walks) or the ball in the robot frame
-    (kicks)."""
+    """One rollout: the primitive, its predecessor (`STANDING`: none), the lead-in before the predecessor and its
+    ticks, and for a kick the ball in the robot frame at the kick's start."""
 
     name: str
+    previous: str
     lead_in: str
     lead_ticks: int
     ball: tuple[float, float]
 
 
 def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances()) -> list[Job]:
-    """`rollouts` jobs per primitive of `names`, reproducible from `seed`."""
+    """`rollouts` jobs per primitive of `names` and predecessor (each walking primitive of `names`, and standing),
+    reproducible from `seed`."""
     rng = np.random.default_rng(seed)
     walks = [n for n in names if PRIMITIVES[n].kind != "kick"]
+    shortest, longest = (round(t / constants.CONTROL_DT) for t in LEAD_IN)
     out = []
     for name in names:
-        for _ in range(rollouts):
-            if PRIMITIVES[name].kind == "kick":
-                ball = (float(rng.uniform(tolerances.kick_near, tolerances.kick_far)),
-                        float(rng.uniform(-tolerances.kick_half_width, tolerances.kick_half_width)))
-                out.append(Job(name, "", 0, ball))
-            else:
-                shortest, longest = (round(t / constants.CONTROL_DT) for t in LEAD_IN)
-                ticks = int(rng.integers(shortest, longest + 1))
-                out.append(Job(name, str(rng.choice(walks)), ticks, (0.0, 0.0)))
+        for previous in walks + [STANDING]:
+            for _ in range(rollouts):
+                ball = (0.0, 0.0)
+                if PRIMITIVES[name].kind == "kick":
+                    ball = (float(rng.uniform(tolerances.kick_near, tolerances.kick_far)),
+                            float(rng.uniform(-tolerances.kick_half_width, tolerances.kick_half_width)))
+                lead_in, ticks = "", 0
+                if previous != STANDING:
+                    lead_in, ticks = str(rng.choice(walks)), int(rng.integers(shortest, longest + 1))
+                out.append(Job(name, previous, lead_in, ticks, ball))
     return out
 
 
+def _ticks(name: str) -> int:
+    return round(PRIMITIVES[name].duration / constants.CONTROL_DT)
+
+
 def _in_frame(pose, point) -> np.ndarray:
-    """`point` (x, y[, yaw]) in the frame of `pose` (x, y, yaw)."""
+    """`point` (x, y, yaw) in the frame of `pose` (x, y, yaw), the heading change wrapped to [-pi, pi)."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     dx, dy = point[0] - pose[0], point[1] - pose[1]
-    local = [c * dx + s * dy, -s * dx + c * dy]
-    return np.array(local + ([point[2] - pose[2]] if len(point) > 2 else []))
+    turn = (point[2] - pose[2] + math.pi) % (2 * math.pi) - math.pi
+    return np.array([c * dx + s * dy, -s * dx + c * dy, turn])
 
 
-def run(job: Job) -> dict:
-    """One rollout in the C engine: {"fell"} and, if it stayed up, {"delta" [3]} and for a kick
-    {"duration", "kick" [2]}."""
-    from nao_plan.envs.nao import c_engine, motion
+def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
+    """Every job rolled out in one batch of `engine` (a `rollouts.CEngine`): per job {"fell"} and, if it stayed up,
+    {"delta" [3]} and for a kick {"missed", "duration", "kick" [2], "ball_at_rest"}.  `progress`: called with the
+    ticks done after each tick."""
+    from nao_plan.envs.nao import motion
 
-    dt = constants.CONTROL_DT
-    spec = PRIMITIVES[job.name]
-    if spec.kind != "kick":
-        lead, ticks = job.lead_ticks, round(spec.duration / dt)
-        actions = np.concatenate([np.repeat(motion.primitive_action(job.lead_in)[None], lead, 0),
-                                  np.repeat(motion.primitive_action(job.name)[None], ticks, 0)])
-        trajectory, _ = c_engine.run_actions(actions, ball=(5.0, 5.0))  # the ball out of the way
-        if math.isfinite(trajectory.fell_at):
-            return {"fell": True}
-        start, end = trajectory.base[lead - 1], trajectory.base[-1]
-        return {"fell": False, "delta": _in_frame(start, end).tolist()}
-    # Standing at the origin facing +x (the torso of `model.standing_data`), so the robot frame is the world's.
-    # The kick is asked for until it begins, as an executor does (asked for after it ended, it would begin
-    # another); the C engine is deterministic, so a first run finds the tick at which it begins.
-    ask = np.repeat(motion.primitive_action(job.name)[None], round(motion.APPROACH_SECONDS / dt), 0)
-    trajectory, kicking = c_engine.run_actions(ask, ball=job.ball)
-    if math.isfinite(trajectory.fell_at) or not kicking.any():
-        return {"fell": math.isfinite(trajectory.fell_at), "missed": not kicking.any()}
-    begins = int(np.argmax(kicking))
-    actions = np.zeros((round(KICK_SECONDS / dt), 4), np.float32)
-    actions[:begins + 1] = ask[0]
-    trajectory, kicking = c_engine.run_actions(actions, ball=job.ball)
-    if math.isfinite(trajectory.fell_at):
-        return {"fell": True, "missed": False}
-    if kicking[-1]:
-        return {"fell": False, "missed": True}  # still kicking at the end: cannot happen with a 1.8 s kick
-    ended = begins + int(np.argmax(~kicking[begins:]))  # the first tick after the kick
-    travel = trajectory.ball[-1] - np.asarray(job.ball)
-    speed = np.linalg.norm(trajectory.ball[-1] - trajectory.ball[-2]) / dt
-    return {"fell": False, "missed": False, "delta": _in_frame((0.0, 0.0, 0.0), trajectory.base[ended]).tolist(),
-            "duration": float(trajectory.time[ended]),
-            "kick": [float(np.hypot(*travel)), float(math.atan2(travel[1], travel[0]))],
-            "ball_at_rest": bool(speed < motion.REST_SPEED)}
+    dt, count = constants.CONTROL_DT, len(jobs_)
+    action = lambda name: motion.primitive_action(name) if name else np.zeros(4, np.float32)
+    # Tick by tick each robot runs its lead-in, its predecessor, then its primitive (a kick: asked for until it
+    # begins, then nothing, as an executor does).
+    starts = np.array([j.lead_ticks + (0 if j.previous == STANDING else _ticks(j.previous)) for j in jobs_])
+    kicks = np.array([PRIMITIVES[j.name].kind == "kick" for j in jobs_])
+    ends = starts + np.where(kicks, round(KICK_SECONDS / dt), [_ticks(j.name) for j in jobs_])
+    phases = np.stack([np.stack([action(j.lead_in), action("" if j.previous == STANDING else j.previous),
+                                 action(j.name)]) for j in jobs_])  # [R, 3, 4]
+    # Every robot starts as the same standing robot at the origin.
+    robots = jax.tree.map(lambda v: np.repeat(v, count, 0), engine.standing(np.zeros((1, 3)), np.array([_AWAY])))
+    now = engine.read(robots)
+    start_pose = np.zeros((count, 3))
+    fell, begun, gave_up = np.zeros(count, bool), np.zeros(count, bool), np.zeros(count, bool)
+    ended_at = np.full(count, -1)
+    end_pose, end_ball, at_rest = np.zeros((count, 3)), np.zeros((count, 2)), np.zeros(count, bool)
+    lead_ticks = np.array([j.lead_ticks for j in jobs_])
+    a = engine.addresses
+    ball_at = np.arange(1 + a.ball_qpos, 1 + a.ball_qpos + 2)  # in mjSTATE_FULLPHYSICS
+    ball_velocity = np.arange(1 + engine.model.nq + a.ball_qvel, 1 + engine.model.nq + a.ball_qvel + 6)
+    for t in range(int(ends.max())):
+        starting = starts == t
+        start_pose[starting] = now.torso[starting]
+        placing = np.flatnonzero(starting & kicks)  # the ball into the kick zone, in the frame the kick starts in
+        if len(placing):
+            c, s = np.cos(now.torso[placing, 2]), np.sin(now.torso[placing, 2])
+            local = np.array([jobs_[i].ball for i in placing])
+            field = now.torso[placing, :2] + np.stack([c * local[:, 0] - s * local[:, 1],
+                                                       s * local[:, 0] + c * local[:, 1]], -1)
+            robots.physics[np.ix_(placing, ball_at)] = field
+            robots.physics[np.ix_(placing, ball_velocity)] = 0.0
+        phase = np.where(t < lead_ticks, 0, np.where(t < starts, 1, 2))
+        actions = phases[np.arange(count), phase]
+        actions[kicks & (phase == 2) & begun] = 0.0
+        before = now.ball
+        robots, now = engine.tick(robots, actions)
+        fell |= (t < ends) & now.fallen
+        late = kicks & (phase == 2) & ~begun & (t - starts >= round(motion.APPROACH_SECONDS / dt))
+        gave_up |= late
+        begun |= kicks & (phase == 2) & now.kicking & ~gave_up
+        finished = np.flatnonzero(kicks & begun & ~now.kicking & (ended_at < 0))
+        ended_at[finished] = t
+        end_pose[finished] = now.torso[finished]
+        last = t == ends - 1
+        end_pose[last & ~kicks] = now.torso[last & ~kicks]
+        end_ball[last] = now.ball[last]
+        at_rest[last] = np.linalg.norm(now.ball[last] - before[last], axis=1) / dt < motion.REST_SPEED
+        if progress is not None:
+            progress(t + 1)
+    out = []
+    for i, job in enumerate(jobs_):
+        if fell[i]:
+            out.append({"fell": True, "missed": False})
+        elif not kicks[i]:
+            out.append({"fell": False, "delta": _in_frame(start_pose[i], end_pose[i]).tolist()})
+        elif ended_at[i] < 0:
+            out.append({"fell": False, "missed": True})  # not begun within the approach's time, or never ended
+        else:
+            travel = _in_frame(start_pose[i], (*end_ball[i], start_pose[i, 2]))[:2] - np.asarray(job.ball)
+            out.append({"fell": False, "missed": False, "delta": _in_frame(start_pose[i], end_pose[i]).tolist(),
+                        "duration": float((ended_at[i] + 1 - starts[i]) * dt),
+                        "kick": [float(np.hypot(*travel)), float(math.atan2(travel[1], travel[0]))],
+                        "ball_at_rest": bool(at_rest[i])})
+    return out
 
 
-def effect_model(names, results_by_name: dict, provenance: dict) -> EffectModel:
-    """The `EffectModel` of the primitives `names` from their rollouts' results (`run`'s dicts)."""
+def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict) -> EffectModel:
+    """The `EffectModel` of the primitives `names`, with their `Sequels`, from their jobs' results (`run`'s)."""
+    names = tuple(names)
     a = len(names)
+    kinds = tuple(PRIMITIVES[n].kind for n in names)
+    rows = {n: (a if k == "kick" else i) for i, (n, k) in enumerate(zip(names, kinds))} | {STANDING: a}
     mean, cov = np.zeros((a, 3)), np.zeros((a, 3, 3))
     kick, kick_cov = np.zeros((a, 2)), np.zeros((a, 2, 2))
     duration, fall_rate = np.zeros(a), np.zeros(a)
+    after_mean, after_cov, after_duration = np.zeros((a + 1, a, 3)), np.zeros((a + 1, a, 3, 3)), np.ones((a + 1, a))
+
+    def up(rs):
+        return [r for r in rs if not r["fell"] and not r.get("missed", False)]
+
+    def stats(rs, what):
+        if len(rs) < 2:
+            raise ValueError(f"calibration: {what} stayed up and kicked in {len(rs)} rollouts; a mean and a "
+                             "covariance need at least 2")
+        delta = np.array([r["delta"] for r in rs])
+        return delta.mean(0), np.cov(delta.T)
+
     for i, name in enumerate(names):
-        results = results_by_name[name]
-        up = [r for r in results if not r["fell"] and not r.get("missed", False)]
-        fall_rate[i] = sum(r["fell"] for r in results) / len(results)
-        if len(up) < 2:
-            raise ValueError(f"calibration: {name!r} stayed up and kicked in {len(up)} of {len(results)} rollouts; "
-                             "a mean and a covariance need at least 2")
-        delta = np.array([r["delta"] for r in up])
-        mean[i], cov[i] = delta.mean(0), np.cov(delta.T)
+        mine = [(j, r) for j, r in zip(jobs_, results) if j.name == name]
+        everything = [r for _, r in mine]
+        fall_rate[i] = sum(r["fell"] for r in everything) / len(everything)
+        mean[i], cov[i] = stats(up(everything), repr(name))
         duration[i] = PRIMITIVES[name].duration
-        if PRIMITIVES[name].kind == "kick":
-            travel = np.array([r["kick"] for r in up])
+        if kinds[i] == "kick":
+            travel = np.array([r["kick"] for r in up(everything)])
             kick[i], kick_cov[i] = travel.mean(0), np.cov(travel.T)
-            duration[i] = float(np.mean([r["duration"] for r in up]))
-    return EffectModel(names=tuple(names), kinds=tuple(PRIMITIVES[n].kind for n in names), duration=duration,
-                       mean=mean, cov=cov, fall_rate=fall_rate, kick=kick, kick_cov=kick_cov,
-                       provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())))
-
-
-def default_effects() -> EffectModel:
-    """The effect table calibrated for the shipped model, walk and kick (`EFFECTS_FILE`)."""
-    return EffectModel.load(EFFECTS_FILE)
+            duration[i] = float(np.mean([r["duration"] for r in up(everything)]))
+        for previous in sorted({j.previous for j, _ in mine}):
+            pair = up([r for j, r in mine if j.previous == previous])
+            row = rows[previous]
+            after_mean[row, i], after_cov[row, i] = stats(pair, f"{name!r} after {previous!r}")
+            after_duration[row, i] = (np.mean([r["duration"] for r in pair]) if kinds[i] == "kick"
+                                      else PRIMITIVES[name].duration)
+    for k in [i for i in range(a) if kinds[i] == "kick"]:  # a kick ends standing: its row is standing's
+        after_mean[k], after_cov[k], after_duration[k] = after_mean[a], after_cov[a], after_duration[a]
+    return EffectModel(names=names, kinds=kinds, duration=duration, mean=mean, cov=cov, fall_rate=fall_rate,
+                       kick=kick, kick_cov=kick_cov,
+                       provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())),
+                       after=Sequels(mean=after_mean, cov=after_cov, duration=after_duration))

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from nao_plan.effects import PRIMITIVES
-from nao_plan.envs.nao import c_engine, calibrate, constants, kick, motion, walk
+from nao_plan.envs.nao import c_engine, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario
@@ -83,7 +83,7 @@ class Execution:
 @functools.lru_cache(maxsize=1)
 def calibrated_planner() -> Planner:
     """The planner `execute` uses unless given one: the physics-calibrated effect table, `EXECUTION_CONFIG`."""
-    return Planner(calibrate.default_effects(), EXECUTION_CONFIG)
+    return Planner("nao", EXECUTION_CONFIG)
 
 
 @functools.lru_cache(maxsize=1)
@@ -234,8 +234,8 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
                 robots = planner.engine.of_data([sim.data], jax.tree.map(lambda v: np.asarray(v)[None], world.state),
                                                 [sim.gyro])
                 plans.append(planner.plan_from(measured, robots))
-            else:
-                plans.append(planner.plan(measured))
+            else:  # the next plan's first step follows what the robot was doing (its table's sequels)
+                plans.append(planner.plan(measured, previous=step.action))
         except ValueError as err:  # the world left the planner's domain (the ball off the field, say)
             reasons.append(f"could not re-plan: {err}")
             return finish("no_plan")

@@ -18,8 +18,8 @@ import numpy as np
 
 from nao_plan import layered
 from nao_plan import schema as schema_lib
-from nao_plan.effects import PRIMITIVES, EffectModel, action_set
-from nao_plan.envs.nao import calibrate, physics_search, rollouts
+from nao_plan.effects import PRIMITIVES, EffectModel, action_set, effect_table
+from nao_plan.envs.nao import physics_search, rollouts
 from nao_plan.planner import Plan, PlanBatch, PlannerConfig, log_survival_rates, plan_arrays, search_options
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
@@ -44,7 +44,7 @@ class PhysicsPlanner:
         if config.pool is not None and config.pool < config.capacity:
             raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
                              f"gives every scenario room for its capacity (got {config.pool})")
-        library = calibrate.default_effects() if effects is None else effects
+        library = effect_table(effects)
         self.effects = library if config.actions is None else library.select(action_set(config.actions))
         unknown = [n for n in self.effects.names if n not in PRIMITIVES]
         if unknown:

@@ -43,12 +43,14 @@ class Reach:
 
     @classmethod
     def of_table(cls, effects: EffectModel) -> "Reach":
-        """An effect table's walking primitives do exactly their means."""
+        """An effect table's walking primitives do exactly their means (with sequels: one of their means after each
+        predecessor)."""
         walking = np.array([k != "kick" for k in effects.kinds])
-        mean = effects.mean[walking]
-        chord = np.arctan2(mean[:, 1], mean[:, 0])
-        return cls(step=np.hypot(mean[:, 0], mean[:, 1]), turn=np.stack([mean[:, 2]] * 2, 1),
-                   chord=np.stack([chord] * 2, 1))
+        mean = effects.means()[walking]  # [W, R, 3]
+        chord = np.arctan2(mean[..., 1], mean[..., 0])
+        return cls(step=np.hypot(mean[..., 0], mean[..., 1]).max(1),
+                   turn=np.stack([mean[..., 2].min(1), mean[..., 2].max(1)], 1),
+                   chord=np.stack([chord.min(1), chord.max(1)], 1))
 
 
 @pytree_dataclass

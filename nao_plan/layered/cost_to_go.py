@@ -7,7 +7,9 @@ robot walks, and the kick needs the ball in the kick zone and the heading aligne
 of such poses (u, v, phi) counts them, and sums their durations.  To stay a lower bound for every pose of a cell,
 not only its centre, each cell is a goal where any of its poses may be a kick pose, and a primitive takes a cell to
 every cell its poses may reach: the successor of the centre, widened by the cell's half-diagonal plus the
-primitive's chord times the cell's half-width in heading (the chord turns with the start heading).  The value of a
+primitive's chord times the cell's half-width in heading (the chord turns with the start heading).  A table with
+`Sequels` gives a walk one displacement per predecessor: its window then covers all of them (a relaxation that
+lets any walk follow any other, so the table stays a bound).  The value of a
 cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds the
 truth.
 
@@ -109,9 +111,9 @@ def _iterate(groups: dict, goal, shape, cap: int):
 
 def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float, tolerances: Tolerances,
           grid: Grid = Grid()) -> CostToGo:
-    """The table for walking primitives of these mean `displacements` [W, 3] (dx, dy, dtheta in the robot frame at
-    the start) and `durations` [W] s, and a kick of at least `kick_seconds` that needs the ball in the zone of
-    `tolerances` and the heading aligned."""
+    """The table for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
+    at the start; each walk any of its R, after one predecessor or another) and `durations` [W] s, and a kick of at
+    least `kick_seconds` that needs the ball in the zone of `tolerances` and the heading aligned."""
     tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
     dh = 2 * math.pi / nh
     cap = MAX_DEPTH + 1  # "more than the deepest search"
@@ -131,16 +133,22 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     # successors of the cell's poses may reach, and bounds for successors off the grid: the distance to the disc
     # of kick poses over the longest step (as `bound.actions_to_go` counts it) and over the top speed.
     walks = np.asarray(displacements, np.float64)
-    length = np.hypot(walks[:, 0], walks[:, 1])
-    longest, top_speed = max(float(length.max()), 1e-6), max(float((length / durations).max()), 1e-6)
+    durations = np.asarray(durations, np.float64)
+    length = np.hypot(walks[..., 0], walks[..., 1])  # [W, R]
+    longest, top_speed = max(float(length.max()), 1e-6), max(float((length.max(1) / durations).max()), 1e-6)
     moves = []
-    for (dx, dy, dth), seconds in zip(walks, np.asarray(durations, np.float64)):
-        reach = half_diagonal + math.hypot(dx, dy) * 2 * math.sin(half_bin / 2)
+    for means, seconds in zip(walks, durations):
+        # A walk's R displacements lie within `spread_xy` of the centre (dx, dy) of their box, and turn by
+        # dtheta_low ... dtheta_high; one window covers them all.
+        dx, dy = (means[:, :2].min(0) + means[:, :2].max(0)) / 2
+        spread_xy = float(np.hypot(means[:, 0] - dx, means[:, 1] - dy).max())
+        chord = float(np.hypot(means[:, 0], means[:, 1]).max())
+        reach = half_diagonal + chord * 2 * math.sin(half_bin / 2) + spread_xy
         su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
         i, j = np.floor((su + grid.extent) / h).astype(np.int64), np.floor((sv + grid.extent) / h).astype(np.int64)
         # The heading bins the successors may fall in: k + lo ... k + lo + width - 1 for every bin k.
-        lo = int(np.floor((-half_bin + dth) / dh + 0.5))
-        width = int(np.floor((half_bin + dth) / dh + 0.5)) - lo + 1
+        lo = int(np.floor((-half_bin + means[:, 2].min()) / dh + 0.5))
+        width = int(np.floor((half_bin + means[:, 2].max()) / dh + 0.5)) - lo + 1
         window = int(math.ceil(reach / h))
         # A window that crosses the grid's edge may hold poses off the grid: the off-grid bounds cover those.
         inside = (i >= window) & (i < n - window) & (j >= window) & (j < n - window)
@@ -173,9 +181,10 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) 
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
-    walks = np.concatenate([effects.mean[walking], effects.duration[walking, None]], 1)
-    kick = float(effects.duration[~walking].min())
-    return _cached(walks.tobytes(), walks.shape, kick, tolerances, grid)
+    means = effects.means()[walking]  # [W, R, 3]
+    walks = np.concatenate([means, np.broadcast_to(effects.duration[walking, None, None], means.shape[:2] + (1,))], 2)
+    kicks = effects.duration[~walking] if effects.after is None else effects.after.duration[:, ~walking]
+    return _cached(walks.tobytes(), walks.shape, float(kicks.min()), tolerances, grid)
 
 
 def cache_dir() -> Path | None:
@@ -188,7 +197,7 @@ def cache_dir() -> Path | None:
 
 @functools.lru_cache(maxsize=8)
 def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, grid: Grid) -> CostToGo:
-    walks = np.frombuffer(data, np.float64).reshape(shape)
+    walks = np.frombuffer(data, np.float64).reshape(shape)  # [W, R, 4]: displacements and durations
     # The key holds this module's source: a table built by other code is never read back.
     key = hashlib.sha256(b"".join([data, repr((shape, kick_seconds, tolerances, grid)).encode(),
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
@@ -202,7 +211,7 @@ def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, gri
                                 tolerances=tolerances)
         except (OSError, KeyError, ValueError):
             pass  # unreadable (a partial copy, say): built again and rewritten below
-    table = build(walks[:, :3], walks[:, 3], kick_seconds, tolerances, grid)
+    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid)
     if path is not None:
         try:
             folder.mkdir(parents=True, exist_ok=True)

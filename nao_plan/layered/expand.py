@@ -19,7 +19,7 @@ from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
 from nao_plan.layered.rules import Rules
-from nao_plan.layered.types import BIG, Layer, Nodes, Problem, SearchOptions, Successors
+from nao_plan.layered.types import BIG, NO_ACTION, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
 
 
@@ -111,7 +111,9 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
     """
     batch = problems.robot.shape[0]
     of = jnp.minimum(jnp.where(layer.valid, layer.scenario, batch), batch - 1)  # a gather index for every slot
-    nodes = Nodes.of(layer, problems.target[of])
+    previous = (jnp.full(layer.valid.shape, NO_ACTION, jnp.int32) if problems.previous is None
+                else problems.previous[of])
+    nodes = Nodes.of(layer, problems.target[of], previous)
     obstacles = tuple(problems.obstacles[of][..., i] for i in range(3))  # [N, K] each
     # A model whose walks leave the ball where it is: their successors reuse the node's ball terms.
     to_target = None if model.walks_move_ball else propositions.ball_to_target(

@@ -1,6 +1,8 @@
 """The table successor model: each node's pose composed with an effect table's mean displacement.
 
-Microseconds a node, so that a plan fits into a 20 ms control cycle.  Between the nodes' poses the robot is
+Microseconds a node, so that a plan fits into a 20 ms control cycle.  A table with `Sequels` gives each action's
+effect after the node's last action (the root: the problem's `previous`, standing by default): a gather from the
+action's [P] row of numbers, where a table without them gives the scan's step scalars.  Between the nodes' poses the robot is
 taken to hold the constant twist that produces the mean displacement (the path the obstacles are checked
 against).  A kick leaves the robot where it stands and sends the ball along the heading plus the kick's direction
 offset, for its travel distance; a ball whose path passes within the target's radius stops there.
@@ -22,33 +24,38 @@ from nao_plan.layered.types import Nodes, SearchOptions, Successors, pytree_data
 from nao_plan.schema import Schema
 
 PATH_SAMPLES = 4  # points along each primitive's path checked against obstacles
+_SEQUEL_INPUTS = ("dx", "dy", "dth", "turn_c", "turn_s", "duration", "path_x", "path_y")  # [P] rows with sequels
 
 
 @pytree_dataclass
 class TableModel:
-    """An effect table of A actions as device arrays, and the rules its successors are judged by."""
+    """An effect table of A actions as device arrays, and the rules its successors are judged by.  [A, P, ...]: with
+    `Sequels`, each action after each of P = A + 1 predecessors (the last: standing); [A, ...] without."""
 
     rules: Rules
-    delta: jax.Array  # [A, 3] mean displacement in the robot frame
-    turn_cs: jax.Array  # [A, 2] cosine and sine of each primitive's heading change
+    delta: jax.Array  # [A, (P,) 3] mean displacement in the robot frame
+    turn_cs: jax.Array  # [A, (P,) 2] cosine and sine of each primitive's heading change
     kick_cs: jax.Array  # [A, 2] cosine and sine of each kick's direction offset
-    duration: jax.Array  # [A] s
+    duration: jax.Array  # [A, (P)] s
     kick_distance: jax.Array  # [A] m, each kick's ball travel
-    path: jax.Array  # [A, S, 3] poses along the primitive, in the robot frame at its start
+    path: jax.Array  # [A, (P,) S, 3] poses along the primitive, in the robot frame at its start
 
     walks_move_ball = False  # only a kick moves the ball (the search then reuses a node's ball terms for its walks)
 
     def action_inputs(self) -> dict:
-        """Per-action scalars, [A] each (and [A, S] paths), scanned over by the search: each action's numbers are
-        then scalars of the scan's step (no per-element gathers)."""
-        return dict(dx=self.delta[:, 0], dy=self.delta[:, 1], dth=self.delta[:, 2], turn_c=self.turn_cs[:, 0],
-                    turn_s=self.turn_cs[:, 1], kick_c=self.kick_cs[:, 0], kick_s=self.kick_cs[:, 1],
+        """Per-action numbers, [A] each (and [A, S] paths; [A, P] and [A, P, S] with sequels), scanned over by the
+        search: each action's numbers are then scalars (rows) of the scan's step."""
+        return dict(dx=self.delta[..., 0], dy=self.delta[..., 1], dth=self.delta[..., 2], turn_c=self.turn_cs[..., 0],
+                    turn_s=self.turn_cs[..., 1], kick_c=self.kick_cs[:, 0], kick_s=self.kick_cs[:, 1],
                     kick_distance=self.kick_distance, duration=self.duration, path_x=self.path[..., 0],
                     path_y=self.path[..., 1])
 
     def successors(self, nodes: Nodes, act: dict, kick: bool, options: SearchOptions) -> Successors:
-        """One action (`act`: its scalars from `action_inputs`) applied to every node; `kick`: the action is a kick
+        """One action (`act`: its numbers from `action_inputs`) applied to every node; `kick`: the action is a kick
         (static)."""
+        if act["dx"].ndim == 1:  # sequels: each node's row, by the action before it (none: standing, the last row)
+            row = jnp.where(nodes.last < 0, act["dx"].shape[0] - 1, nodes.last)
+            act = {k: (v[row] if k in _SEQUEL_INPUTS else v) for k, v in act.items()}
         x, y, c, s = nodes.x, nodes.y, nodes.cos, nodes.sin
         nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
         if kick:
@@ -57,8 +64,8 @@ class TableModel:
                                                 nodes.target_x, nodes.target_y, options.tolerances)
         else:
             nbx, nby = nodes.ball_x, nodes.ball_y
-        px = x[:, None] + c[:, None] * act["path_x"][None] - s[:, None] * act["path_y"][None]  # [N, S]
-        py = y[:, None] + s[:, None] * act["path_x"][None] + c[:, None] * act["path_y"][None]
+        px = x[:, None] + c[:, None] * act["path_x"] - s[:, None] * act["path_y"]  # [N, S]
+        py = y[:, None] + s[:, None] * act["path_x"] + c[:, None] * act["path_y"]
         return Successors(x=nx, y=ny, theta=geometry.wrap_near(nodes.theta + act["dth"]), turn_cos=act["turn_c"],
                           turn_sin=act["turn_s"], ball_x=nbx, ball_y=nby, done=jnp.ones_like(nodes.ha),
                           duration=act["duration"], path_x=px, path_y=py)
@@ -67,12 +74,21 @@ class TableModel:
 def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None) -> TableModel:
     """The table model of an effect table under a schema, built once per table and schema; with the `tolerances`
     it will be searched with, its bound has the table of `cost_to_go` too (built once per table and tolerances)."""
-    fractions = np.arange(1, PATH_SAMPLES + 1) / PATH_SAMPLES
-    # Intermediate poses: the constant twist that produces the mean displacement, held for part of the time.
-    path = np.stack([[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in effects.mean])
     f32 = lambda a: jnp.asarray(a, jnp.float32)
-    cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], 1))
+    cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], -1))
+    # [A, (P,) 3]: action-major, as the search scans the actions.
+    mean, duration = ((effects.mean, effects.duration) if effects.after is None
+                      else (np.swapaxes(effects.after.mean, 0, 1), effects.after.duration.T))
     cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances)
-    return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(effects.mean),
-                      turn_cs=cos_sin(effects.mean[:, 2]), kick_cs=cos_sin(effects.kick[:, 1]),
-                      duration=f32(effects.duration), kick_distance=f32(effects.kick[:, 0]), path=f32(path))
+    return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(mean),
+                      turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(effects.kick[:, 1]), duration=f32(duration),
+                      kick_distance=f32(effects.kick[:, 0]), path=f32(path_poses(mean)))
+
+
+def path_poses(mean) -> np.ndarray:
+    """[..., S, 3] intermediate poses of displacements [..., 3]: the constant twist that produces each, held for
+    part of the time."""
+    mean = np.asarray(mean, np.float64)
+    fractions = np.arange(1, PATH_SAMPLES + 1) / PATH_SAMPLES
+    flat = [[twist_displacement(*displacement_twist(d), f) for f in fractions] for d in mean.reshape(-1, 3)]
+    return np.asarray(flat).reshape(mean.shape[:-1] + (PATH_SAMPLES, 3))

@@ -10,6 +10,7 @@ import dataclasses
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from nao_plan.propositions import Tolerances
@@ -57,6 +58,9 @@ class Problem:
     ball: jax.Array  # [B, 2]
     target: jax.Array  # [B, 2]
     obstacles: jax.Array  # [B, K, 3] x, y, radius; radius 0: none
+    # [B] int32: the action the robot is doing as the plan starts, whose sequel the first action is (a model with
+    # `Sequels`); NO_ACTION: standing.  None: standing, every scenario.
+    previous: jax.Array | None = None
 
 
 class Layer(NamedTuple):
@@ -89,13 +93,16 @@ class Nodes(NamedTuple):
     tg: jax.Array  # bool, BallTarg
     target_x: jax.Array  # the node's scenario's target
     target_y: jax.Array
+    last: jax.Array  # int32: the action that led to the node (at the root its problem's `previous`); NO_ACTION: none
 
     @classmethod
-    def of(cls, layer: Layer, target) -> "Nodes":
-        """`layer`'s nodes, `target` [N, 2] their scenarios' targets."""
+    def of(cls, layer: Layer, target, previous) -> "Nodes":
+        """`layer`'s nodes, `target` [N, 2] and `previous` [N] their scenarios' targets and actions before the
+        plan."""
         return cls(x=layer.pose[:, 0], y=layer.pose[:, 1], theta=layer.pose[:, 2], cos=layer.heading[:, 0],
                    sin=layer.heading[:, 1], ball_x=layer.ball[:, 0], ball_y=layer.ball[:, 1], ha=layer.props[:, 0],
-                   dr=layer.props[:, 1], tg=layer.props[:, 2], target_x=target[:, 0], target_y=target[:, 1])
+                   dr=layer.props[:, 1], tg=layer.props[:, 2], target_x=target[:, 0], target_y=target[:, 1],
+                   last=jnp.where(layer.parent == NO_PARENT, previous, layer.action))
 
 
 class Successors(NamedTuple):
