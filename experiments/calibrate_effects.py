@@ -88,15 +88,17 @@ def main(argv=None) -> None:
     preds = effects.predecessors()
     lines += ["", "## After each predecessor", "",
               "Each primitive's mean displacement after each predecessor, as `dx, dy, dtheta` (m, m, rad; the kick: "
-              "its duration in s, approach included). Rows: the primitive; columns: what came before it.", "",
+              "its duration in s, approach included, and the ball's direction from the heading at its start, mean ± "
+              "sd). Rows: the primitive; columns: what came before it.", "",
               "| primitive | " + " | ".join(preds) + " |", "|---|" + "---|" * len(preds)]
     for i, name in enumerate(names):
         cells = []
         for pred in preds:
             r = effects.row(pred)
             m = effects.after.mean[r, i]
-            cells.append(f"{effects.after.duration[r, i]:.2f} s" if effects.kinds[i] == "kick"
-                         else f"{m[0]:+.2f}, {m[1]:+.2f}, {m[2]:+.2f}")
+            ksd = np.sqrt(effects.after.kick_cov[r, i, 1, 1])
+            cells.append(f"{effects.after.duration[r, i]:.2f} s, {effects.after.kick[r, i, 1]:+.2f} ± {ksd:.2f} rad"
+                         if effects.kinds[i] == "kick" else f"{m[0]:+.2f}, {m[1]:+.2f}, {m[2]:+.2f}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "effects.md").write_text("\n".join(lines) + "\n")

@@ -41,10 +41,14 @@ def main() -> None:
     ap.add_argument("--sets", default="full,paper", help="action sets, comma-separated (the first picks the scenarios)")
     ap.add_argument("--effects", type=Path, default=calibrate.EFFECTS_FILE, help="the effect table (JSON)")
     ap.add_argument("--name", default="results", help="the results files' name")
+    ap.add_argument("--goal-probability", type=float, default=EXECUTION_CONFIG.tolerances.goal_probability,
+                    help="Tolerances.goal_probability of the plans (default: EXECUTION_CONFIG's)")
     args = ap.parse_args()
     effects = nao_plan.EffectModel.load(args.effects)
     sets = args.sets.split(",")
-    planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name)) for name in sets}
+    tolerances = dataclasses.replace(EXECUTION_CONFIG.tolerances, goal_probability=args.goal_probability)
+    planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name,
+                                                                    tolerances=tolerances)) for name in sets}
     pool = nao_plan.random_scenarios(jax.random.key(args.seed), 20 * args.n, robot_distance=(0.3, 2.0),
                                      target_distance=(2.0, 6.0))
     planned = planners[sets[0]].plan(pool)
@@ -68,11 +72,13 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     meta = {"n": len(chosen), "seed": args.seed, "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
             "date": time.strftime("%Y-%m-%d"), "effects_file": str(args.effects), "sequels": effects.after is not None,
+            "tolerances": dataclasses.asdict(tolerances),
             "effects": dict(effects.provenance)}
     (OUT / f"{args.name}.json").write_text(json.dumps({"meta": meta, **results}, indent=1) + "\n")
     lines = [f"{len(chosen)} random scenarios (seed {args.seed}) that the {sets[0]} set plans, executed in MuJoCo's C "
              f"engine with the monitor; {meta['date']}, {meta['machine']}; effect table `{args.effects.name}` "
-             f"(calibrated {meta['effects'].get('date', '?')}, {'with' if meta['sequels'] else 'without'} sequels).",
+             f"(calibrated {meta['effects'].get('date', '?')}, {'with' if meta['sequels'] else 'without'} sequels); "
+             f"ball clearance {tolerances.ball_clearance} m, goal probability {tolerances.goal_probability}.",
              "",
              "| action set | " + " | ".join(OUTCOMES) + " | re-plans per run | time to kick / planned (median, "
              "scored) |", "|---" * (len(OUTCOMES) + 3) + "|"]

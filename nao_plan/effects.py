@@ -28,8 +28,9 @@ File format (JSON, ``"format": "nao_plan.effects/2"``; ``/1`` files, without
         {"name": "straight", "kind": "straight", "duration": 1.0,
          "mean": [dx, dy, dtheta], "cov": [[3x3]], "fall_rate": 0.0,
          "kick": [distance, direction], "kick_cov": [[2x2]],   # kick: zeros unless kind == "kick"
-         "after": {"standing": {"mean": [3], "cov": [[3x3]], "duration": s},   # optional, in every
-                   "straight": {...}, ...}},                  # primitive or in none: each walk and standing
+         "after": {"standing": {"mean": [3], "cov": [[3x3]], "duration": s,    # optional, in every
+                                "kick": [2], "kick_cov": [[2x2]]},      # primitive or in none: each walk
+                   "straight": {...}, ...}},                  # and standing; "kick*" for kicks only
         ...]}
 """
 
@@ -153,10 +154,15 @@ class Sequels:
     mean: np.ndarray  # [A + 1, A, 3] dx, dy (m), dtheta (rad) in the robot frame at the primitive's start
     cov: np.ndarray  # [A + 1, A, 3, 3]
     duration: np.ndarray  # [A + 1, A] s (a kick's approach depends on how the robot arrives)
+    # A kick's ball travel (m) and direction offset (rad), zero for the walks: a robot that was turning kicks
+    # towards that side.
+    kick: np.ndarray  # [A + 1, A, 2]
+    kick_cov: np.ndarray  # [A + 1, A, 2, 2]
 
     def __post_init__(self):
         a = self.mean.shape[1] if np.ndim(self.mean) == 3 else -1
-        shapes = {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a)}
+        shapes = {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a), "kick": (a + 1, a, 2),
+                  "kick_cov": (a + 1, a, 2, 2)}
         for field, shape in shapes.items():
             value = np.array(getattr(self, field), dtype=np.float64)
             _check(value.shape == shape, f"effects.after.{field}", f"of shape {shape}", value.shape)
@@ -166,8 +172,10 @@ class Sequels:
         _check(bool(np.all(self.duration > 0)), "effects.after.duration", "> 0 s", self.duration)
         _check(bool(np.all(np.abs(self.mean[..., 2]) < math.pi)), "effects.after.mean[..., 2]",
                "a heading change in (-pi, pi)", self.mean[..., 2])
-        ok = np.allclose(self.cov, np.swapaxes(self.cov, -1, -2)) and bool(np.all(np.linalg.eigvalsh(self.cov) >= -1e-9))
-        _check(ok, "effects.after.cov", "symmetric positive semi-definite", self.cov)
+        for field in ("cov", "kick_cov"):
+            m = getattr(self, field)
+            ok = np.allclose(m, np.swapaxes(m, -1, -2)) and bool(np.all(np.linalg.eigvalsh(m) >= -1e-9))
+            _check(ok, f"effects.after.{field}", "symmetric positive semi-definite", m)
 
     @property
     def standing_row(self) -> int:
@@ -177,7 +185,7 @@ class Sequels:
         """The sequels of the primitives `idx` after each other and after standing."""
         rows = list(idx) + [self.standing_row]
         pick = lambda v: v[rows][:, idx]
-        return Sequels(mean=pick(self.mean), cov=pick(self.cov), duration=pick(self.duration))
+        return Sequels(**{f.name: pick(getattr(self, f.name)) for f in dataclasses.fields(self)})
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -228,9 +236,12 @@ class EffectModel:
             _check(isinstance(self.after, Sequels) and self.after.mean.shape[1] == a, "effects.after",
                    f"None or the Sequels of the {a} primitives", type(self.after).__name__)
             kicks = [i for i in range(a) if is_kick[i]]
+            fields = [f.name for f in dataclasses.fields(Sequels)]
             same = all(np.array_equal(getattr(self.after, f)[kicks], np.broadcast_to(
-                getattr(self.after, f)[a], getattr(self.after, f)[kicks].shape)) for f in ("mean", "cov", "duration"))
+                getattr(self.after, f)[a], getattr(self.after, f)[kicks].shape)) for f in fields)
             _check(same, "effects.after", "the standing row for a kick's row (a kick ends standing)", kicks)
+            _check(bool(np.all(self.after.kick[:, ~is_kick] == 0) and np.all(self.after.kick[:, is_kick, 0] > 0)),
+                   "effects.after.kick", "zero for the walks and a travel > 0 m for every kick", self.after.kick)
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "kinds", tuple(self.kinds))
         object.__setattr__(self, "provenance", tuple((str(k), str(v)) for k, v in self.provenance))
@@ -277,9 +288,9 @@ class EffectModel:
                  "cov": self.cov[i].tolist(), "fall_rate": float(self.fall_rate[i]),
                  "kick": self.kick[i].tolist(), "kick_cov": self.kick_cov[i].tolist()}
             if self.after is not None:
-                p["after"] = {pred: {"mean": self.after.mean[r, i].tolist(), "cov": self.after.cov[r, i].tolist(),
-                                     "duration": float(self.after.duration[r, i])}
-                              for pred in self.predecessors() for r in [self.row(pred)]}
+                fields = ("mean", "cov", "duration") + (("kick", "kick_cov") if k == "kick" else ())
+                p["after"] = {pred: {f: np.asarray(getattr(self.after, f)[self.row(pred), i]).tolist() for f in fields}
+                              for pred in self.predecessors()}
             prims.append(p)
         return {"format": FORMAT, "provenance": dict(self.provenance), "primitives": prims}
 
@@ -321,16 +332,19 @@ class EffectModel:
 
 def _sequels_of_json(marginal: EffectModel, prims: list) -> Sequels:
     a, preds = marginal.num_actions, marginal.predecessors()
-    fields = {"mean": np.zeros((a + 1, a, 3)), "cov": np.zeros((a + 1, a, 3, 3)), "duration": np.zeros((a + 1, a))}
+    fields = {"mean": np.zeros((a + 1, a, 3)), "cov": np.zeros((a + 1, a, 3, 3)), "duration": np.zeros((a + 1, a)),
+              "kick": np.zeros((a + 1, a, 2)), "kick_cov": np.zeros((a + 1, a, 2, 2))}
     for i, p in enumerate(prims):
         after = p["after"]
         _check(isinstance(after, dict) and set(after) == set(preds), f"effects.primitives[{i}].after",
                f"an object with the keys {preds}", sorted(after) if isinstance(after, dict) else after)
+        needed = tuple(fields) if marginal.kinds[i] == "kick" else ("mean", "cov", "duration")
         for pred in preds:
             entry = after[pred]
-            _check(isinstance(entry, dict) and set(entry) >= set(fields), f"effects.primitives[{i}].after.{pred}",
-                   f"an object with the keys {tuple(fields)}", entry)
-            for field, values in fields.items():
+            _check(isinstance(entry, dict) and set(entry) >= set(needed), f"effects.primitives[{i}].after.{pred}",
+                   f"an object with the keys {needed}", entry)
+            for field in needed:
+                values = fields[field]
                 try:
                     values[marginal.row(pred), i] = np.asarray(entry[field], np.float64)
                 except (TypeError, ValueError) as err:

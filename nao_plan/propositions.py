@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import jax
 import jax.numpy as jnp
 
 from nao_plan import geometry
@@ -39,6 +40,13 @@ class Tolerances:
     target_radius: float = 1.00  # m; BallTarg: half the 2.1 m goal of 2011, so "into a goal-sized target"
     robot_radius: float = 0.15  # m; clearance of the robot's centre from an obstacle's disc
     ball_radius: float = 0.042  # m; clearance of the kicked ball's path from an obstacle's disc
+    # m; the ball's least distance from the robot's centre along a walk of a model whose walks leave the ball where
+    # it lies (the table model): the feet push a nearer ball.  A walk that starts nearer may not come nearer.  0: off.
+    ball_clearance: float = 0.0
+    # The least probability, under the kick's direction spread, that the kicked ball's path enters the target's
+    # radius, for a kick to reach BallTarg (its mean path must enter it too).  A table without spread: the mean
+    # path alone decides.
+    goal_probability: float = 0.5
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -52,6 +60,8 @@ class Tolerances:
         for name in ("kick_half_width", "target_radius"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"tolerances.{name}: must be > 0 (got {getattr(self, name)})")
+        if not self.goal_probability < 1:
+            raise ValueError(f"tolerances.goal_probability: must be in [0, 1) (got {self.goal_probability})")
 
     @property
     def kick_centre(self) -> float:
@@ -95,9 +105,26 @@ def ball_to_target(bx, by, tx, ty):
     return distance, gx * inv, gy * inv
 
 
-def kicked_ball(bx, by, ux, uy, distance, tx, ty, tol: Tolerances):
-    """Where a ball at (bx, by) kicked along the unit vector (ux, uy) for `distance` (m) comes to rest."""
+def kicked_ball(bx, by, ux, uy, distance, tx, ty, tol: Tolerances, direction_sd=0.0):
+    """Where a ball at (bx, by) kicked along the unit vector (ux, uy) for `distance` (m) comes to rest: where its
+    path passes nearest the target if the path enters the target's radius and, with the kick's direction spread
+    `direction_sd` (rad, normal), it does so with at least `tol.goal_probability` (`goal_probability`); else at
+    the end of its travel."""
     along = jnp.clip((tx - bx) * ux + (ty - by) * uy, 0.0, distance)
     cx, cy = bx + along * ux, by + along * uy
     caught = jnp.square(cx - tx) + jnp.square(cy - ty) <= tol.target_radius ** 2
+    caught &= goal_probability(bx, by, ux, uy, tx, ty, tol.target_radius, direction_sd) >= tol.goal_probability
     return jnp.where(caught, cx, bx + distance * ux), jnp.where(caught, cy, by + distance * uy)
+
+
+def goal_probability(bx, by, ux, uy, tx, ty, radius, direction_sd, xp=jnp, erf=None):
+    """The probability that a ray from (bx, by) along (ux, uy), its direction off by a normal error of `direction_sd`
+    rad, passes within `radius` of (tx, ty): the error must fall within the target's half-angle asin(radius / d)
+    of the bearing.  `direction_sd` 0: 1 within it, else 0."""
+    erf = jax.lax.erf if erf is None else erf
+    dx, dy = tx - bx, ty - by
+    d = xp.sqrt(dx * dx + dy * dy)
+    half = xp.arcsin(xp.minimum(radius / xp.maximum(d, 1e-9), 1.0))
+    off = xp.arctan2(ux * dy - uy * dx, ux * dx + uy * dy)  # the bearing's angle from the kick's direction
+    scale = 1.0 / (math.sqrt(2.0) * xp.maximum(direction_sd, 1e-9))
+    return 0.5 * (erf((half - off) * scale) - erf((-half - off) * scale))

@@ -52,8 +52,11 @@ class Reference:
         self.rows = [schema.row(k) for k in effects.kinds]
         # [R][A]: each action's mean, duration and path after each predecessor's row (one row without sequels).
         after = effects.after
+        source = effects if after is None else after
         self.means = [effects.mean.tolist()] if after is None else after.mean.tolist()
         self.durations = [effects.duration.tolist()] if after is None else after.duration.tolist()
+        self.kicks = [effects.kick.tolist()] if after is None else after.kick.tolist()  # travel, direction
+        self.kick_sds = (source.kick_cov[..., 1, 1] ** 0.5).reshape(len(self.means), -1).tolist()
         self.paths = path_poses(self.means).tolist()
 
     def propositions(self, pose, ball, target) -> dict:
@@ -78,15 +81,21 @@ class Reference:
             return (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1], _wrap(th + d[2]))
 
         sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
-        for point in self.paths[sequel][a]:
-            px, py, _ = moved(point)
+        points = [moved(point)[:2] for point in self.paths[sequel][a]]
+        for px, py in points:
             if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
                    for ox, oy, r in scenario.obstacles):
+                return None
+        if self.effects.kinds[a] != "kick" and self.tol.ball_clearance > 0:  # the walk keeps off the ball
+            path = [(x, y)] + points
+            gap = min(_segment_distance(p, q, state.ball) for p, q in zip(path, path[1:]))
+            if gap < min(self.tol.ball_clearance, math.hypot(state.ball[0] - x, state.ball[1] - y)):
                 return None
         pose = moved(self.means[sequel][a])
         ball = state.ball
         if self.effects.kinds[a] == "kick":
-            ball = self._kick(state.ball, th + self.effects.kick[a, 1], self.effects.kick[a, 0], scenario.target)
+            travel, offset = self.kicks[sequel][a]
+            ball = self._kick(state.ball, th + offset, travel, scenario.target, self.kick_sds[sequel][a])
             if any(r > 0 and _segment_distance(state.ball, ball, (ox, oy)) <= r + self.tol.ball_radius
                    for ox, oy, r in scenario.obstacles):
                 return None
@@ -98,13 +107,24 @@ class Reference:
         return State(pose, ball, props, state.elapsed + self.durations[sequel][a],
                      self.effects.row(self.effects.names[a]))
 
-    def _kick(self, ball, direction, distance, target):
+    def _kick(self, ball, direction, distance, target, direction_sd):
         ux, uy = math.cos(direction), math.sin(direction)
         along = min(max((target[0] - ball[0]) * ux + (target[1] - ball[1]) * uy, 0.0), distance)
         closest = (ball[0] + along * ux, ball[1] + along * uy)
-        if math.hypot(closest[0] - target[0], closest[1] - target[1]) <= self.tol.target_radius:
+        if (math.hypot(closest[0] - target[0], closest[1] - target[1]) <= self.tol.target_radius
+                and self._goal_probability(ball, direction, target, direction_sd) >= self.tol.goal_probability):
             return closest
         return (ball[0] + distance * ux, ball[1] + distance * uy)
+
+    def _goal_probability(self, ball, direction, target, direction_sd) -> float:
+        """P(|normal error of sd `direction_sd` + the bearing's offset| <= the target's half-angle)."""
+        dx, dy = target[0] - ball[0], target[1] - ball[1]
+        half = math.asin(min(self.tol.target_radius / max(math.hypot(dx, dy), 1e-9), 1.0))
+        off = _wrap(math.atan2(dy, dx) - direction)
+        if direction_sd == 0:
+            return 1.0 if abs(off) < half else 0.5 if abs(off) == half else 0.0
+        scale = 1.0 / (math.sqrt(2.0) * direction_sd)
+        return 0.5 * (math.erf((half - off) * scale) - math.erf((-half - off) * scale))
 
     def root(self, scenario: Scenario, previous: str | None = None) -> State:
         """The start: `previous` the action the robot is doing (None: standing)."""

@@ -71,13 +71,12 @@ def test_the_planner_plans_with_the_calibrated_table(calibrated, tmp_path):
     effects.save(tmp_path / "effects.json")
     loaded = nao_plan.EffectModel.load(tmp_path / "effects.json")
     k = loaded.index("kick")
-    distance, offset = loaded.kick[k]
+    distance, offset = loaded.after.kick[loaded.row(None), k]  # the first action follows standing
     ball = np.array([0.25, 0.0])
     rest = ball + distance * np.array([math.cos(offset), math.sin(offset)])
     planner = nao_plan.Planner(loaded, nao_plan.PlannerConfig(actions=None, depth=3))
     plan = planner.plan(nao_plan.Scenario(robot=(0.0, 0.0, 0.0), ball=tuple(ball), target=tuple(rest + [0.5, 0.0])))
     assert plan.status == "planned" and plan.actions == ("kick",)
-    # The first action follows standing: the kick's duration from standing.
     assert plan.duration == pytest.approx(loaded.after.duration[loaded.row(None), k])
     along = np.asarray(plan.steps[-1].ball) - ball  # caught on the kick's line where it passes the target
     assert abs(math.atan2(along[1], along[0]) - offset) < 1e-3

@@ -102,14 +102,16 @@ def _with_sequels(effects: EffectModel) -> EffectModel:
     mean = scale[:, None, None] * effects.mean[None]
     mean[..., 2] = np.clip(mean[..., 2], -3.0, 3.0)
     duration = np.broadcast_to(effects.duration, (a + 1, a)).copy()
-    return dataclasses.replace(effects, after=Sequels(mean=mean, cov=np.zeros((a + 1, a, 3, 3)), duration=duration))
+    kick = np.broadcast_to(effects.kick, (a + 1, a, 2)).copy()
+    return dataclasses.replace(effects, after=Sequels(mean=mean, cov=np.zeros((a + 1, a, 3, 3)), duration=duration,
+                                                      kick=kick, kick_cov=np.zeros((a + 1, a, 2, 2))))
 
 
 def test_sequels_round_trip_and_select_their_rows(tmp_path):
     e = _with_sequels(analytic_effects("full"))
     e.save(tmp_path / "effects.json")
     back = EffectModel.load(tmp_path / "effects.json")
-    for field in ("mean", "cov", "duration"):
+    for field in ("mean", "cov", "duration", "kick", "kick_cov"):
         np.testing.assert_array_equal(getattr(back.after, field), getattr(e.after, field))
     sub = back.select(("turn_left", "straight", "kick"))
     t, s = e.index("turn_left"), e.index("straight")

@@ -177,3 +177,47 @@ def test_the_fast_arctangent_keeps_the_bound_admissible():
         assert np.minimum(error, 2 * np.pi - error).max() < geometry.ATAN2_ERROR
     assert geometry.ATAN2_ERROR < layered.bound._EPS_RAD / 10
 
+
+
+def _closest_walk_to_ball(plan, effects) -> float:
+    """The least distance of the ball from the robot's centre along the walks of `plan` (the analytic table's paths,
+    each walk's segments from its start through its path's points), less the clearance its start allowed."""
+    from nao_plan.layered.table import path_poses
+
+    worst = math.inf
+    pose = plan.start
+    for step in plan.steps:
+        a = effects.index(step.action)
+        if effects.kinds[a] != "kick":
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            points = [(pose[0], pose[1])] + [(pose[0] + c * p[0] - s * p[1], pose[1] + s * p[0] + c * p[1])
+                                              for p in path_poses(effects.mean[a])]
+            ball = np.asarray(step.ball)
+            for p, q in zip(points, points[1:]):
+                d = np.subtract(q, p)
+                t = np.clip(np.dot(ball - p, d) / max(np.dot(d, d), 1e-12), 0, 1)
+                gap = np.hypot(*(np.add(p, t * d) - ball))
+                worst = min(worst, gap - min(0.15, np.hypot(*(ball - pose[:2]))))
+        pose = step.pose
+    return worst
+
+
+def test_walks_keep_off_the_ball_with_a_clearance():
+    """With `Tolerances.ball_clearance` no walk of a plan passes nearer the ball than it (or than it started); without
+    it, some plans walk through the ball (the table model does not push it)."""
+    # The robot on the target's side of the ball, facing it: the short way to the kick poses behind the ball runs
+    # through it.
+    rng = np.random.default_rng(15)
+    ball = rng.uniform(-2, 2, (BATCH, 2))
+    direction = rng.uniform(-np.pi, np.pi, BATCH)
+    u = np.stack([np.cos(direction), np.sin(direction)], 1)
+    robot = ball + rng.uniform(0.5, 1.0, (BATCH, 1)) * u + rng.normal(0, 0.05, (BATCH, 2))
+    heading = direction + np.pi + rng.normal(0, 0.1, BATCH)
+    scenarios = nao_plan.ScenarioBatch(np.column_stack([robot, heading]), ball, ball + 3 * u, np.zeros((BATCH, 0, 3)))
+    kept = exact_planner(actions="full", tolerances=nao_plan.Tolerances(ball_clearance=0.15)).plan(scenarios)
+    free = exact_planner(actions="full").plan(scenarios)
+    effects = exact_planner(actions="full").effects
+    gaps = [_closest_walk_to_ball(kept[i], effects) for i in range(len(scenarios)) if kept.found[i]]
+    assert len(gaps) >= 5 and min(gaps) >= -1e-4, min(gaps)
+    loose = [_closest_walk_to_ball(free[i], effects) for i in range(len(scenarios)) if free.found[i]]
+    assert min(loose) < -0.05

@@ -168,7 +168,8 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
     mean, cov = np.zeros((a, 3)), np.zeros((a, 3, 3))
     kick, kick_cov = np.zeros((a, 2)), np.zeros((a, 2, 2))
     duration, fall_rate = np.zeros(a), np.zeros(a)
-    after_mean, after_cov, after_duration = np.zeros((a + 1, a, 3)), np.zeros((a + 1, a, 3, 3)), np.ones((a + 1, a))
+    after = {"mean": np.zeros((a + 1, a, 3)), "cov": np.zeros((a + 1, a, 3, 3)), "duration": np.ones((a + 1, a)),
+             "kick": np.zeros((a + 1, a, 2)), "kick_cov": np.zeros((a + 1, a, 2, 2))}
 
     def up(rs):
         return [r for r in rs if not r["fell"] and not r.get("missed", False)]
@@ -193,12 +194,16 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
         for previous in sorted({j.previous for j, _ in mine}):
             pair = up([r for j, r in mine if j.previous == previous])
             row = rows[previous]
-            after_mean[row, i], after_cov[row, i] = stats(pair, f"{name!r} after {previous!r}")
-            after_duration[row, i] = (np.mean([r["duration"] for r in pair]) if kinds[i] == "kick"
-                                      else PRIMITIVES[name].duration)
+            after["mean"][row, i], after["cov"][row, i] = stats(pair, f"{name!r} after {previous!r}")
+            after["duration"][row, i] = PRIMITIVES[name].duration
+            if kinds[i] == "kick":
+                travel = np.array([r["kick"] for r in pair])
+                after["kick"][row, i], after["kick_cov"][row, i] = travel.mean(0), np.cov(travel.T)
+                after["duration"][row, i] = np.mean([r["duration"] for r in pair])
     for k in [i for i in range(a) if kinds[i] == "kick"]:  # a kick ends standing: its row is standing's
-        after_mean[k], after_cov[k], after_duration[k] = after_mean[a], after_cov[a], after_duration[a]
+        for values in after.values():
+            values[k] = values[a]
     return EffectModel(names=names, kinds=kinds, duration=duration, mean=mean, cov=cov, fall_rate=fall_rate,
                        kick=kick, kick_cov=kick_cov,
                        provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())),
-                       after=Sequels(mean=after_mean, cov=after_cov, duration=after_duration))
+                       after=Sequels(**after))

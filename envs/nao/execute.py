@@ -38,8 +38,11 @@ from nao_plan.scenario import Scenario
 # physics with them mostly finds no plan (`experiments/execute_plans.py`).  Room for 1 024 nodes per layer: the
 # full set overflows 256 in half of the random scenarios.  The kick zone's near edge at 0.15 m: a ball nearer
 # than 0.13 m touches the feet while the robot walks up to it (the kick primitive's approach).  Together these
-# took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.
-EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024, tolerances=Tolerances(kick_near=0.15))
+# took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.  Walks
+# keep the ball 0.15 m from the robot's centre, for the same reason: a plan that walked through the ball had the
+# monitor re-plan in a third of the runs (`experiments/execute_plans.py`).
+EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024,
+                                 tolerances=Tolerances(kick_near=0.15, ball_clearance=0.15))
 
 _control = jax.jit(motion.control)
 

@@ -62,8 +62,19 @@ def _action_rules(rules: Rules) -> dict:
     return rows
 
 
+def _ball_gap(nodes: Nodes, succ: Successors):
+    """[N] the least distance of each node's ball from the robot's centre along the walk's path (the segments from
+    the node's pose through the path's points)."""
+    xs = jnp.concatenate([nodes.x[:, None], succ.path_x], 1)  # [N, S + 1]
+    ys = jnp.concatenate([nodes.y[:, None], succ.path_y], 1)
+    ball = jnp.stack([nodes.ball_x, nodes.ball_y], -1)  # [N, 2]
+    starts, ends = jnp.stack([xs[:, :-1], ys[:, :-1]], -1), jnp.stack([xs[:, 1:], ys[:, 1:]], -1)  # [N, S, 2]
+    gaps = jax.vmap(jax.vmap(geometry.segment_distance, (0, 0, None)))(starts, ends, ball)  # [N, S]
+    return gaps.min(1)
+
+
 def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstacles, to_target, succ: Successors,
-           act: dict, kick: bool):
+           act: dict, kick: bool, walks_move_ball: bool):
     """The successors of one action ([N] each): propositions, whether the rules allow each, its bounds on the actions
     and the seconds to go and (for `SearchOptions.beam`) its estimate.  `obstacles`: (x, y, radius) [N, K] each, of
     the node's scenario."""
@@ -87,6 +98,9 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
     gaps_sq = (jnp.square(succ.path_x[:, :, None] - ox[:, None, :])
                + jnp.square(succ.path_y[:, :, None] - oy[:, None, :]))  # [N, S, K]
     allowed &= jnp.all(~active[:, None, :] | (gaps_sq > jnp.square(radius[:, None, :] + tol.robot_radius)), (1, 2))
+    if not kick and tol.ball_clearance > 0 and not walks_move_ball:  # a walk must not run into the ball
+        allowed &= _ball_gap(nodes, succ) >= jnp.minimum(tol.ball_clearance, geometry.norm(
+            nodes.ball_x - nodes.x, nodes.ball_y - nodes.y))
     if kick:  # and the ball's path
         start = jnp.stack([nodes.ball_x, nodes.ball_y], -1)
         end = jnp.stack([succ.ball_x, succ.ball_y], -1)
@@ -125,7 +139,7 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
         def successors(kick: bool):
             succ = model.successors(nodes, model_inputs, kick, options)
             props, allowed, bound, to_go, estimate = _judge(model.rules, options, nodes, expanding, obstacles,
-                                                            to_target, succ, act, kick)
+                                                            to_target, succ, act, kick, model.walks_move_ball)
             # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
             # bound: a second one (whether it is kept) would have XLA compute the bound twice.
             return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,

@@ -2,7 +2,8 @@
 
 Microseconds a node, so that a plan fits into a 20 ms control cycle.  A table with `Sequels` gives each action's
 effect after the node's last action (the root: the problem's `previous`, standing by default): a gather from the
-action's [P] row of numbers, where a table without them gives the scan's step scalars.  Between the nodes' poses the robot is
+action's [P] row of numbers, where a table without them gives the scan's step scalars.  A kick's ball counts as
+reaching the target only if its path does so with `Tolerances.goal_probability` under the kick's direction spread.  Between the nodes' poses the robot is
 taken to hold the constant twist that produces the mean displacement (the path the obstacles are checked
 against).  A kick leaves the robot where it stands and sends the ball along the heading plus the kick's direction
 offset, for its travel distance; a ball whose path passes within the target's radius stops there.
@@ -24,7 +25,6 @@ from nao_plan.layered.types import Nodes, SearchOptions, Successors, pytree_data
 from nao_plan.schema import Schema
 
 PATH_SAMPLES = 4  # points along each primitive's path checked against obstacles
-_SEQUEL_INPUTS = ("dx", "dy", "dth", "turn_c", "turn_s", "duration", "path_x", "path_y")  # [P] rows with sequels
 
 
 @pytree_dataclass
@@ -35,9 +35,10 @@ class TableModel:
     rules: Rules
     delta: jax.Array  # [A, (P,) 3] mean displacement in the robot frame
     turn_cs: jax.Array  # [A, (P,) 2] cosine and sine of each primitive's heading change
-    kick_cs: jax.Array  # [A, 2] cosine and sine of each kick's direction offset
+    kick_cs: jax.Array  # [A, (P,) 2] cosine and sine of each kick's direction offset
     duration: jax.Array  # [A, (P)] s
-    kick_distance: jax.Array  # [A] m, each kick's ball travel
+    kick_distance: jax.Array  # [A, (P)] m, each kick's ball travel
+    kick_sd: jax.Array  # [A, (P)] rad, the spread of each kick's direction (`Tolerances.goal_probability`)
     path: jax.Array  # [A, (P,) S, 3] poses along the primitive, in the robot frame at its start
 
     walks_move_ball = False  # only a kick moves the ball (the search then reuses a node's ball terms for its walks)
@@ -46,22 +47,22 @@ class TableModel:
         """Per-action numbers, [A] each (and [A, S] paths; [A, P] and [A, P, S] with sequels), scanned over by the
         search: each action's numbers are then scalars (rows) of the scan's step."""
         return dict(dx=self.delta[..., 0], dy=self.delta[..., 1], dth=self.delta[..., 2], turn_c=self.turn_cs[..., 0],
-                    turn_s=self.turn_cs[..., 1], kick_c=self.kick_cs[:, 0], kick_s=self.kick_cs[:, 1],
-                    kick_distance=self.kick_distance, duration=self.duration, path_x=self.path[..., 0],
-                    path_y=self.path[..., 1])
+                    turn_s=self.turn_cs[..., 1], kick_c=self.kick_cs[..., 0], kick_s=self.kick_cs[..., 1],
+                    kick_distance=self.kick_distance, kick_sd=self.kick_sd, duration=self.duration,
+                    path_x=self.path[..., 0], path_y=self.path[..., 1])
 
     def successors(self, nodes: Nodes, act: dict, kick: bool, options: SearchOptions) -> Successors:
         """One action (`act`: its numbers from `action_inputs`) applied to every node; `kick`: the action is a kick
         (static)."""
         if act["dx"].ndim == 1:  # sequels: each node's row, by the action before it (none: standing, the last row)
             row = jnp.where(nodes.last < 0, act["dx"].shape[0] - 1, nodes.last)
-            act = {k: (v[row] if k in _SEQUEL_INPUTS else v) for k, v in act.items()}
+            act = {k: v[row] for k, v in act.items()}
         x, y, c, s = nodes.x, nodes.y, nodes.cos, nodes.sin
         nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
         if kick:
             nbx, nby = propositions.kicked_ball(nodes.ball_x, nodes.ball_y, c * act["kick_c"] - s * act["kick_s"],
                                                 s * act["kick_c"] + c * act["kick_s"], act["kick_distance"],
-                                                nodes.target_x, nodes.target_y, options.tolerances)
+                                                nodes.target_x, nodes.target_y, options.tolerances, act["kick_sd"])
         else:
             nbx, nby = nodes.ball_x, nodes.ball_y
         px = x[:, None] + c[:, None] * act["path_x"] - s[:, None] * act["path_y"]  # [N, S]
@@ -76,13 +77,16 @@ def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | No
     it will be searched with, its bound has the table of `cost_to_go` too (built once per table and tolerances)."""
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], -1))
-    # [A, (P,) 3]: action-major, as the search scans the actions.
-    mean, duration = ((effects.mean, effects.duration) if effects.after is None
-                      else (np.swapaxes(effects.after.mean, 0, 1), effects.after.duration.T))
+    # [A, (P,) ...]: action-major, as the search scans the actions.
+    source = effects if effects.after is None else effects.after
+    mean, duration, kick, kick_cov = (np.asarray(getattr(source, f)) for f in ("mean", "duration", "kick", "kick_cov"))
+    if effects.after is not None:
+        mean, duration, kick, kick_cov = (np.swapaxes(v, 0, 1) for v in (mean, duration, kick, kick_cov))
     cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances)
     return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(mean),
-                      turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(effects.kick[:, 1]), duration=f32(duration),
-                      kick_distance=f32(effects.kick[:, 0]), path=f32(path_poses(mean)))
+                      turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(kick[..., 1]), duration=f32(duration),
+                      kick_distance=f32(kick[..., 0]), kick_sd=f32(np.sqrt(kick_cov[..., 1, 1])),
+                      path=f32(path_poses(mean)))
 
 
 def path_poses(mean) -> np.ndarray:
