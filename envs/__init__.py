@@ -5,7 +5,7 @@ kick in JAX (`nao/walk.py`, `nao/kick.py`, tuned parameters in `nao/walk_params.
 `nao/kick_params.json`), the motion controller that runs the planner's primitives (`nao/motion.py`),
 runners for MuJoCo's C engine (`nao/c_engine.py`) and MJX batches (`nao/mjx_engine.py`), the Brax
 environment (`nao/soccer.py`), the calibration of the planner's effect table (`nao/calibrate.py`,
-shipped as `nao/effects.json`), the execution of plans in full physics with the monitor
+shipped as the planner's `nao` table, `nao_plan/tables/nao.json`), the execution of plans in full physics with the monitor
 (`nao/execute.py`: `execute`, `Monitor`, `Execution`), and the cross-entropy method that tuned the
 motions (`cem.py`). It imports the planner's types; the planner never imports it.
 """
@@ -14,7 +14,7 @@ _EXECUTE = ("execute", "replay", "Monitor", "Execution", "Replay")
 
 
 def __getattr__(name):
-    # Imported on first use, so that importing the package (for the effect table, say) loads no physics.
+    # Imported on first use, so that importing the package loads no physics.
     if name in _EXECUTE:
         from nao_plan.envs.nao import execute as module
 

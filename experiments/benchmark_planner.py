@@ -5,7 +5,7 @@ machine's description to experiments/results/benchmark_planner/<device>.md and .
 On a CPU it asks JAX for one device per core (`nao_plan.use_cpu_cores`), as
 `nao-plan` does, and measures the largest batch on one device as well.
 
-    python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000]
+    python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import jax
 import numpy as np
 
 import nao_plan
+from nao_plan.effects import DEFAULT_TABLE, TABLES
 from nao_plan import PlannerConfig
 
 OUT = Path(__file__).parent / "results" / "benchmark_planner"
@@ -48,13 +49,15 @@ def main() -> None:
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
     ap.add_argument("--latency-calls", type=int, default=200)
     ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
+    ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES, help="the effect table (default: the planner's)")
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
-                                                      "pool": PlannerConfig.pool, "chunk": args.chunk}}
-    planner = nao_plan.Planner()
+                                                      "pool": PlannerConfig.pool, "chunk": args.chunk,
+                                                      "effects": args.effects}}
+    planner = nao_plan.Planner(args.effects)
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
     # One plan, after compile: a scenario whose optimal plan is deep (the paper's 10 s horizon, paper actions).
@@ -81,7 +84,7 @@ def main() -> None:
     runs = [(b, every) for b in batches] + ([(max(batches), first)] if len(every) > 1 else [])
     for b, devices in runs:
         part = scenarios.slice(0, b)
-        bench = nao_plan.Planner(config=PlannerConfig(chunk=min(b, args.chunk)), devices=devices)
+        bench = nao_plan.Planner(args.effects, PlannerConfig(chunk=min(b, args.chunk)), devices=devices)
         bench.warm_up(b)
         seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))
         key = f"{b}" if devices is every else f"{b} on one device"
@@ -118,7 +121,7 @@ def main() -> None:
                 "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
     for name, change in variants.items():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
-        p = nao_plan.Planner(config=PlannerConfig(pool=None, **change)).plan(part)
+        p = nao_plan.Planner(args.effects, PlannerConfig(pool=None, **change)).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),
                          "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),
@@ -127,11 +130,11 @@ def main() -> None:
     results["pruning"] = pruning
 
     OUT.mkdir(parents=True, exist_ok=True)
-    name = jax.devices()[0].device_kind.replace(" ", "_").lower()
+    name = jax.devices()[0].device_kind.replace(" ", "_").lower() + f"_{args.effects}"
     (OUT / f"{name}.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     m = results["machine"]
     lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, JAX devices {', '.join(m['devices'])}, "
-             f"jax {m['jax']}.", "",
+             f"jax {m['jax']}; paper action set, the `{args.effects}` effect table.", "",
              "| measurement | value |", "|---|---|",
              f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
              f"{results['one_plan']['p95_ms']:.2f} ms |",

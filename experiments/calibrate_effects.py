@@ -4,7 +4,7 @@ its sequels and provenance.
 
     python experiments/calibrate_effects.py [--actions full] [--rollouts 32] [--seed 0] [--out FILE]
 
-Writes the table (default envs/nao/effects.json, the table that ships: `calibrate.default_effects()`, the
+Writes the table (default nao_plan/tables/nao.json, the planner's default table `nao`: `named_table("nao")`, the
 command line's `--effects nao`) and experiments/results/calibrate_effects/effects.md: each primitive's
 calibrated effect against the analytic table's, and what each walk does after each predecessor.
 """

@@ -43,10 +43,13 @@ def main() -> None:
     ap.add_argument("--name", default="results", help="the results files' name")
     ap.add_argument("--goal-probability", type=float, default=EXECUTION_CONFIG.tolerances.goal_probability,
                     help="Tolerances.goal_probability of the plans (default: EXECUTION_CONFIG's)")
+    ap.add_argument("--heading", type=float, default=EXECUTION_CONFIG.tolerances.heading,
+                    help="Tolerances.heading (BallDir, rad) of the plans (default: EXECUTION_CONFIG's)")
     args = ap.parse_args()
     effects = nao_plan.EffectModel.load(args.effects)
     sets = args.sets.split(",")
-    tolerances = dataclasses.replace(EXECUTION_CONFIG.tolerances, goal_probability=args.goal_probability)
+    tolerances = dataclasses.replace(EXECUTION_CONFIG.tolerances, goal_probability=args.goal_probability,
+                                     heading=args.heading)
     planners = {name: nao_plan.Planner(effects, dataclasses.replace(EXECUTION_CONFIG, actions=name,
                                                                     tolerances=tolerances)) for name in sets}
     pool = nao_plan.random_scenarios(jax.random.key(args.seed), 20 * args.n, robot_distance=(0.3, 2.0),
@@ -78,7 +81,8 @@ def main() -> None:
     lines = [f"{len(chosen)} random scenarios (seed {args.seed}) that the {sets[0]} set plans, executed in MuJoCo's C "
              f"engine with the monitor; {meta['date']}, {meta['machine']}; effect table `{args.effects.name}` "
              f"(calibrated {meta['effects'].get('date', '?')}, {'with' if meta['sequels'] else 'without'} sequels); "
-             f"ball clearance {tolerances.ball_clearance} m, goal probability {tolerances.goal_probability}.",
+             f"ball clearance {tolerances.ball_clearance} m, goal probability {tolerances.goal_probability}, BallDir "
+             f"heading {tolerances.heading} rad.",
              "",
              "| action set | " + " | ".join(OUTCOMES) + " | re-plans per run | time to kick / planned (median, "
              "scored) |", "|---" * (len(OUTCOMES) + 3) + "|"]
