@@ -49,7 +49,8 @@ def main() -> None:
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
     ap.add_argument("--latency-calls", type=int, default=200)
     ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
-    ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES, help="the effect table (default: the planner's)")
+    ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
+                    help="the effect table (default: the planner's)")
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     batches = [int(b) for b in args.batches.split(",")]

@@ -113,7 +113,8 @@ MUTATIONS = (
              "if not kick and tol.ball_clearance > 0 and not walks_move_ball:", "if False:",
              ("test_search.py::test_walks_keep_off_the_ball_with_a_clearance",)),
     Mutation("kick: its spread ignored by the goal test", "nao_plan/propositions.py",
-             "caught &= goal_probability(bx, by, ux, uy, tx, ty, tol.target_radius, direction_sd) >= tol.goal_probability",
+             "caught &= goal_probability(bx, by, ux, uy, tx, ty, tol.target_radius, direction_sd) "
+             ">= tol.goal_probability",
              "caught &= True", ("test_propositions.py",)),
     Mutation("search: a scenario over its capacity", "nao_plan/layered/select.py",
              "limit = capacity - found.astype(jnp.int32)", "limit = capacity + 1 - found.astype(jnp.int32)",

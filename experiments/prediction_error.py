@@ -112,8 +112,8 @@ def main(argv=None) -> None:
     marginal_errors, sequel_errors = np.concatenate(marginal_errors), np.concatenate(sequel_errors)
     for e in (marginal_errors, sequel_errors):
         e[:, 2] = _wrap(e[:, 2])
-    end = lambda composed: np.concatenate([composed[:, :2] - poses[:, -1, :2], _wrap(composed[:, 2:] - poses[:, -1, 2:])],
-                                          1)
+    end = lambda composed: np.concatenate([composed[:, :2] - poses[:, -1, :2],
+                                           _wrap(composed[:, 2:] - poses[:, -1, 2:])], 1)
     result = {
         "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "date": time.strftime("%Y-%m-%d"),
         "chains": int(args.chains), "fell": int(fell.sum()), "steps": args.steps, "seed": args.seed,

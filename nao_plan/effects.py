@@ -146,6 +146,23 @@ def _check(condition: bool, field: str, allowed: str, got) -> None:
         raise ValueError(f"{field}: must be {allowed} (got {got!r})")
 
 
+def _freeze_arrays(table, prefix: str, shapes: dict) -> None:
+    """Each named field of the frozen `table` as a read-only float64 array of its shape, finite (else ValueError)."""
+    for field, shape in shapes.items():
+        value = np.array(getattr(table, field), dtype=np.float64)
+        _check(value.shape == shape, f"{prefix}.{field}", f"of shape {shape}", value.shape)
+        _check(bool(np.all(np.isfinite(value))), f"{prefix}.{field}", "finite", value)
+        value.setflags(write=False)
+        object.__setattr__(table, field, value)
+
+
+def _check_covariances(table, prefix: str) -> None:
+    for field in ("cov", "kick_cov"):
+        m = getattr(table, field)
+        ok = np.allclose(m, np.swapaxes(m, -1, -2)) and bool(np.all(np.linalg.eigvalsh(m) >= -1e-9))
+        _check(ok, f"{prefix}.{field}", "symmetric positive semi-definite", m)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class Sequels:
     """Each of A primitives' effect after each predecessor: row p < A after primitive p, row A (`STANDING_ROW`)
@@ -161,21 +178,12 @@ class Sequels:
 
     def __post_init__(self):
         a = self.mean.shape[1] if np.ndim(self.mean) == 3 else -1
-        shapes = {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a), "kick": (a + 1, a, 2),
-                  "kick_cov": (a + 1, a, 2, 2)}
-        for field, shape in shapes.items():
-            value = np.array(getattr(self, field), dtype=np.float64)
-            _check(value.shape == shape, f"effects.after.{field}", f"of shape {shape}", value.shape)
-            _check(bool(np.all(np.isfinite(value))), f"effects.after.{field}", "finite", value)
-            value.setflags(write=False)
-            object.__setattr__(self, field, value)
+        _freeze_arrays(self, "effects.after", {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a),
+                                               "kick": (a + 1, a, 2), "kick_cov": (a + 1, a, 2, 2)})
         _check(bool(np.all(self.duration > 0)), "effects.after.duration", "> 0 s", self.duration)
         _check(bool(np.all(np.abs(self.mean[..., 2]) < math.pi)), "effects.after.mean[..., 2]",
                "a heading change in (-pi, pi)", self.mean[..., 2])
-        for field in ("cov", "kick_cov"):
-            m = getattr(self, field)
-            ok = np.allclose(m, np.swapaxes(m, -1, -2)) and bool(np.all(np.linalg.eigvalsh(m) >= -1e-9))
-            _check(ok, f"effects.after.{field}", "symmetric positive semi-definite", m)
+        _check_covariances(self, "effects.after")
 
     @property
     def standing_row(self) -> int:
@@ -211,23 +219,14 @@ class EffectModel:
         for name, kind in zip(self.names, self.kinds):
             _check(kind in KINDS, f"effects.kinds[{name}]", f"one of {KINDS}", kind)
         _check("kick" in self.kinds, "effects.kinds", "holding at least one 'kick' (the goal needs one)", self.kinds)
-        shapes = {"duration": (a,), "mean": (a, 3), "cov": (a, 3, 3), "fall_rate": (a,),
-                  "kick": (a, 2), "kick_cov": (a, 2, 2)}
-        for field, shape in shapes.items():
-            value = np.array(getattr(self, field), dtype=np.float64)
-            _check(value.shape == shape, f"effects.{field}", f"of shape {shape}", value.shape)
-            _check(bool(np.all(np.isfinite(value))), f"effects.{field}", "finite", value)
-            value.setflags(write=False)
-            object.__setattr__(self, field, value)
+        _freeze_arrays(self, "effects", {"duration": (a,), "mean": (a, 3), "cov": (a, 3, 3), "fall_rate": (a,),
+                                         "kick": (a, 2), "kick_cov": (a, 2, 2)})
         _check(bool(np.all(self.duration > 0)), "effects.duration", "> 0 s", self.duration)
         _check(bool(np.all((self.fall_rate >= 0) & (self.fall_rate <= 1))), "effects.fall_rate", "in [0, 1]",
                self.fall_rate)
         _check(bool(np.all(np.abs(self.mean[:, 2]) < math.pi)), "effects.mean[:, 2]",
                "a heading change in (-pi, pi) per primitive", self.mean[:, 2])
-        for field in ("cov", "kick_cov"):
-            m = getattr(self, field)
-            ok = np.allclose(m, np.swapaxes(m, -1, -2)) and bool(np.all(np.linalg.eigvalsh(m) >= -1e-9))
-            _check(ok, f"effects.{field}", "symmetric positive semi-definite", m)
+        _check_covariances(self, "effects")
         is_kick = np.array([k == "kick" for k in self.kinds])
         _check(bool(np.all(self.kick[is_kick, 0] > 0)), "effects.kick[:, 0]", "> 0 m for every kick", self.kick)
         _check(bool(np.all(self.kick[~is_kick] == 0)), "effects.kick", "zero for primitives that are not kicks",

@@ -2,11 +2,11 @@
 
 Microseconds a node, so that a plan fits into a 20 ms control cycle.  A table with `Sequels` gives each action's
 effect after the node's last action (the root: the problem's `previous`, standing by default): a gather from the
-action's [P] row of numbers, where a table without them gives the scan's step scalars.  A kick's ball counts as
-reaching the target only if its path does so with `Tolerances.goal_probability` under the kick's direction spread.  Between the nodes' poses the robot is
-taken to hold the constant twist that produces the mean displacement (the path the obstacles are checked
-against).  A kick leaves the robot where it stands and sends the ball along the heading plus the kick's direction
-offset, for its travel distance; a ball whose path passes within the target's radius stops there.
+action's [P] row of numbers, where a table without them gives the scan's step scalars.  Between the nodes' poses
+the robot is taken to hold the constant twist that produces the mean displacement (the path the obstacles and the
+ball's clearance are checked against).  A kick leaves the robot where it stands and sends the ball along the
+heading plus the kick's direction offset, for its travel distance; a ball whose path passes within the target's
+radius, with `Tolerances.goal_probability` under the kick's direction spread, stops there.
 """
 
 from __future__ import annotations
