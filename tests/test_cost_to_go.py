@@ -15,21 +15,28 @@ from conftest import near_kick_scenarios, planner
 CASES = [("paper", "analytic", Tolerances()), ("full", "calibrated", EXECUTION_CONFIG.tolerances)]
 
 
-def _lookup(table, robot, ball, target):
-    """The table's (actions, seconds) for [N] states, in float32 as the search computes them."""
+def _lookup(table, robot, ball, target, row=None):
+    """The table's (actions, seconds) for [N] states of one row (None: standing), in float32 as the search computes
+    them."""
+    row = table.steps.shape[0] - 1 if row is None else row
+    steps, seconds = _lookup_rows(table, jnp.int32(row), *(jnp.asarray(a, jnp.float32) for a in (robot, ball, target)))
+    return np.asarray(steps), np.asarray(seconds)
 
+
+@jax.jit
+def _lookup_rows(table, row, robot, ball, target):
     def one(r, b, t):
         _, ux, uy = propositions.ball_to_target(b[0], b[1], t[0], t[1])
-        return cost_to_go.lookup(table, r[0], r[1], jnp.cos(r[2]), jnp.sin(r[2]), b[0], b[1], ux, uy)
+        return cost_to_go.lookup(table, r[0], r[1], jnp.cos(r[2]), jnp.sin(r[2]), b[0], b[1], ux, uy, row)
 
-    steps, seconds = jax.jit(jax.vmap(one))(*(jnp.asarray(a, jnp.float32) for a in (robot, ball, target)))
-    return np.asarray(steps), np.asarray(seconds)
+    return jax.vmap(one)(robot, ball, target)
 
 
 @pytest.mark.parametrize("actions,table,tolerances", CASES, ids=[f"{a}-{t}" for a, t, _ in CASES])
 def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(actions, table, tolerances):
     """At random continuous poses (near the ball, where the table is finest) and their successors by every walking
-    primitive: the consistency that value iteration over widened cells guarantees, and admissibility rests on."""
+    primitive after every predecessor (each a row of the table): the consistency that value iteration over widened
+    cells guarantees, and admissibility rests on."""
     chosen = planner(table, actions=actions, tolerances=tolerances)
     cost = chosen.model.rules.bound.cost
     rng = np.random.default_rng(7)
@@ -37,17 +44,19 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     ball = np.zeros((n, 2))
     target = np.tile([3.0, 0.0], (n, 1))
     robot = np.concatenate([rng.uniform(-2.5, 2.5, (n, 2)), rng.uniform(-np.pi, np.pi, (n, 1))], 1)
-    steps, seconds = _lookup(cost, robot, ball, target)
     effects = chosen.effects
+    to_row = np.asarray(cost.row_of_action)
+    rows = {r: _lookup(cost, robot, ball, target, r) for r in range(cost.steps.shape[0])}
     checked = 0
     for a, kind in enumerate(effects.kinds):
         if kind == "kick":
             continue
         # Every displacement the walk may make: after each predecessor, where the table has sequels.
         for row, (dx, dy, dth) in enumerate(effects.means()[a]):
+            steps, seconds = rows[row]
             c, s = np.cos(robot[:, 2]), np.sin(robot[:, 2])
             after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
-            next_steps, next_seconds = _lookup(cost, after, ball, target)
+            next_steps, next_seconds = _lookup(cost, after, ball, target, int(to_row[a]))
             on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
             assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), (effects.names[a], row)
             assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), (
@@ -60,7 +69,8 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     phi = rng.uniform(-tolerances.heading, tolerances.heading, n)
     kick_pose = np.stack([-(np.cos(phi) * ahead - np.sin(phi) * left), -(np.sin(phi) * ahead + np.cos(phi) * left),
                           phi], 1)
-    assert np.all(_lookup(cost, kick_pose, ball, target)[0] == 1)
+    for row in rows:
+        assert np.all(_lookup(cost, kick_pose, ball, target, row)[0] == 1)
 
 
 @pytest.mark.parametrize("actions,table,tolerances,depth", [c + (d,) for c, d in zip(CASES, (5, 3))],

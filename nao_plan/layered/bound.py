@@ -124,10 +124,11 @@ def _turns_mod(angle):
     return angle - (2 * jnp.pi) * jnp.floor(angle * (0.5 / jnp.pi))
 
 
-def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, ha, dr, tg):
+def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, ha, dr, tg, row=None):
     """Admissible lower bound (int32 scalar) on the actions, kick included, from a node: the robot at (x, y)
-    heading (c, s) = (cos, sin), the ball at (bx, by), (ux, uy) the unit vector from the ball to the target, and
-    the node's propositions HaBall, BallDir, BallTarg."""
+    heading (c, s) = (cos, sin), the ball at (bx, by), (ux, uy) the unit vector from the ball to the target, the
+    node's propositions HaBall, BallDir, BallTarg, and its row of the tabulated bound (`CostToGo.row_of_action` of
+    the action that led to it; None: standing)."""
     tol = options.tolerances
     h = jnp.int32(0)
     if options.time_bound:
@@ -167,7 +168,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
         stuck = ((distance > 0) & ~bound.can_move) | ((turn > 0) & ~bound.can_turn)
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
     if has_table(bound, options):
-        h = jnp.maximum(h, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[0])
+        h = jnp.maximum(h, lookup(bound.cost, x, y, c, s, bx, by, ux, uy, row)[0])
     if options.graphplan_bound:
         # The 8-entry table by selects, not a gather (cheaper per element on a CPU).
         level = bound.goal_level
@@ -187,9 +188,9 @@ def has_table(bound: Bound, options: SearchOptions) -> bool:
     return True
 
 
-def seconds_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, tg):
+def seconds_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, uy, tg, row=None):
     """Admissible lower bound (float32 scalar) on the seconds still needed from a node, kick included: the table's
-    (`cost_to_go`) where the model has one, else 0."""
+    (`cost_to_go`) where the model has one, else 0; `row` as for `actions_to_go`."""
     if not has_table(bound, options):
         return jnp.float32(0.0)
-    return jnp.where(tg, 0.0, lookup(bound.cost, x, y, c, s, bx, by, ux, uy)[1])
+    return jnp.where(tg, 0.0, lookup(bound.cost, x, y, c, s, bx, by, ux, uy, row)[1])

@@ -8,8 +8,9 @@ of such poses (u, v, phi) counts them, and sums their durations.  To stay a lowe
 not only its centre, each cell is a goal where any of its poses may be a kick pose, and a primitive takes a cell to
 every cell its poses may reach: the successor of the centre, widened by the cell's half-diagonal plus the
 primitive's chord times the cell's half-width in heading (the chord turns with the start heading).  A table with
-`Sequels` gives a walk one displacement per predecessor: its window then covers all of them (a relaxation that
-lets any walk follow any other, so the table stays a bound).  The value of a
+`Sequels` gives a walk one displacement per predecessor: the iteration then runs over (row, cell), a row per
+predecessor (the action that led to the node; standing), a walk taking a cell of row r by its displacement after r
+to its own row, and the search looks a successor up in the row of the action that made it.  The value of a
 cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds the
 truth.
 
@@ -54,16 +55,19 @@ class Grid:
         return 2 * self.extent / self.cells
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=("steps", "seconds", "kick_seconds"),
-                   meta_fields=("extent", "tolerances"))
+@functools.partial(jax.tree_util.register_dataclass,
+                   data_fields=("steps", "seconds", "kick_seconds", "row_of_action"), meta_fields=("extent", "tolerances"))
 @dataclasses.dataclass(frozen=True)
 class CostToGo:
     """The tables: lower bounds on the walking primitives and their time before the kick, per cell, for a kick zone
     and heading tolerance (static: a search with other tolerances must not use it)."""
 
-    steps: jax.Array  # [H, X, X] int8: H heading bins from -pi, X cells from -extent (u, then v)
-    seconds: jax.Array  # [H, X, X] float32: a lower bound on the walking time to a kick pose
+    steps: jax.Array  # [R, H, X, X] int8: R rows, H heading bins from -pi, X cells from -extent (u, then v)
+    seconds: jax.Array  # [R, H, X, X] float32: a lower bound on the walking time to a kick pose
     kick_seconds: jax.Array  # [] the shortest kick
+    # [A] int32: the row of a node that an action led to (with sequels, the action's own; a kick's and standing's
+    # the last row); without sequels one row, 0
+    row_of_action: jax.Array
     extent: float  # m
     tolerances: Tolerances
 
@@ -76,25 +80,42 @@ def _widen(values, window: int, width: int):
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
 
 
-def _iterate(groups: dict, goal, shape, cap: int):
-    """Value iteration from below: each iterate of a monotone Bellman operator started at 0 is a lower bound, so
-    the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4 `cap` rounds)."""
+def _iterate(walks: tuple, goal, grid_arrays, shape, cap: int):
+    """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
+    lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
+    `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R]."""
+    nh, n, _ = shape
+    u, v, c, s, extent, h, kick_centre, kick_disc, longest, top_speed = grid_arrays
+    bins = jnp.arange(nh, dtype=jnp.int32)[:, None, None]
+
+    def successor(dx, dy, lo, reach, window):
+        """Each cell's centre moved by (dx, dy) in its heading's frame: the flat index of its cell (its heading bin
+        shifted by `lo`), whether the window of `window` cells around it stays on the grid, and the off-grid bounds."""
+        su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
+        i = jnp.floor((su + extent) / h).astype(jnp.int32)
+        j = jnp.floor((sv + extent) / h).astype(jnp.int32)
+        k = (bins + lo) % nh
+        index = ((k * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)).reshape(-1)
+        inside = ((i >= window) & (i < n - window) & (j >= window) & (j < n - window)).reshape(-1)
+        gap = jnp.maximum(jnp.hypot(su + kick_centre, sv) - kick_disc - reach, 0.0).reshape(-1)
+        return index, inside, jnp.ceil(gap / longest - 1e-6), gap / top_speed
 
     def bellman(values):
-        steps, seconds = values
+        steps, seconds = values  # [R, M]
         best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
-        for (window, width), moves in groups.items():
-            wide_steps = _widen(steps.reshape(shape), window, width)
-            wide_seconds = _widen(seconds.reshape(shape), window, width)
+        for (window, width, to_row, duration), pairs in walks:
+            wide_steps = _widen(steps[to_row].reshape(shape), window, width)
+            wide_seconds = _widen(seconds[to_row].reshape(shape), window, width)
 
-            def one(best, move):
-                index, inside, off_steps, off_seconds, duration = move
+            def one(best, pair):
+                row, dx, dy, lo, reach = pair
+                index, inside, off_steps, off_seconds = successor(dx, dy, lo, reach, window)
                 at_steps, at_seconds = wide_steps[index], wide_seconds[index]
-                return (jnp.minimum(best[0], 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps))),
-                        jnp.minimum(best[1], duration + jnp.where(inside, at_seconds,
-                                                                  jnp.minimum(at_seconds, off_seconds)))), None
+                new_steps = 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps))
+                new_seconds = duration + jnp.where(inside, at_seconds, jnp.minimum(at_seconds, off_seconds))
+                return (best[0].at[row].min(new_steps), best[1].at[row].min(new_seconds)), None
 
-            (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), moves)
+            (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), pairs)
         return jnp.where(goal, 0.0, jnp.minimum(best_steps, cap)), jnp.where(goal, 0.0, best_seconds)
 
     def body(carry):
@@ -110,10 +131,12 @@ def _iterate(groups: dict, goal, shape, cap: int):
 
 
 def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float, tolerances: Tolerances,
-          grid: Grid = Grid()) -> CostToGo:
-    """The table for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
-    at the start; each walk any of its R, after one predecessor or another) and `durations` [W] s, and a kick of at
-    least `kick_seconds` that needs the ball in the zone of `tolerances` and the heading aligned."""
+          grid: Grid = Grid(), successor_rows=None) -> CostToGo:
+    """The tables for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
+    at the start; walk w after a node of row r, R rows: one per predecessor with sequels, else one) and `durations`
+    [W] s, walk w leading to row `successor_rows[w]` (default all 0), and a kick of at least `kick_seconds` that
+    needs the ball in the zone of `tolerances` and the heading aligned: [R, H, X, X], a row's value the bound from a
+    node of that row."""
     tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
     dh = 2 * math.pi / nh
     cap = MAX_DEPTH + 1  # "more than the deepest search"
@@ -129,62 +152,60 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     goal = ((ahead >= tol.kick_near - spread) & (ahead <= tol.kick_far + spread)
             & (np.abs(left) <= tol.kick_half_width + spread) & (np.abs(phi)[:, None, None] <= tol.heading + half_bin))
 
-    # Each primitive's successor cell of every cell (its centre's successor), the window around it that the
-    # successors of the cell's poses may reach, and bounds for successors off the grid: the distance to the disc
-    # of kick poses over the longest step (as `bound.actions_to_go` counts it) and over the top speed.
-    walks = np.asarray(displacements, np.float64)
+    # For each pair (row, walk): the successor of a cell's centre, the window around it that the successors of the
+    # cell's poses may reach (one window per walk, the widest of its rows), and bounds for successors off the grid:
+    # the distance to the disc of kick poses over the longest step (as `bound.actions_to_go` counts it) and over the
+    # top speed.  The successor cells are computed in float32 in the loop: the window takes a millimetre more.
+    walks = np.asarray(displacements, np.float64)  # [W, R, 3]
     durations = np.asarray(durations, np.float64)
+    rows = walks.shape[1]
+    successor_rows = np.zeros(len(walks), int) if successor_rows is None else np.asarray(successor_rows, int)
     length = np.hypot(walks[..., 0], walks[..., 1])  # [W, R]
     longest, top_speed = max(float(length.max()), 1e-6), max(float((length.max(1) / durations).max()), 1e-6)
-    moves = []
-    for means, seconds in zip(walks, durations):
-        # A walk's R displacements lie within `spread_xy` of the centre (dx, dy) of their box, and turn by
-        # dtheta_low ... dtheta_high; one window covers them all.
-        dx, dy = (means[:, :2].min(0) + means[:, :2].max(0)) / 2
-        spread_xy = float(np.hypot(means[:, 0] - dx, means[:, 1] - dy).max())
-        chord = float(np.hypot(means[:, 0], means[:, 1]).max())
-        reach = half_diagonal + chord * 2 * math.sin(half_bin / 2) + spread_xy
-        su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
-        i, j = np.floor((su + grid.extent) / h).astype(np.int64), np.floor((sv + grid.extent) / h).astype(np.int64)
-        # The heading bins the successors may fall in: k + lo ... k + lo + width - 1 for every bin k.
-        lo = int(np.floor((-half_bin + means[:, 2].min()) / dh + 0.5))
-        width = int(np.floor((half_bin + means[:, 2].max()) / dh + 0.5)) - lo + 1
-        window = int(math.ceil(reach / h))
-        # A window that crosses the grid's edge may hold poses off the grid: the off-grid bounds cover those.
-        inside = (i >= window) & (i < n - window) & (j >= window) & (j < n - window)
-        gap = np.maximum(np.hypot(su + tol.kick_centre, sv) - tol.kick_disc - reach, 0.0)
-        k = (np.arange(nh) + lo) % nh
-        index = ((k[:, None, None] * n + np.clip(i, 0, n - 1)) * n + np.clip(j, 0, n - 1)).astype(np.int32)
-        moves.append(((window, width), index.ravel(), inside.ravel(),
-                      np.ceil(gap / longest - 1e-6).ravel().astype(np.float32),
-                      (gap / top_speed).ravel().astype(np.float32), np.float32(seconds)))
-
-    groups = {}  # the moves by the shape of their window, each group widened once per iteration
-    for shape, *arrays in moves:
-        groups.setdefault(shape, []).append(arrays)
-    groups = {shape: tuple(jnp.asarray(np.stack(column)) for column in zip(*rows)) for shape, rows in groups.items()}
-    goal = jnp.asarray(goal.ravel())
+    reach = half_diagonal + length * 2 * math.sin(half_bin / 2)  # [W, R]
+    lo = np.floor((-half_bin + walks[..., 2]) / dh + 0.5).astype(np.int32)
+    # The heading bins a pair's successors may fall in: k + lo ... k + lo + width - 1 for every bin k.
+    width = (np.floor((half_bin + walks[..., 2]) / dh + 0.5).astype(np.int32) - lo + 1).max(1)
+    window = np.ceil((reach.max(1) + 1e-3) / h).astype(int)
+    f32 = lambda a: jnp.asarray(a, jnp.float32)
+    per_walk = tuple(
+        ((int(window[w]), int(width[w]), int(successor_rows[w]), float(durations[w])),
+         (jnp.arange(rows, dtype=jnp.int32), f32(walks[w, :, 0]), f32(walks[w, :, 1]), jnp.asarray(lo[w]),
+          f32(reach[w])))
+        for w in range(len(walks)))
+    grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(grid.extent), float(h), float(tol.kick_centre),
+                   float(tol.kick_disc), longest, top_speed)
+    goal = jnp.asarray(np.broadcast_to(goal.ravel(), (rows, goal.size)))
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
-    iterate = jax.jit(_iterate, static_argnames=("shape", "cap")).lower(groups, goal, shape=(nh, n, n), cap=cap)
-    steps, seconds = iterate.compile({"xla_backend_optimization_level": 3})(groups, goal)
-    steps, seconds = np.asarray(steps).reshape(nh, n, n), np.asarray(seconds).reshape(nh, n, n)
+    statics = dict(walks_static=tuple(w for w, _ in per_walk))
+    pairs = tuple(p for _, p in per_walk)
+    run = lambda pairs, goal: _iterate(tuple(zip(statics["walks_static"], pairs)), goal, grid_arrays,
+                                       (nh, n, n), cap)
+    steps, seconds = jax.jit(run).lower(pairs, goal).compile({"xla_backend_optimization_level": 3})(pairs, goal)
+    steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
     return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
-                    kick_seconds=jnp.float32(kick_seconds - _EPS),
+                    kick_seconds=jnp.float32(kick_seconds - _EPS), row_of_action=jnp.zeros(0, jnp.int32),
                     extent=float(grid.extent), tolerances=tolerances)
 
 
 def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) -> CostToGo | None:
-    """`build` for an effect table's walking primitives and its shortest kick (None if it has no walk), cached in
-    the process and in `cache_dir()`: planners of one table and tolerances share it (seconds to build)."""
+    """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
+    predecessor) and its shortest kick (None if it has no walk), cached in the process and in `cache_dir()`: planners
+    of one table and tolerances share it (seconds to build)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
     means = effects.means()[walking]  # [W, R, 3]
     walks = np.concatenate([means, np.broadcast_to(effects.duration[walking, None, None], means.shape[:2] + (1,))], 2)
     kicks = effects.duration[~walking] if effects.after is None else effects.after.duration[:, ~walking]
-    return _cached(walks.tobytes(), walks.shape, float(kicks.min()), tolerances, grid)
+    if effects.after is None:
+        rows = np.zeros(effects.num_actions, np.int32)
+    else:  # a walk leads to its own row, a kick to the standing row
+        rows = np.array([a if walk else effects.num_actions for a, walk in enumerate(walking)], np.int32)
+    table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), float(kicks.min()), tolerances, grid)
+    return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
 
 
 def cache_dir() -> Path | None:
@@ -196,10 +217,12 @@ def cache_dir() -> Path | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, grid: Grid) -> CostToGo:
+def _cached(data: bytes, shape, successor_rows: bytes, kick_seconds: float, tolerances: Tolerances,
+            grid: Grid) -> CostToGo:
     walks = np.frombuffer(data, np.float64).reshape(shape)  # [W, R, 4]: displacements and durations
+    rows = np.frombuffer(successor_rows, np.int32)
     # The key holds this module's source: a table built by other code is never read back.
-    key = hashlib.sha256(b"".join([data, repr((shape, kick_seconds, tolerances, grid)).encode(),
+    key = hashlib.sha256(b"".join([data, successor_rows, repr((shape, kick_seconds, tolerances, grid)).encode(),
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
     folder = cache_dir()
     path = None if folder is None else folder / f"cost_to_go_{key}.npz"
@@ -207,11 +230,11 @@ def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, gri
         try:
             with np.load(path) as saved:
                 return CostToGo(steps=jnp.asarray(saved["steps"]), seconds=jnp.asarray(saved["seconds"]),
-                                kick_seconds=jnp.float32(saved["kick_seconds"]), extent=float(grid.extent),
-                                tolerances=tolerances)
+                                kick_seconds=jnp.float32(saved["kick_seconds"]), row_of_action=jnp.zeros(0, jnp.int32),
+                                extent=float(grid.extent), tolerances=tolerances)
         except (OSError, KeyError, ValueError):
             pass  # unreadable (a partial copy, say): built again and rewritten below
-    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid)
+    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid, rows)
     if path is not None:
         try:
             folder.mkdir(parents=True, exist_ok=True)
@@ -225,11 +248,13 @@ def _cached(data: bytes, shape, kick_seconds: float, tolerances: Tolerances, gri
     return table
 
 
-def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy):
+def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy, row=None):
     """The tables' bounds for the robot at (x, y) heading (c, s), the ball at (bx, by) and (ux, uy) the unit vector
-    from the ball to the target: the actions (int32) and the seconds (float32) still needed, kick included; the
-    kick alone off the grid."""
-    nh, n = table.steps.shape[0], table.steps.shape[1]
+    from the ball to the target, the node in `row` (`CostToGo.row_of_action` of the action that led to it; None:
+    the last row, standing): the actions (int32) and the seconds (float32) still needed, kick included; the kick
+    alone off the grid."""
+    rows, nh, n = table.steps.shape[0], table.steps.shape[1], table.steps.shape[2]
+    row = rows - 1 if row is None else row
     dx, dy = x - bx, y - by
     u, v = dx * ux + dy * uy, -dx * uy + dy * ux
     phi = geometry.atan2_fast(s * ux - c * uy, c * ux + s * uy)
@@ -238,7 +263,7 @@ def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy):
     j = jnp.floor((v + table.extent) * inv_cell).astype(jnp.int32)
     k = jnp.floor((phi + jnp.pi) * (nh / (2 * jnp.pi))).astype(jnp.int32)
     inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
-    flat = (jnp.clip(k, 0, nh - 1) * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)
+    flat = ((row * nh + jnp.clip(k, 0, nh - 1)) * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)
     steps = jnp.where(inside, table.steps.reshape(-1)[flat].astype(jnp.int32), 0)
     seconds = jnp.where(inside, table.seconds.reshape(-1)[flat], 0.0)
     return steps + 1, seconds + table.kick_seconds

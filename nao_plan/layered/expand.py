@@ -55,7 +55,7 @@ class Expansion(NamedTuple):
 
 def _action_rules(rules: Rules) -> dict:
     """The rules per action, [A] each, split by proposition so that every array of the scan's step is [N]."""
-    rows = dict(is_kick=rules.is_kick)
+    rows = dict(is_kick=rules.is_kick, index=jnp.arange(rules.is_kick.shape[0], dtype=jnp.int32))
     for p in range(rules.pre_mask.shape[1]):
         rows[f"pre_mask{p}"], rows[f"pre_value{p}"] = rules.pre_mask[:, p], rules.pre_value[:, p]
         rows[f"eff_code{p}"] = rules.eff_code[:, p]
@@ -106,12 +106,14 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
         end = jnp.stack([succ.ball_x, succ.ball_y], -1)
         ball_gaps = jax.vmap(jax.vmap(geometry.segment_distance, (None, None, 0)))(start, end, jnp.stack([ox, oy], -1))
         allowed &= jnp.all(~active | (ball_gaps > radius + tol.ball_radius), 1)
-    bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11)(
+    # The successor's row of the tabulated bound: the action's (with sequels, what its next walk follows).
+    row = rules.bound.cost.row_of_action[act["index"]] if has_table(rules.bound, options) else None
+    bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11 + (None,))(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1],
-        to_target[2], *new_props)
-    seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9)(
+        to_target[2], *new_props, row)
+    seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9 + (None,))(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1], to_target[2],
-        new_props[2]) if has_table(rules.bound, options) else None
+        new_props[2], row) if has_table(rules.bound, options) else None
     estimate = (heuristic.actions_estimate(rules.pace, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y,
                                            to_target[1], to_target[2], new_props[2]) if options.beam else None)
     return new_props, allowed, bound, seconds, estimate
