@@ -193,7 +193,8 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
 def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) -> CostToGo | None:
     """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
     predecessor) and its shortest kick (None if it has no walk), cached in the process and in `cache_dir()`: planners
-    of one table and tolerances share it (seconds to build)."""
+    of one table and tolerances share it (seconds to build; with sequels 7 s for the paper set and 46 s for the full
+    set on a 2-core CPU)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
