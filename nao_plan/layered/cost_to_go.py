@@ -178,10 +178,8 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     goal = jnp.asarray(np.broadcast_to(goal.ravel(), (rows, goal.size)))
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
-    statics = dict(walks_static=tuple(w for w, _ in per_walk))
-    pairs = tuple(p for _, p in per_walk)
-    run = lambda pairs, goal: _iterate(tuple(zip(statics["walks_static"], pairs)), goal, grid_arrays,
-                                       (nh, n, n), cap)
+    statics, pairs = tuple(w for w, _ in per_walk), tuple(p for _, p in per_walk)
+    run = lambda pairs, goal: _iterate(tuple(zip(statics, pairs)), goal, grid_arrays, (nh, n, n), cap)
     steps, seconds = jax.jit(run).lower(pairs, goal).compile({"xla_backend_optimization_level": 3})(pairs, goal)
     steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
