@@ -230,6 +230,8 @@ class Planner:
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
         (the wide pass otherwise compiles the first time a scenario needs it)."""
+        if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool) and batch_size >= 1):
+            raise ValueError(f"batch_size: must be an integer >= 1 (got {batch_size!r})")
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
         for k, pool in enumerate(self._passes(batch_size)):
             fn, size = self._call(batch_size, pool, second=k > 0)

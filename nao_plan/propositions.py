@@ -51,7 +51,7 @@ class Tolerances:
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"tolerances.{f.name}: must be a finite number >= 0 (got {v!r})")
         if not self.kick_near < self.kick_far:
             raise ValueError(f"tolerances.kick_far: must be > kick_near={self.kick_near} (got {self.kick_far})")

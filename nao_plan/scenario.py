@@ -38,6 +38,8 @@ class Field:
 
 
 def _floats(name: str, value, n: int) -> tuple[float, ...]:
+    if isinstance(value, (str, bytes)):  # a string iterates as characters: "123" is not (1, 2, 3)
+        raise ValueError(f"{name}: must be {n} numbers, not a string (got {value!r})")
     try:
         out = tuple(float(v) for v in value)
     except (TypeError, ValueError):
@@ -192,8 +194,11 @@ def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5
     the annulus hardly touches it; that scenario keeps its first draw, clipped
     onto the field).
     """
-    if not (isinstance(n, int) and n >= 1):
+    if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1):
         raise ValueError(f"n: must be an integer >= 1 (got {n!r})")
+    n = int(n)
+    if not (isinstance(key, jax.Array) and (jnp.issubdtype(key.dtype, jax.dtypes.prng_key) or key.shape == (2,))):
+        raise ValueError(f"key: must be a JAX random key, e.g. jax.random.key(0) (got {type(key).__name__})")
     for name, (lo, hi) in (("robot_distance", robot_distance), ("target_distance", target_distance)):
         if not (0 <= lo <= hi):
             raise ValueError(f"{name}: must be (low, high) with 0 <= low <= high (got {(lo, hi)})")

@@ -79,3 +79,20 @@ def test_an_obstacle_of_radius_zero_is_refused_not_taken_as_padding():
     with pytest.raises(ValueError, match=r"obstacles\[1\]: radius"):
         Scenario(robot=(0.0, 0.0, 0.0), ball=(1.0, 0.0), target=(5.0, 0.0),
                  obstacles=((2.0, 2.0, 0.3), (3.0, -2.0, 0.0)))
+
+
+def test_hostile_arguments_are_refused_naming_the_field(planner):
+    with pytest.raises(ValueError, match="robot: must be 3 numbers, not a string"):
+        Scenario(robot="123", ball=(0.0, 0.0), target=(3.0, 0.0))
+    with pytest.raises(ValueError, match="key: must be a JAX random key"):
+        nao_plan.random_scenarios(0, 3)
+    with pytest.raises(ValueError, match="tolerances.heading"):
+        nao_plan.Tolerances(heading=True)
+    with pytest.raises(ValueError, match="batch_size: must be an integer >= 1"):
+        planner.warm_up(-3)
+    with pytest.raises(ValueError, match="effects: must be an EffectModel or one of"):
+        nao_plan.Planner("nope")
+    with pytest.raises(ValueError, match="previous: must be None"):
+        planner.plan(Scenario(**BASE), previous="moonwalk")
+    # A numpy integer is an integer; a legacy key is a key.
+    assert len(nao_plan.random_scenarios(jax.random.PRNGKey(1), np.int64(3))) == 3
