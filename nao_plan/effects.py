@@ -165,8 +165,8 @@ def _check_covariances(table, prefix: str) -> None:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Sequels:
-    """Each of A primitives' effect after each predecessor: row p < A after primitive p, row A (`STANDING_ROW`)
-    from standing.  A kick ends standing, so a kick's row is the standing row."""
+    """Each of A primitives' effect after each predecessor: row p < A after primitive p, row A (`standing_row`)
+    from standing.  A kick ends standing, so a kick's row is the standing row (`of_rows` copies it there)."""
 
     mean: np.ndarray  # [A + 1, A, 3] dx, dy (m), dtheta (rad) in the robot frame at the primitive's start
     cov: np.ndarray  # [A + 1, A, 3, 3]
@@ -184,6 +184,16 @@ class Sequels:
         _check(bool(np.all(np.abs(self.mean[..., 2]) < math.pi)), "effects.after.mean[..., 2]",
                "a heading change in (-pi, pi)", self.mean[..., 2])
         _check_covariances(self, "effects.after")
+
+    @classmethod
+    def of_rows(cls, fields: dict, kinds) -> "Sequels":
+        """The sequels of arrays [A + 1, A, ...] by field whose kicks' rows are yet unfilled: they get the standing
+        row's (a kick ends standing)."""
+        a = len(kinds)
+        for k in [i for i in range(a) if kinds[i] == "kick"]:
+            for values in fields.values():
+                values[k] = values[a]
+        return cls(**fields)
 
     @property
     def standing_row(self) -> int:
@@ -349,10 +359,7 @@ def _sequels_of_json(marginal: EffectModel, prims: list) -> Sequels:
                 except (TypeError, ValueError) as err:
                     raise ValueError(f"effects.primitives[{i}].after.{pred}.{field}: must be numbers of shape "
                                      f"{values.shape[2:]} ({err})") from None
-    for k in [i for i in range(a) if marginal.kinds[i] == "kick"]:  # a kick ends standing
-        for values in fields.values():
-            values[k] = values[a]
-    return Sequels(**fields)
+    return Sequels.of_rows(fields, marginal.kinds)
 
 
 def action_set(name_or_names) -> tuple[str, ...]:

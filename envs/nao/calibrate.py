@@ -200,10 +200,7 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
                 travel = np.array([r["kick"] for r in pair])
                 after["kick"][row, i], after["kick_cov"][row, i] = travel.mean(0), np.cov(travel.T)
                 after["duration"][row, i] = np.mean([r["duration"] for r in pair])
-    for k in [i for i in range(a) if kinds[i] == "kick"]:  # a kick ends standing: its row is standing's
-        for values in after.values():
-            values[k] = values[a]
     return EffectModel(names=names, kinds=kinds, duration=duration, mean=mean, cov=cov, fall_rate=fall_rate,
                        kick=kick, kick_cov=kick_cov,
                        provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())),
-                       after=Sequels(**after))
+                       after=Sequels.of_rows(after, kinds))

@@ -199,10 +199,8 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) 
     means = effects.means()[walking]  # [W, R, 3]
     walks = np.concatenate([means, np.broadcast_to(effects.duration[walking, None, None], means.shape[:2] + (1,))], 2)
     kicks = effects.duration[~walking] if effects.after is None else effects.after.duration[:, ~walking]
-    if effects.after is None:
-        rows = np.zeros(effects.num_actions, np.int32)
-    else:  # a walk leads to its own row, a kick to the standing row
-        rows = np.array([a if walk else effects.num_actions for a, walk in enumerate(walking)], np.int32)
+    # A node's row: without sequels the one row; with them its action's (`EffectModel.row`: a kick's is standing's).
+    rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
     table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), float(kicks.min()), tolerances, grid)
     return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
 
