@@ -70,7 +70,8 @@ def main(argv=None) -> None:
              f"{provenance['machine']}, {provenance['date']}, {provenance['seconds']} s)", "",
              "Mean displacement over the primitive in the robot frame at its start, pooled over the predecessors "
              "(analytic table in brackets), its standard deviations, the fall rate and the duration; for the kick "
-             "the ball's travel and direction from the heading.", "",
+             "the ball's travel and direction from the line from the ball to the target it aimed at, and the "
+             "robot's displacement in the frame facing along that line.", "",
              "| primitive | dx m | dy m | dtheta rad | sd (dx, dy, dtheta) | fall rate | duration s | ball m | "
              "ball dir rad |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -88,7 +89,7 @@ def main(argv=None) -> None:
     preds = effects.predecessors()
     lines += ["", "## After each predecessor", "",
               "Each primitive's mean displacement after each predecessor, as `dx, dy, dtheta` (m, m, rad; the kick: "
-              "its duration in s, approach included, and the ball's direction from the heading at its start, mean ± "
+              "its duration in s, approach included, and the ball's direction from the line to its target, mean ± "
               "sd). Rows: the primitive; columns: what came before it.", "",
               "| primitive | " + " | ".join(preds) + " |", "|---|" + "---|" * len(preds)]
     for i, name in enumerate(names):

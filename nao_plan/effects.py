@@ -5,7 +5,11 @@ displacement of the robot in its own frame at the start of the primitive
 (x forward, y left, theta counter-clockwise), the covariance of that
 displacement, the fraction of executions that fell, and the duration.  A kick
 also moves the ball: `kick` holds the mean travel distance of the ball and the
-mean offset of its direction from the robot's heading.
+mean offset of its direction from the kick's reference direction (`kick_aim`):
+the robot's heading at the kick's start ('heading', the paper's kick), or the
+line from the ball to the target ('target': the robot turns to aim during its
+approach, and the robot's displacement over the kick is then in the frame of
+its start position facing along that line).
 
 Two sources fill the table: `analytic_effects` (a unicycle model with the
 speeds documented in `PRIMITIVES`) and the physics calibration in
@@ -19,11 +23,12 @@ table may also hold each primitive's effect after each predecessor (`Sequels`):
 the planner then composes a plan from the effects of its pairs, the first from
 standing.  The marginal fields stay what the primitive does after any predecessor.
 
-File format (JSON, ``"format": "nao_plan.effects/2"``; ``/1`` files, without
-``after``, still load)::
+File format (JSON, ``"format": "nao_plan.effects/3"``; ``/1`` files, without
+``after``, and ``/2`` files, without ``kick_aim``, still load: their kicks are 'heading')::
 
-    {"format": "nao_plan.effects/2",
+    {"format": "nao_plan.effects/3",
      "provenance": {"source": "...", ...},          # free-form strings
+     "kick_aim": "heading" | "target",
      "primitives": [
         {"name": "straight", "kind": "straight", "duration": 1.0,
          "mean": [dx, dy, dtheta], "cov": [[3x3]], "fall_rate": 0.0,
@@ -44,8 +49,9 @@ from pathlib import Path
 
 import numpy as np
 
-FORMAT = "nao_plan.effects/2"
-READABLE_FORMATS = ("nao_plan.effects/1", FORMAT)
+FORMAT = "nao_plan.effects/3"
+READABLE_FORMATS = ("nao_plan.effects/1", "nao_plan.effects/2", FORMAT)
+KICK_AIMS = ("heading", "target")  # what a kick's direction (and its displacement) is relative to
 STANDING = "standing"  # the predecessor of a plan's first primitive: the robot starts standing
 TABLES_DIR = Path(__file__).parent / "tables"
 # The named effect tables: the calibration of the shipped NAO (written by experiments/calibrate_effects.py), the
@@ -220,9 +226,11 @@ class EffectModel:
     kick_cov: np.ndarray  # [A, 2, 2]
     provenance: tuple[tuple[str, str], ...] = ()
     after: Sequels | None = None  # the effects of pairs; None: a primitive does the same whatever came before
+    kick_aim: str = "heading"  # one of KICK_AIMS: the kick's reference direction (see the module's docstring)
 
     def __post_init__(self):
         a = len(self.names)
+        _check(self.kick_aim in KICK_AIMS, "effects.kick_aim", f"one of {KICK_AIMS}", self.kick_aim)
         _check(a >= 1, "effects.names", "at least one primitive", self.names)
         _check(len(set(self.names)) == a, "effects.names", "unique", self.names)
         _check(len(self.kinds) == a, "effects.kinds", f"one kind per primitive ({a})", len(self.kinds))
@@ -272,7 +280,7 @@ class EffectModel:
             names=names, kinds=tuple(self.kinds[i] for i in idx), duration=self.duration[idx],
             mean=self.mean[idx], cov=self.cov[idx], fall_rate=self.fall_rate[idx], kick=self.kick[idx],
             kick_cov=self.kick_cov[idx], provenance=self.provenance,
-            after=None if self.after is None else self.after.select(idx))
+            after=None if self.after is None else self.after.select(idx), kick_aim=self.kick_aim)
 
     def means(self) -> np.ndarray:
         """[A, R, 3] every mean displacement of each primitive: after each predecessor (R = A + 1) with sequels,
@@ -301,7 +309,7 @@ class EffectModel:
                 p["after"] = {pred: {f: np.asarray(getattr(self.after, f)[self.row(pred), i]).tolist() for f in fields}
                               for pred in self.predecessors()}
             prims.append(p)
-        return {"format": FORMAT, "provenance": dict(self.provenance), "primitives": prims}
+        return {"format": FORMAT, "provenance": dict(self.provenance), "kick_aim": self.kick_aim, "primitives": prims}
 
     @classmethod
     def from_json(cls, data: dict) -> "EffectModel":
@@ -324,7 +332,8 @@ class EffectModel:
             names=tuple(p["name"] for p in prims), kinds=tuple(p["kind"] for p in prims),
             duration=column("duration"), mean=column("mean"), cov=column("cov"), fall_rate=column("fall_rate"),
             kick=column("kick"), kick_cov=column("kick_cov"),
-            provenance=tuple(sorted(data.get("provenance", {}).items())))
+            provenance=tuple(sorted(data.get("provenance", {}).items())),
+            kick_aim=data.get("kick_aim") if data["format"] == FORMAT else "heading")
         with_after = [isinstance(p, dict) and "after" in p for p in prims]
         if not any(with_after):
             return marginal

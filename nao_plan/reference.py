@@ -6,6 +6,8 @@ tests and the baseline of the benchmark.  No pruning but the model's own
 (preconditions, effects, obstacles), so it visits every node of the tree up to
 the optimal depth.  With a table's `Sequels` each action's effect is the one after
 the action before it (the first: after the scenario's `previous`, standing by default).
+A table whose robot aims its kicks (`EffectModel.kick_aim` 'target') has a kick's
+direction and displacement in the frame facing from the ball to the target.
 """
 
 from __future__ import annotations
@@ -75,6 +77,10 @@ class Reference:
         if any(state.props[p] != v for p, v in row.pre):
             return None
         x, y, th = state.pose
+        kick = self.effects.kinds[a] == "kick"
+        to_target = (scenario.target[0] - state.ball[0], scenario.target[1] - state.ball[1])
+        if kick and self.effects.kick_aim == "target" and to_target != (0.0, 0.0):
+            th = math.atan2(to_target[1], to_target[0])  # the aimed kick's frame: facing from the ball to the target
         c, s = math.cos(th), math.sin(th)
 
         def moved(d):
@@ -86,14 +92,14 @@ class Reference:
             if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
                    for ox, oy, r in scenario.obstacles):
                 return None
-        if self.effects.kinds[a] != "kick" and self.tol.ball_clearance > 0:  # the walk keeps off the ball
+        if not kick and self.tol.ball_clearance > 0:  # the walk keeps off the ball
             path = [(x, y)] + points
             gap = min(_segment_distance(p, q, state.ball) for p, q in zip(path, path[1:]))
             if gap < min(self.tol.ball_clearance, math.hypot(state.ball[0] - x, state.ball[1] - y)):
                 return None
         pose = moved(self.means[sequel][a])
         ball = state.ball
-        if self.effects.kinds[a] == "kick":
+        if kick:
             travel, offset = self.kicks[sequel][a]
             ball = self._kick(state.ball, th + offset, travel, scenario.target, self.kick_sds[sequel][a])
             if any(r > 0 and _segment_distance(state.ball, ball, (ox, oy)) <= r + self.tol.ball_radius

@@ -33,6 +33,9 @@ def test_jobs_are_reproducible_cover_every_pair_and_balls_lie_in_the_kick_zone()
             assert job.lead_ticks == 0 and job.lead_in == ""
         if job.name == "kick":
             assert tol.kick_near <= job.ball[0] <= tol.kick_far and abs(job.ball[1]) <= tol.kick_half_width
+            assert abs(job.aim) <= tol.heading  # the target anywhere a plan may kick towards
+        else:
+            assert job.aim == 0
 
 
 def test_walks_measure_their_commands_and_carry_their_predecessor_over(calibrated):
@@ -54,15 +57,20 @@ def test_walks_measure_their_commands_and_carry_their_predecessor_over(calibrate
     np.testing.assert_array_equal(after[effects.index("kick")], after[standing])
 
 
-def test_the_kick_sends_the_ball_along_the_heading(calibrated):
+def test_the_kick_sends_the_ball_along_the_line_to_its_target(calibrated):
+    """The robot aims during its approach: the ball's direction from the line to the target it aimed at is small and
+    spreads little (the shipped calibration: within 0.03 rad, sd 0.04-0.06 rad), whatever the aim."""
     effects, jobs, results = calibrated
+    assert effects.kick_aim == "target"
     k = effects.index("kick")
-    kicks = [r for j, r in zip(jobs, results) if j.name == "kick"]
-    assert effects.fall_rate[k] == 0 and sum(r["missed"] for r in kicks) <= 3
-    assert effects.kick[k, 0] >= 3.0 and abs(math.degrees(effects.kick[k, 1])) <= 15.0
+    kicks = [(j, r) for j, r in zip(jobs, results) if j.name == "kick"]
+    assert effects.fall_rate[k] == 0 and sum(r["missed"] for _, r in kicks) <= 3
+    assert effects.kick[k, 0] >= 3.0 and abs(effects.kick[k, 1]) <= 0.1
+    assert all(abs(r["kick"][1]) <= 0.2 for _, r in kicks if not r["missed"])
+    assert max(abs(j.aim) for j, r in kicks if not r["missed"]) > 0.1  # kicks that turned to their aims among them
     shortest = kick.duration(kick.default_params())
     assert effects.after.duration[:, k].min() > shortest  # the approach comes first
-    assert all(r["ball_at_rest"] for r in kicks if not r["missed"])
+    assert all(r["ball_at_rest"] for _, r in kicks if not r["missed"])
 
 
 def test_the_planner_plans_with_the_calibrated_table(calibrated, tmp_path):
@@ -72,14 +80,18 @@ def test_the_planner_plans_with_the_calibrated_table(calibrated, tmp_path):
     loaded = nao_plan.EffectModel.load(tmp_path / "effects.json")
     k = loaded.index("kick")
     distance, offset = loaded.after.kick[loaded.row(None), k]  # the first action follows standing
-    ball = np.array([0.25, 0.0])
-    rest = ball + distance * np.array([math.cos(offset), math.sin(offset)])
+    ball, line = np.array([0.25, 0.0]), 0.2  # the target 0.2 rad off the heading: the robot aims at it
+    target = ball + (distance + 0.5) * np.array([math.cos(line), math.sin(line)])
     planner = nao_plan.Planner(loaded, nao_plan.PlannerConfig(actions=None, depth=3))
-    plan = planner.plan(nao_plan.Scenario(robot=(0.0, 0.0, 0.0), ball=tuple(ball), target=tuple(rest + [0.5, 0.0])))
+    plan = planner.plan(nao_plan.Scenario(robot=(0.0, 0.0, 0.0), ball=tuple(ball), target=tuple(target)))
     assert plan.status == "planned" and plan.actions == ("kick",)
     assert plan.duration == pytest.approx(loaded.after.duration[loaded.row(None), k])
     along = np.asarray(plan.steps[-1].ball) - ball  # caught on the kick's line where it passes the target
-    assert abs(math.atan2(along[1], along[0]) - offset) < 1e-3
+    assert abs(math.atan2(along[1], along[0]) - (line + offset)) < 1e-3
+    # The robot ends in the frame facing along the line, moved by the kick's displacement.
+    dx, dy, dtheta = loaded.after.mean[loaded.row(None), k]
+    expected = (dx * math.cos(line) - dy * math.sin(line), dx * math.sin(line) + dy * math.cos(line), line + dtheta)
+    np.testing.assert_allclose(plan.steps[-1].pose, expected, atol=1e-4)
 
 
 def test_the_calibrated_table_ships_with_its_sequels():

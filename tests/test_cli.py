@@ -23,10 +23,11 @@ def test_plan_with_the_calibrated_table(capsys):
                      "--actions", "full", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     actions = [s["action"] for s in out["steps"]]
-    # The calibrated walk starts slower than the analytic 0.6 m a second (0.35 m from standing) and the kick takes
-    # its approach's time.
-    assert out["status"] == "planned" and actions[-1] == "kick" and actions.count("straight") >= 3
-    assert out["duration"] > len(actions) - 1 + 2.0
+    # The calibrated walk starts slower than the analytic 0.6 m a second (0.35 m from standing): more than the 3 s
+    # of straight walking the analytic table needs; and the kick takes its approach's time.
+    straight_seconds = sum(s["duration"] for s in out["steps"] if s["action"].startswith("straight"))
+    assert out["status"] == "planned" and actions[-1] == "kick" and straight_seconds > 3.0
+    assert out["duration"] > sum(s["duration"] for s in out["steps"][:-1]) + 2.0
     # The default table is the calibrated one; with the paper's left-only turns it has no plan from here: walking
     # from standing veers right (0.12 rad), and only a full turn to the left could align the robot again.
     assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0

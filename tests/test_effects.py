@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -91,8 +92,6 @@ def test_every_primitive_has_a_kind_the_relaxed_schema_covers():
 def _with_sequels(effects: EffectModel) -> EffectModel:
     """`effects` with made-up sequels: each primitive walks (1 + row / 10) times its mean after row's predecessor;
     a kick's row, as every kick's, is the standing row."""
-    import dataclasses
-
     from nao_plan.effects import Sequels
 
     a = effects.num_actions
@@ -129,6 +128,20 @@ def test_a_table_without_sequels_still_loads(tmp_path):
     data["format"] = "nao_plan.effects/1"
     back = EffectModel.from_json(data)
     assert back.after is None and back.means().shape == (6, 1, 3)
+
+
+def test_the_kick_aim_round_trips_and_older_formats_kick_along_the_heading(tmp_path):
+    aimed = dataclasses.replace(analytic_effects("paper"), kick_aim="target")
+    aimed.save(tmp_path / "effects.json")
+    assert EffectModel.load(tmp_path / "effects.json").kick_aim == "target"
+    data = aimed.to_json()
+    data["format"] = "nao_plan.effects/2"  # before the aim: its kicks went along the heading
+    assert EffectModel.from_json(data).kick_aim == "heading"
+    for bad in ("goal", None):
+        data = aimed.to_json()
+        data["kick_aim"] = bad
+        with pytest.raises(ValueError, match="effects.kick_aim: must be one of"):
+            EffectModel.from_json(data)
 
 
 @pytest.mark.parametrize("change,field", [

@@ -25,9 +25,9 @@ def test_a_plan_walks_up_to_the_ball_and_scores():
     plan = run.plans[0]
     assert plan.actions[-1] == "kick" and plan.status == "planned"
     assert run.outcome == "scored" and run.kicked_to_target
-    # The plan's predictions held: no re-plan; the physics took longer than planned, not wildly so.
+    # The plan's predictions held: no re-plan, and the physics took about the time planned.
     assert run.replans == 0, run.reasons
-    assert plan.duration < run.time_to_kick < 2 * plan.duration
+    assert abs(run.time_to_kick - plan.duration) < 0.25 * plan.duration
     np.testing.assert_allclose(run.base[0, :2], BEHIND_THE_BALL.robot[:2], atol=0.05)
     assert np.min(np.linalg.norm(run.ball - BEHIND_THE_BALL.target, axis=1)) <= 1.0
     assert len(run.time) == len(run.base) == len(run.ball)

@@ -132,9 +132,9 @@ def test_a_fall_ends_the_run():
 
 
 def test_a_kick_that_misses():
-    """The robot faces +x with the ball at its feet, the target 4 m to its left: the kick rolls the ball away from
-    the target, and the run ends when the ball rests."""
-    aside = Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(0.25, 4.0))
+    """The robot faces +x with the ball at its feet, the target 9.75 m ahead, beyond the kick's reach (about 6 m):
+    the ball rests short of it, and the run ends when the ball rests."""
+    aside = Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(10.0, 0.0))
     run = execute(aside, handmade(aside, [("kick", aside.robot, aside.target)]))
     assert run.outcome == "missed" and not run.kicked_to_target and math.isfinite(run.time_to_kick)
     assert run.ball[-1, 0] > 3.0 and np.min(np.linalg.norm(run.ball - aside.target, axis=1)) > 1.0

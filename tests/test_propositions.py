@@ -38,10 +38,15 @@ def test_a_likely_miss_is_no_goal():
 
 
 def test_the_planner_kicks_only_where_its_spread_allows():
-    """The calibrated table's kick spread (0.09 rad from standing): a target whose edge the mean path passes (0.8 m
-    off its centre, 4.6 m away: P = 0.68) is a goal at the default level and not at 0.8; the ball rests beyond it."""
+    """A kick along the heading with a direction spread of 0.09 rad (the calibrated kick's from standing before the
+    robot aimed its kicks): a target whose edge the mean path passes (0.8 m off its centre, 4.6 m away: P = 0.69) is a
+    goal at the default level and not at 0.8."""
+    analytic = nao_plan.analytic_effects("full")
+    kick_cov = analytic.kick_cov.copy()
+    kick_cov[analytic.index("kick")] = np.diag([0.0, 0.09 ** 2])
+    spread = dataclasses.replace(analytic, kick_cov=kick_cov)
     scenario = nao_plan.Scenario(robot=(-0.3, 0.0, 0.0), ball=(0.0, 0.0), target=(4.5, 0.8))
-    at = lambda level: nao_plan.plan(scenario, "nao", actions="full", depth=1,
+    at = lambda level: nao_plan.plan(scenario, spread, actions="full", depth=1,
                                      tolerances=dataclasses.replace(nao_plan.Tolerances(), goal_probability=level))
     assert at(0.5).actions == ("kick",)
     assert at(0.8).status == "no_plan"

@@ -110,8 +110,8 @@ def test_warm_up_compiles_every_pass():
     # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
     assert compiled() == {8: 1, 64: 1, "single": 1}
     # A second planner of the configuration compiles nothing, whatever its effect table's numbers (the nao table's
-    # marginal means: a table without sequels, as the analytic one).
-    marginal = dataclasses.replace(nao_plan.effects.named_table("nao"), after=None)
+    # marginal means: a table without sequels, its kicks along the heading, as the analytic one's).
+    marginal = dataclasses.replace(nao_plan.effects.named_table("nao"), after=None, kick_aim="heading")
     twin = nao_plan.Planner(marginal, fresh.config)
     twin.plan(near_ball_scenarios(72, 4))
     assert compiled() == {8: 1, 64: 1, "single": 1}

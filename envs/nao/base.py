@@ -3,6 +3,11 @@ rollouts of the physics-built search, the Brax environment).
 
 `Addresses.of(model)` holds where the legs' actuators, the gyro, the ball and the torso live in the scene's
 arrays; `torso_pose` and `fallen` read a state's `qpos` with numpy or jax.numpy alike (`xp`).
+
+A control tick's physics starts its constraint solver cold (`qacc_warmstart` zero) in every runner: the batch
+rollouts keep only the physical state (`mjSTATE_FULLPHYSICS`) between ticks, and with the scene's 4 solver
+iterations a warm start moves a 2 s walk's end by 1.6 cm and 9 mrad, so that a plan rolled out in a batch would not
+replay as it ran.
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ def run_walk(commands, params: walk.WalkParams | None = None, model: mujoco.MjMo
     state = walk.init(params)
     commands = np.asarray(commands, dtype=np.float32)
 
-    def controller(tick, gyro, seen_ball):
+    def controller(tick, gyro, sim):
         nonlocal state
         state, targets = _walk_control(params, state, commands[tick], gyro)
         return targets
@@ -76,7 +76,7 @@ def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, pa
     ball = np.asarray(kick.ball_spot(walk_params, params, left)) + np.asarray(ball_offset)
     left = np.array(left)
 
-    def controller(tick, gyro, seen_ball):
+    def controller(tick, gyro, sim):
         nonlocal state
         state, targets = _kick_control(params, walk_params, state, left, gyro)
         return targets
@@ -87,19 +87,21 @@ def run_kick(left: bool = True, ball_offset=(0.0, 0.0), seconds: float = 4.0, pa
 
 def run_actions(actions, ball: tuple[float, float], walk_params: walk.WalkParams | None = None,
                 kick_params: kick.KickParams | None = None, model: mujoco.MjModel | None = None,
-                push: tuple[float, np.ndarray] | None = None, stop_on_fall: bool = True):
+                push: tuple[float, np.ndarray] | None = None, stop_on_fall: bool = True,
+                target: tuple[float, float] | None = None):
     """Run `motion.control` with `actions` [T, 4] (forward m/s, left m/s, turn rad/s, kick; one row per
-    20 ms tick) from the standing pose, the ball at `ball` (x, y). Returns the trajectory and whether a
-    kick was under way after each tick [T]."""
+    20 ms tick) from the standing pose, the ball at `ball` (x, y), a kick aimed at `target` (x, y; None: at nothing,
+    `motion.NO_AIM`). Returns the trajectory and whether a kick was under way after each tick [T]."""
     walk_params = walk.default_params() if walk_params is None else walk_params
     kick_params = kick.default_params() if kick_params is None else kick_params
     state = motion.init(walk_params)
     actions = np.asarray(actions, dtype=np.float32)
     kicking = []
 
-    def controller(tick, gyro, seen_ball):
+    def controller(tick, gyro, sim):
         nonlocal state
-        state, targets = _motion_control(walk_params, kick_params, state, actions[tick], seen_ball, gyro)
+        aim = motion.NO_AIM if target is None else sim.aim(target)
+        state, targets = _motion_control(walk_params, kick_params, state, actions[tick], sim.seen_ball(), aim, gyro)
         kicking.append(bool(state.kicking))
         return targets
 
@@ -156,6 +158,10 @@ class Simulation:
         """The ball in the torso's yaw frame, as the motion controller takes it."""
         return np.asarray(motion.ball_in_robot_frame(self.torso(), self.ball))
 
+    def aim(self, target) -> float:
+        """The motion controller's aim at `target` (x, y): `motion.aim` of the robot and the ball as they are."""
+        return float(motion.aim(np.asarray(self.torso()), self.ball, np.asarray(target, float)))
+
     def fallen(self) -> bool:
         return fallen(self.data)
 
@@ -166,6 +172,7 @@ class Simulation:
         if push is not None:
             self.data.qvel[:3] += np.asarray(push) / a.torso_mass
         reading = np.zeros(3)
+        self.data.qacc_warmstart[:] = 0.0  # a cold start, as every runner's tick (`base`)
         for _ in range(a.substeps):
             mujoco.mj_step(self.model, self.data)
             reading += self.data.sensordata[a.gyro]
@@ -174,14 +181,13 @@ class Simulation:
 
 
 def _simulate(controller, targets, ticks: int, model, push, ball, stop_on_fall: bool) -> Trajectory:
-    """Run `controller(tick, gyro, seen_ball) -> leg targets [12]` for `ticks` control ticks from the
-    standing pose (legs at `targets`), the ball at `ball` (x, y) if given; `seen_ball` is the ball in the
-    torso's yaw frame."""
+    """Run `controller(tick, gyro, sim) -> leg targets [12]` for `ticks` control ticks from the standing pose
+    (legs at `targets`), the ball at `ball` (x, y) if given; `sim`: the `Simulation`, to be looked at."""
     sim = Simulation(targets, model, ball)
     times, bases, heights, balls, fell_at = [], [], [], [], math.nan
     for tick in range(ticks):
         t = (tick + 1) * constants.CONTROL_DT
-        targets = controller(tick, sim.gyro, sim.seen_ball())
+        targets = controller(tick, sim.gyro, sim)
         sim.tick(targets, push[1] if push is not None and t - constants.CONTROL_DT < push[0] <= t else None)
         x, y, yaw, height, _ = torso_pose(sim.data)
         times.append(t)

@@ -10,10 +10,12 @@ primitive; from standing, the primitive starts at once.  A walk's effect is the 
 primitive, in the robot frame at its start.
 
 A kick starts where its predecessor ended, with the ball put anywhere in the planner's kick zone
-(`nao_plan.Tolerances`) in that frame: the motion controller walks up to it and kicks; the kick's duration is the
-time until the controller has finished (approach included), its effect on the robot the displacement at that time,
-and the ball's travel the distance and direction (from the robot's heading at the start) at which the ball comes
-to rest, `KICK_SECONDS` after the kick was asked for.
+(`nao_plan.Tolerances`) in that frame and a target `TARGET_DISTANCE` beyond the ball in a direction anywhere within
+BallDir's tolerance of the heading (a plan kicks only so aligned): the motion controller walks up to the ball,
+turning to aim at the target, and kicks.  The kick's duration is the time until the controller has finished
+(approach included); its effect on the robot is the displacement at that time, and the ball's travel the distance
+and direction at which the ball comes to rest, `KICK_SECONDS` after the kick was asked for, both in the frame of
+the robot's start position facing from the ball to the target (the table's `kick_aim` 'target').
 
 A rollout falls if the torso falls before the primitive ends (the lead-in too: the primitive would not have been
 reached); a fallen rollout counts in the fall rate only.  Means and covariances are over the rollouts that stayed
@@ -41,17 +43,20 @@ LEAD_IN = (0.0, 1.5)  # s of walking before the predecessor, uniform
 # s simulated from a kick's start: an approach of up to `motion.APPROACH_SECONDS`, the kick, the ball's roll.
 KICK_SECONDS = 16.0
 _AWAY = (5.0, 5.0)  # m, the ball during the walks, out of the robot's way (it walks < 3 m)
+TARGET_DISTANCE = 5.0  # m from the ball: the target a calibration kick aims at
 
 
 class Job(NamedTuple):
     """One rollout: the primitive, its predecessor (`STANDING`: none), the lead-in before the predecessor and its
-    ticks, and for a kick the ball in the robot frame at the kick's start."""
+    ticks, and for a kick the ball in the robot frame at the kick's start and the direction of the target from the
+    ball (rad, from the heading)."""
 
     name: str
     previous: str
     lead_in: str
     lead_ticks: int
     ball: tuple[float, float]
+    aim: float
 
 
 def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances()) -> list[Job]:
@@ -64,14 +69,15 @@ def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances())
     for name in names:
         for previous in walks + [STANDING]:
             for _ in range(rollouts):
-                ball = (0.0, 0.0)
+                ball, aim = (0.0, 0.0), 0.0
                 if PRIMITIVES[name].kind == "kick":
                     ball = (float(rng.uniform(tolerances.kick_near, tolerances.kick_far)),
                             float(rng.uniform(-tolerances.kick_half_width, tolerances.kick_half_width)))
+                    aim = float(rng.uniform(-tolerances.heading, tolerances.heading))
                 lead_in, ticks = "", 0
                 if previous != STANDING:
                     lead_in, ticks = str(rng.choice(walks)), int(rng.integers(shortest, longest + 1))
-                out.append(Job(name, previous, lead_in, ticks, ball))
+                out.append(Job(name, previous, lead_in, ticks, ball, aim))
     return out
 
 
@@ -106,6 +112,8 @@ def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
     robots = jax.tree.map(lambda v: np.repeat(v, count, 0), engine.standing(np.zeros((1, 3)), np.array([_AWAY])))
     now = engine.read(robots)
     start_pose = np.zeros((count, 3))
+    targets = np.zeros((count, 2))  # a kick's, placed when it starts (the walks' do not matter)
+    kick_ball = np.zeros((count, 2))  # where a kick's ball was put
     fell, begun, gave_up = np.zeros(count, bool), np.zeros(count, bool), np.zeros(count, bool)
     ended_at = np.full(count, -1)
     end_pose, end_ball, at_rest = np.zeros((count, 3)), np.zeros((count, 2)), np.zeros(count, bool)
@@ -124,11 +132,15 @@ def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
                                                        s * local[:, 0] + c * local[:, 1]], -1)
             robots.physics[np.ix_(placing, ball_at)] = field
             robots.physics[np.ix_(placing, ball_velocity)] = 0.0
+            kick_ball[placing] = field
+            line = now.torso[placing, 2] + np.array([jobs_[i].aim for i in placing])
+            targets[placing] = field + TARGET_DISTANCE * np.stack([np.cos(line), np.sin(line)], -1)
+            start_pose[placing, 2] = line  # the aimed kick's frame: facing from the ball to the target
         phase = np.where(t < lead_ticks, 0, np.where(t < starts, 1, 2))
         actions = phases[np.arange(count), phase]
         actions[kicks & (phase == 2) & begun] = 0.0
         before = now.ball
-        robots, now = engine.tick(robots, actions)
+        robots, now = engine.tick(robots, actions, targets)
         fell |= (t < ends) & now.fallen
         late = kicks & (phase == 2) & ~begun & (t - starts >= round(motion.APPROACH_SECONDS / dt))
         gave_up |= late
@@ -143,7 +155,7 @@ def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
         if progress is not None:
             progress(t + 1)
     out = []
-    for i, job in enumerate(jobs_):
+    for i in range(count):
         if fell[i]:
             out.append({"fell": True, "missed": False})
         elif not kicks[i]:
@@ -151,7 +163,7 @@ def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
         elif ended_at[i] < 0:
             out.append({"fell": False, "missed": True})  # not begun within the approach's time, or never ended
         else:
-            travel = _in_frame(start_pose[i], (*end_ball[i], start_pose[i, 2]))[:2] - np.asarray(job.ball)
+            travel = _in_frame((*kick_ball[i], start_pose[i, 2]), (*end_ball[i], start_pose[i, 2]))[:2]
             out.append({"fell": False, "missed": False, "delta": _in_frame(start_pose[i], end_pose[i]).tolist(),
                         "duration": float((ended_at[i] + 1 - starts[i]) * dt),
                         "kick": [float(np.hypot(*travel)), float(math.atan2(travel[1], travel[0]))],
@@ -203,4 +215,4 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
     return EffectModel(names=names, kinds=kinds, duration=duration, mean=mean, cov=cov, fall_rate=fall_rate,
                        kick=kick, kick_cov=kick_cov,
                        provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())),
-                       after=Sequels.of_rows(after, kinds))
+                       after=Sequels.of_rows(after, kinds), kick_aim="target")

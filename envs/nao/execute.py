@@ -3,8 +3,8 @@
 The robot starts standing with its torso at the scenario's pose and the ball at its place.  The plan's
 primitives run one after the other through the motion controller (`motion.control`), the walk carrying
 on from one primitive to the next as in a game: a walking primitive for its duration, a kick until the
-robot has walked up to the ball, kicked (with the foot the plan names, else the one on the ball's side)
-and stands again.  After each walking primitive the monitor
+robot has walked up to the ball, turning to aim at the target (`motion.aim`), kicked (with the foot the plan
+names, else the one on the ball's side) and stands again.  After each walking primitive the monitor
 compares the world with the plan's prediction and re-plans, from the measured torso pose and ball, when
 
 - the ball lies more than `Monitor.ball_moved` from where the plan has it,
@@ -120,7 +120,7 @@ class _World:
             self.sim.place_ball(self._move[1])
             self._move = None
         self.state, targets = _control(self.walk_params, self.kick_params, self.state, action, self.sim.seen_ball(),
-                                       self.sim.gyro)
+                                       self.sim.aim(self.target), self.sim.gyro)
         self.sim.tick(targets)
         self.times.append(self.sim.time)
         self.bases.append(self.sim.torso())
@@ -133,8 +133,8 @@ class _World:
         return any(self.advance(action) for _ in range(round(step.duration / constants.CONTROL_DT)))
 
     def kick(self, step, approach_seconds: float) -> str | None:
-        """The kick primitive (with the foot `step` names, else the one on the ball's side): walk up to the ball
-        until the kick begins, then kick.  'fell', 'late' (the kick had not begun `approach_seconds` after it was
+        """The kick primitive (with the foot `step` names, else the one on the ball's side): walk up to the ball,
+        aiming at the target, until the kick begins, then kick.  'fell', 'late' (the kick had not begun `approach_seconds` after it was
         asked for) or None (it was done)."""
         action = motion.primitive_action("kick", step.foot)
         asked = self.sim.time

@@ -2,16 +2,20 @@
 
 An action is (forward m/s, left m/s, turn rad/s, kick). While the kick component is <= 0.5 the walk
 engine follows the twist. A kick (component > 0.5) is the planner's kick primitive: the robot first
-walks (without turning) until the ball lies at the kick spot of the kicking foot, chosen when the kick
-is first asked for: the foot the component names (`KICK_LEFT`, `KICK_RIGHT`), else the foot on the
-ball's side (`KICK_BALL_SIDE`); the kick begins at a foot exchange where both feet stand in their
-nominal places with the ball within `SPOT_TOLERANCE` of the spot, and ends standing, when the walk
-takes over again. A kick still asked for after it ended begins the next one; a kick asked for while
+walks until the ball lies at the kick spot of the kicking foot, turning meanwhile about the ball until its
+heading points where the kick is to send the ball (the `aim`, as RoboCup teams' kick approaches do); the
+foot is chosen when the kick is first asked for: the foot the component names (`KICK_LEFT`, `KICK_RIGHT`),
+else the foot on the ball's side (`KICK_BALL_SIDE`); the kick begins at a foot exchange where both feet
+stand in their nominal places with the ball within `SPOT_TOLERANCE` of the spot and the aim within
+`AIM_TOLERANCE` of the heading, and ends standing, when the walk takes over again. A kick still asked for after it ended begins the next one; a kick asked for while
 kicking changes nothing, and taking the ask back during a kick does not stop it (a kick cut short
 would leave the robot on one foot).
 
-The ball comes in the torso's yaw frame (x ahead, y left, m), as a robot's vision would give it. Like the
-walk and the kick, this is a pure function with fixed shapes, for `jax.vmap` and `jax.jit` by the caller.
+The ball comes in the torso's yaw frame (x ahead, y left, m), as a robot's vision would give it, and the aim as
+the direction (rad, in that frame; 0: straight ahead) from the ball to the point the kick is for, as its
+localisation would give it (`aim`; a caller with no such point passes `NO_AIM`: the approach does not turn, and the
+ball leaves `KICK_DEFLECTION` off the heading).
+Like the walk and the kick, this is a pure function with fixed shapes, for `jax.vmap` and `jax.jit` by the caller.
 """
 
 from __future__ import annotations
@@ -28,7 +32,14 @@ from nao_plan.envs.nao import kick, walk
 SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at which a kick begins (tuned for 2 cm)
 APPROACH_DEADBAND = 0.01  # m, the approach stops closer than this to the spot (so the walk comes to rest)
 APPROACH_LIMITS = (0.3, 0.15, 0.15)  # m/s: forward, backward, sideways, while approaching the spot
-APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot
+APPROACH_TURN = 0.6  # rad/s, the approach's fastest turn towards the aim
+AIM_TOLERANCE = 0.04  # rad, the aim's largest angle from the heading at which a kick begins
+APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot and the aim
+# rad: a kick with the left foot sends the ball this much right of the heading it began with (the right foot: left),
+# so the approach turns the heading this much past the aim.  Measured in the C engine, 40 aimed kicks from across
+# the kick zone, aims within 0.3 rad of the heading: -0.056 +- 0.031 rad (left), +0.057 +- 0.031 (right).
+KICK_DEFLECTION = 0.056
+NO_AIM = float("nan")  # `control`'s aim where the kick is for no particular point
 # How the kick primitive is run as a plan's step (the calibration, the execution and the physics-built search):
 APPROACH_SECONDS = 4.0  # s within which the kick must have begun (walked up to the ball), else it failed
 REST_SPEED = 0.01  # m/s: the kicked ball is at rest below this speed
@@ -65,31 +76,57 @@ def init(walk_params: walk.WalkParams) -> MotionState:
                        approaching=jnp.array(False), kick_left=jnp.array(True))
 
 
-def approach_command(walk_params: walk.WalkParams, kick_params: kick.KickParams, ball, left):
-    """The walk command [3] that brings `ball` (robot frame) to the kick spot of the left (or right) foot."""
+def aim(torso_xy_yaw, ball_xy, target_xy):
+    """`control`'s aim: the direction from the ball to the target on the field, from the torso's heading (rad, in
+    [-pi, pi)); [..., 3], [..., 2], [..., 2] -> [...]."""
+    bearing = jnp.arctan2(target_xy[..., 1] - ball_xy[..., 1], target_xy[..., 0] - ball_xy[..., 0])
+    return jnp.mod(bearing - torso_xy_yaw[..., 2] + jnp.pi, 2 * jnp.pi) - jnp.pi
+
+
+def aiming_error(aim_angle, left):
+    """The heading's angle (rad) from where a kick with the left (or right) foot sends the ball along `aim_angle`
+    (0 for `NO_AIM`)."""
+    return jnp.where(jnp.isnan(aim_angle), 0.0, aim_angle + jnp.where(left, KICK_DEFLECTION, -KICK_DEFLECTION))
+
+
+def approach_command(walk_params: walk.WalkParams, kick_params: kick.KickParams, ball, aim_angle, left):
+    """The walk command [3] that brings `ball` (robot frame) to the kick spot of the left (or right) foot and turns
+    the heading towards `aim_angle` (rad, robot frame, the foot's `KICK_DEFLECTION` added)."""
+    horizon = APPROACH_STEPS * walk_params.step_period
+    aim_angle = aiming_error(aim_angle, left)
+    turn = jnp.where(jnp.abs(aim_angle) < 0.5 * AIM_TOLERANCE, 0.0,
+                     jnp.clip(aim_angle / horizon, -APPROACH_TURN, APPROACH_TURN))
     error = ball - kick.ball_spot(walk_params, kick_params, left)
-    speed = error / (APPROACH_STEPS * walk_params.step_period)
+    # Turning by w about the robot's centre moves the ball by w * (ball_y, -ball_x) in its frame: walking that
+    # way too circles the ball, so that the turn does not undo the approach.
+    speed = error / horizon + turn * jnp.stack([ball[1], -ball[0]])
     forward, backward, side = APPROACH_LIMITS
-    command = jnp.stack([jnp.clip(speed[0], -backward, forward), jnp.clip(speed[1], -side, side), 0.0])
-    return jnp.where(jnp.linalg.norm(error) < APPROACH_DEADBAND, 0.0, command)
+    command = jnp.stack([jnp.clip(speed[0], -backward, forward), jnp.clip(speed[1], -side, side), turn])
+    on_spot = jnp.linalg.norm(error) < APPROACH_DEADBAND
+    return jnp.where(on_spot & (turn == 0), 0.0, command)
 
 
-def control(walk_params: walk.WalkParams, kick_params: kick.KickParams, state: MotionState, action, ball, gyro):
-    """One control tick: the new state and the 12 leg joint targets. `ball` [2]: in the robot frame."""
+def control(walk_params: walk.WalkParams, kick_params: kick.KickParams, state: MotionState, action, ball, aim_angle,
+            gyro):
+    """One control tick: the new state and the 12 leg joint targets. `ball` [2]: in the robot frame; `aim_angle`
+    []: where a kick is to send the ball (rad, robot frame, `aim`; `NO_AIM`: anywhere)."""
     action = jnp.asarray(action, jnp.float32)
     ball = jnp.asarray(ball, jnp.float32)
+    aim_angle = jnp.asarray(aim_angle, jnp.float32)
     kick_asked = action[3] > 0.5
     starting = kick_asked & ~state.approaching & ~state.kicking
     named = action[3] > 0.5 * (KICK_BALL_SIDE + KICK_LEFT)
     foot_left = jnp.where(named, action[3] < 0.5 * (KICK_LEFT + KICK_RIGHT), ball[1] >= 0)
     kick_left = jnp.where(starting, foot_left, state.kick_left)
     approaching = kick_asked & ~state.kicking
-    command = jnp.where(approaching, approach_command(walk_params, kick_params, ball, kick_left), action[:3])
+    command = jnp.where(approaching, approach_command(walk_params, kick_params, ball, aim_angle, kick_left),
+                        action[:3])
     walk_state, walk_targets = walk.control(walk_params, state.walk, jnp.where(state.kicking, 0.0, command), gyro)
     exchange = walk_state.steps != state.walk.steps
     standing = (state.walk.steps == 0) & (state.walk.phase == 0)  # before the walk's first tick
     on_spot = jnp.linalg.norm(ball - kick.ball_spot(walk_params, kick_params, kick_left)) <= SPOT_TOLERANCE
-    begins = approaching & walk.at_rest(walk_state) & (exchange | standing) & on_spot
+    aimed = jnp.abs(aiming_error(aim_angle, kick_left)) <= AIM_TOLERANCE
+    begins = approaching & walk.at_rest(walk_state) & (exchange | standing) & on_spot & aimed
     kick_state = jax.tree.map(lambda new, old: jnp.where(begins, new, old),
                               kick.init(walk_params, state.walk.targets), state.kick)
     kick_state, kick_targets = kick.control(kick_params, walk_params, kick_state, kick_left, gyro)

@@ -4,9 +4,9 @@ The physics successor model of `nao_plan.layered`: each node carries the full ph
 ball (MuJoCo's state, the motion controller's state, the gyro reading), and layer d + 1 is one batch of rollouts
 of every applicable action from every kept node of layer d (`search`).  The primitives run as a plan's step
 runs in `execute`: a walking primitive for its quantum through the walk engine, carrying on from the node's gait;
-the kick walks up to the ball, kicks, and the ball is followed until it rests or has passed its closest approach
-to the target (the table model's kicked ball stops at that point when it is within the target's radius, so the two
-models' goals mean the same).  A rollout whose robot fell or that pushed the ball before a kick (`PUSH_SPEED`),
+the kick walks up to the ball, turning to aim at the target (`motion.aim`), kicks, and the ball is followed until
+it rests or has passed its closest approach to the target (the table model's kicked ball stops at that point when
+it is within the target's radius, so the two models' goals mean the same).  A rollout whose robot fell or that pushed the ball before a kick (`PUSH_SPEED`),
 or a kick that did not begin within `motion.APPROACH_SECONDS`, gives no successor.  The kick takes the foot on the
 ball's side, and the plan names the foot each of its kicks was rolled out with (`Searched.feet`), so that running
 the plan again does what the search saw.  Propositions, rules, bound, goal test, tie-break, capacity and the
@@ -119,8 +119,8 @@ def roll_walks(engine, robots: rollouts.Robots, names) -> Rolled:
 
 
 def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_misses: bool) -> Rolled:
-    """Each robot runs the kick primitive: walks up to the ball until the kick begins (within
-    `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come within
+    """Each robot runs the kick primitive: walks up to the ball, turning to aim at its target, until the kick begins
+    (within `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come within
     `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless `follow_misses`, a
     ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal).
     An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done."""
@@ -140,7 +140,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     finished, parts, ticks = [], [], 0
     while active.size:
         previous = ball[active]
-        group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask, rest))
+        group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask, rest), targets[active])
         ticks += active.size
         elapsed[active] += 1
         torso[active], ball[active] = tick.torso, tick.ball

@@ -2,12 +2,13 @@
 (`CEngine`) or MJX (`MjxEngine`), behind one interface.
 
 A tick is what `c_engine.Simulation.tick` does for one robot: the motion controller (`motion.control`,
-jitted and vmapped over the batch) turns each robot's action, its view of the ball and its gyro reading
-into leg targets; the physics runs the tick's substeps; the gyro reading for the next tick is the mean rate over
-them.  Between calls a robot is a row of host arrays (`Robots`): MuJoCo's `mjSTATE_FULLPHYSICS` vector (time, qpos,
-qvel), the motion controller's state and the gyro reading, whichever engine rolls it out.  The compiled parts see
-few shapes, so that a planner compiles them once: the C engine's motion controller runs in blocks of
-`CONTROL_BLOCK` robots, MJX's batches are padded to powers of two (or to a fixed batch).
+jitted and vmapped over the batch) turns each robot's action, its view of the ball, its aim at its target (a field
+point its kicks are for, `motion.aim`) and its gyro reading into leg targets; the physics runs the tick's
+substeps; the gyro reading for the next tick is the mean rate over them.  Between calls a robot is a row of host
+arrays (`Robots`): MuJoCo's `mjSTATE_FULLPHYSICS` vector (time, qpos, qvel), the motion controller's state and
+the gyro reading, whichever engine rolls it out.  The compiled parts see few shapes, so that a planner compiles
+them once: the C engine's motion controller runs in blocks of `CONTROL_BLOCK` robots, MJX's batches are padded to
+powers of two (or to a fixed batch).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ _MIN_PAD = 16  # the smallest padded batch of MJX
 # and a layer of the physics search is a few calls a tick.
 CONTROL_BLOCK = 64
 # The motion controller of a block of robots, one tick.
-_control = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0)))
+_control = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0, 0)))
 _init = jax.jit(motion.init)  # one compile, where its operations one by one compile dozens
 
 
@@ -126,13 +127,14 @@ class _Engine:
         a = self.addresses
         return robots.physics[:, self._qvel][:, a.ball_qvel:a.ball_qvel + 2]
 
-    def tick(self, robots: Robots, actions) -> tuple[Robots, Tick]:
-        """One control tick of every robot with its action [R, 4]."""
-        robots, trace = self.run(robots, actions, 1)
+    def tick(self, robots: Robots, actions, targets=None) -> tuple[Robots, Tick]:
+        """One control tick of every robot with its action [R, 4] (and `targets`, as `run` takes them)."""
+        robots, trace = self.run(robots, actions, 1, targets)
         return robots, jax.tree.map(lambda v: v[0], trace)
 
-    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
-        """`ticks` control ticks of every robot, each holding its action [R, 4]; the robots after each tick."""
+    def run(self, robots: Robots, actions, ticks: int, targets=None) -> tuple[Robots, Tick]:
+        """`ticks` control ticks of every robot, each holding its action [R, 4]; the robots after each tick.
+        `targets` [R, 2]: the field point each robot's kick is aimed at (None: none, `motion.NO_AIM`)."""
         raise NotImplementedError
 
 
@@ -151,7 +153,7 @@ class CEngine(_Engine):
     def close(self) -> None:
         self._rollout.close()
 
-    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
+    def run(self, robots: Robots, actions, ticks: int, targets=None) -> tuple[Robots, Tick]:
         count = len(robots)
         actions = np.asarray(actions, np.float32)
         a, steps = self.addresses, self.addresses.substeps
@@ -159,10 +161,12 @@ class CEngine(_Engine):
         trace = []
         for _ in range(ticks):
             now = self.read(robots)
-            seen = _seen(now)
-            state, targets = _controlled(self.walk_params, self.kick_params, robots.motion, actions,
-                                         seen.astype(np.float32), robots.gyro.astype(np.float32))
-            ctrl[:, a.legs] = targets
+            aims = (np.full(count, motion.NO_AIM) if targets is None
+                    else np.asarray(motion.aim(now.torso, now.ball, targets)))
+            state, legs = _controlled(self.walk_params, self.kick_params, robots.motion, actions,
+                                      _seen(now).astype(np.float32), aims.astype(np.float32),
+                                      robots.gyro.astype(np.float32))
+            ctrl[:, a.legs] = legs
             states, sensors = self._rollout.rollout(self.model, self._datas, robots.physics,
                                                     np.repeat(ctrl[:, None], steps, 1), nstep=steps)
             robots = Robots(physics=states[:, -1], motion=state,
@@ -171,13 +175,13 @@ class CEngine(_Engine):
         return robots, jax.tree.map(lambda *v: np.stack(v), *trace)
 
 
-def _controlled(walk_params, kick_params, states: motion.MotionState, actions, seen, gyros):
+def _controlled(walk_params, kick_params, states: motion.MotionState, actions, seen, aims, gyros):
     """One tick of R robots' motion controllers, `CONTROL_BLOCK` robots a call (the last block padded): their new
     states [R] and leg targets [R, 12] (numpy)."""
     count, parts = len(actions), []
     for start in range(0, count, CONTROL_BLOCK):
         rows = slice(start, min(start + CONTROL_BLOCK, count))
-        block = _pad(take((states, actions, seen, gyros), rows), CONTROL_BLOCK)
+        block = _pad(take((states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
         state, targets = jax.device_get(_control(walk_params, kick_params, *block))
         parts.append(take((state, targets), slice(0, rows.stop - rows.start)))
     return concatenate(parts)
@@ -215,19 +219,22 @@ class MjxEngine(_Engine):
         self._mjx = mjx
         self.mx = mjx.put_model(self.model)
         self._template = mjx.put_data(self.model, nao_model.standing_data(self.model))
-        self._runs = {}  # ticks -> the compiled run
+        self._runs = {}  # (ticks, aiming) -> the compiled run
 
-    def _one(self, physics, state: motion.MotionState, action, gyro, ticks: int):
+    def _one(self, physics, state: motion.MotionState, action, gyro, target, ticks: int, aiming: bool):
         a = self.addresses
         data = self._template.replace(time=physics[0], qpos=physics[self._qpos], qvel=physics[self._qvel])
 
         def one_tick(carry, _):
             data, state, gyro = carry
             x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
-            ball = data.qpos[a.ball_qpos:a.ball_qpos + 2]
+            ball, torso = data.qpos[a.ball_qpos:a.ball_qpos + 2], jnp.stack([x, y, yaw])
+            aim = motion.aim(torso, ball, target) if aiming else motion.NO_AIM
             state, targets = motion.control(self.walk_params, self.kick_params, state, action,
-                                            motion.ball_in_robot_frame(jnp.stack([x, y, yaw]), ball), gyro)
-            data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets))
+                                            motion.ball_in_robot_frame(torso, ball), aim, gyro)
+            # A cold start, as every runner's tick (`base`).
+            data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets),
+                                qacc_warmstart=jnp.zeros_like(data.qacc_warmstart))
 
             def substep(_, inner):
                 data, total = inner
@@ -244,19 +251,22 @@ class MjxEngine(_Engine):
         physics = jnp.concatenate([jnp.reshape(data.time, (1,)), data.qpos, data.qvel])
         return physics, state, gyro, trace
 
-    def run(self, robots: Robots, actions, ticks: int) -> tuple[Robots, Tick]:
-        if ticks not in self._runs:
-            self._runs[ticks] = jax.jit(jax.vmap(lambda p, s, u, g: self._one(p, s, u, g, ticks)))
+    def run(self, robots: Robots, actions, ticks: int, targets=None) -> tuple[Robots, Tick]:
+        aiming = targets is not None
+        if (ticks, aiming) not in self._runs:
+            self._runs[ticks, aiming] = jax.jit(jax.vmap(lambda p, s, u, g, t: self._one(p, s, u, g, t, ticks,
+                                                                                           aiming)))
         count, shares = len(robots), len(self.devices)
         size = -(-_padded(count) // shares) * shares if self.batch is None else self.batch
         actions = np.asarray(actions, np.float32)
+        targets = np.zeros((count, 2), np.float32) if targets is None else np.asarray(targets, np.float32)
         parts = []
         for start in range(0, count, size):
             rows = slice(start, min(start + size, count))
             padded = _pad(take(robots, rows), size)
             inputs = jax.device_put((padded.physics.astype(np.float32), padded.motion, _pad(actions[rows], size),
-                                     padded.gyro.astype(np.float32)), self._spread)
-            parts.append(jax.device_get(self._runs[ticks](*inputs)) + (rows.stop - rows.start,))
+                                     padded.gyro.astype(np.float32), _pad(targets[rows], size)), self._spread)
+            parts.append(jax.device_get(self._runs[ticks, aiming](*inputs)) + (rows.stop - rows.start,))
         physics, state, gyro, trace = _joined(parts)
         robots = Robots(physics=np.asarray(physics, np.float64), motion=state, gyro=np.asarray(gyro, np.float64))
         # The trace is [R, T, ...] from the vmap; [T, R, ...] as the interface has it.

@@ -99,8 +99,9 @@ class NaoSoccer(PipelineEnv):
 
     def step(self, state: State, action: jax.Array) -> State:
         ball = self._ball_in_robot_frame(state.pipeline_state)
+        # No target in this task: a kick aims at nothing (it does not turn first).
         motion_state, targets = motion.control(self._walk_params, self._kick_params, state.info["motion"], action,
-                                               ball, state.info["gyro"])
+                                               ball, motion.NO_AIM, state.info["gyro"])
         ctrl = state.pipeline_state.ctrl.at[self._legs].set(targets)
         pipeline_state, gyro = self._physics(state.pipeline_state, ctrl)
         fallen = base.fallen(pipeline_state.qpos, jnp)
@@ -120,6 +121,8 @@ class NaoSoccer(PipelineEnv):
             pipeline_state = self._pipeline.step(self.sys, pipeline_state, ctrl, self._debug)
             return (pipeline_state, total + pipeline_state.sensordata[self._gyro]), None
 
+        # A cold start, as every runner's tick (`base`).
+        pipeline_state = pipeline_state.replace(qacc_warmstart=jnp.zeros_like(pipeline_state.qacc_warmstart))
         (pipeline_state, total), _ = jax.lax.scan(substep, (pipeline_state, jnp.zeros(3)), (), self._n_frames)
         return pipeline_state, total / self._n_frames
 

@@ -4,12 +4,16 @@ Microseconds a node, so that a plan fits into a 20 ms control cycle.  A table wi
 effect after the node's last action (the root: the problem's `previous`, standing by default): a gather from the
 action's [P] row of numbers, where a table without them gives the scan's step scalars.  Between the nodes' poses
 the robot is taken to hold the constant twist that produces the mean displacement (the path the obstacles and the
-ball's clearance are checked against).  A kick leaves the robot where it stands and sends the ball along the
-heading plus the kick's direction offset, for its travel distance; a ball whose path passes within the target's
+ball's clearance are checked against).  A kick moves the robot by its displacement and sends the ball along its
+reference direction plus the kick's direction offset, for its travel distance: the reference is the robot's
+heading, or, for a table whose robot aims its kicks (`EffectModel.kick_aim` 'target'), the line from the ball to the
+target, which is then the frame of the robot's displacement too; a ball whose path passes within the target's
 radius, with `Tolerances.goal_probability` under the kick's direction spread, stops there.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -40,6 +44,9 @@ class TableModel:
     kick_distance: jax.Array  # [A, (P)] m, each kick's ball travel
     kick_sd: jax.Array  # [A, (P)] rad, the spread of each kick's direction (`Tolerances.goal_probability`)
     path: jax.Array  # [A, (P,) S, 3] poses along the primitive, in the robot frame at its start
+    # Static: a kick's direction and displacement are relative to the line from the ball to the target (the robot
+    # aims during its approach), not to the heading.
+    kick_aimed: bool = dataclasses.field(default=False, metadata=dict(static=True))
 
     walks_move_ball = False  # only a kick moves the ball (the search then reuses a node's ball terms for its walks)
 
@@ -58,6 +65,20 @@ class TableModel:
             row = jnp.where(nodes.last < 0, act["dx"].shape[0] - 1, nodes.last)
             act = {k: v[row] for k, v in act.items()}
         x, y, c, s = nodes.x, nodes.y, nodes.cos, nodes.sin
+        turn_c, turn_s = act["turn_c"], act["turn_s"]
+        if kick and self.kick_aimed:
+            # The frame of the aimed kick: the robot's position, facing from the ball to the target (its heading
+            # where the ball lies on the target, which BallTarg has then reached already).
+            distance, ux, uy = propositions.ball_to_target(nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
+            c, s = jnp.where(distance > 0, ux, c), jnp.where(distance > 0, uy, s)
+            heading_c, heading_s = c * turn_c - s * turn_s, s * turn_c + c * turn_s
+            turn_c = nodes.cos * heading_c + nodes.sin * heading_s  # the heading change from the node's heading
+            turn_s = nodes.cos * heading_s - nodes.sin * heading_c
+            theta = jnp.arctan2(heading_s, heading_c)
+        else:
+            theta = geometry.wrap_near(nodes.theta + act["dth"])
+            if self.kick_aimed:  # a walk's heading change per node, as the aimed kick's (one shape for both branches)
+                turn_c, turn_s = (jnp.broadcast_to(v, x.shape) for v in (turn_c, turn_s))
         nx, ny = x + c * act["dx"] - s * act["dy"], y + s * act["dx"] + c * act["dy"]
         if kick:
             nbx, nby = propositions.kicked_ball(nodes.ball_x, nodes.ball_y, c * act["kick_c"] - s * act["kick_s"],
@@ -67,9 +88,8 @@ class TableModel:
             nbx, nby = nodes.ball_x, nodes.ball_y
         px = x[:, None] + c[:, None] * act["path_x"] - s[:, None] * act["path_y"]  # [N, S]
         py = y[:, None] + s[:, None] * act["path_x"] + c[:, None] * act["path_y"]
-        return Successors(x=nx, y=ny, theta=geometry.wrap_near(nodes.theta + act["dth"]), turn_cos=act["turn_c"],
-                          turn_sin=act["turn_s"], ball_x=nbx, ball_y=nby, done=jnp.ones_like(nodes.ha),
-                          duration=act["duration"], path_x=px, path_y=py)
+        return Successors(x=nx, y=ny, theta=theta, turn_cos=turn_c, turn_sin=turn_s, ball_x=nbx, ball_y=nby,
+                          done=jnp.ones_like(nodes.ha), duration=act["duration"], path_x=px, path_y=py)
 
 
 def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None) -> TableModel:
@@ -86,7 +106,7 @@ def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | No
     return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(mean),
                       turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(kick[..., 1]), duration=f32(duration),
                       kick_distance=f32(kick[..., 0]), kick_sd=f32(np.sqrt(kick_cov[..., 1, 1])),
-                      path=f32(path_poses(mean)))
+                      path=f32(path_poses(mean)), kick_aimed=effects.kick_aim == "target")
 
 
 def path_poses(mean) -> np.ndarray:

@@ -10,8 +10,11 @@
 <mujoco model="nao">
   <compiler angle="degree" inertiafromgeom="true" autolimits="true"/>
   <!-- Few solver iterations, as MuJoCo Playground's locomotion scenes use: MJX runs a fixed number of them for
-       the whole batch. The tests check that the robot still stands and that MJX and the C engine agree. -->
-  <option timestep="0.002" integrator="implicitfast" iterations="4" ls_iterations="8"/>
+       the whole batch. The tests check that the robot still stands and that MJX and the C engine agree.
+       Elliptic friction cones: the default pyramidal ones approximate friction along the world's x and y axes, and
+       a rolling ball's path bent towards or away from them (a ball rolling off at 0.3 rad from x came to rest at
+       0.5 rad from its start, 15 % farther than one along x). -->
+  <option timestep="0.002" integrator="implicitfast" iterations="4" ls_iterations="8" cone="elliptic"/>
 
   <default>
     <joint damping="0.1" armature="0.01"/>
