@@ -95,7 +95,8 @@ def main() -> None:
     results["throughput"] = throughput
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
-    reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances)
+    reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances,
+                                   planner.options.turn_towards)
     k = args.reference
     best_b = str(max(batches))
     if k:

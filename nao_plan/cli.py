@@ -25,6 +25,8 @@ PAPER_SCENARIOS = {
     "experience_1": Scenario(robot=(-1.7, -1.11, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
     "experience_2": Scenario(robot=(-3.09, 0.37, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
 }
+# The action sets `nao-plan paper` plans with: the paper's two readings and the full set.
+PAPER_READINGS = ("paper", "paper_left", "full")
 # The paper's Table II: the robot's position before each of its six actions (experience 1).
 PAPER_TABLE_II = ((-1.72624, -1.11048), (-1.12624, -1.11048), (-0.526237, -1.11048), (-0.526237, -1.11048),
                   (-0.526237, -1.11048), (-0.00301497, -0.515413))
@@ -218,7 +220,7 @@ def cmd_paper(args) -> int:
     results = {}
     if args.capacity is None:
         args.capacity = PAPER_CAPACITY
-    for actions in ("paper", "full"):
+    for actions in PAPER_READINGS:
         args.actions = actions
         planner = _planner(args)
         for name, scenario in PAPER_SCENARIOS.items():
@@ -234,6 +236,16 @@ def cmd_paper(args) -> int:
     report += ["## The paper's Table II (experience 1), for comparison", "",
                "| # | x (m) | y (m) |", "|---|---|---|"]
     report += [f"| {i} | {x} | {y} |" for i, (x, y) in enumerate(PAPER_TABLE_II, 1)]
+    report += ["", "## The readings of the paper's action set", "",
+               f"The paper's plan of experience 1 has {len(PAPER_TABLE_II)} actions. `paper`: its six primitives, each "
+               "curve and the turn towards the side the geometry asks at each node (b = 6); `paper_left`: all of them "
+               "counter-clockwise; `full`: the 16 primitives, both ways, side and backward steps, half quanta.", "",
+               "| reading | " + " | ".join(PAPER_SCENARIOS) + " |", "|---|" + "---|" * len(PAPER_SCENARIOS)]
+    for actions in PAPER_READINGS:
+        cells = [results[f"{name}/{actions}"] for name in PAPER_SCENARIOS]
+        report.append(f"| `{actions}` | " + " | ".join(
+            f"{c['status']}, {len(c['steps'])} actions, {c['duration']:.2f} s" if c["found"] else c["status"]
+            for c in cells) + " |")
     (out / "table2.md").write_text("\n".join(report) + "\n")
     (out / "plans.json").write_text(json.dumps(results, indent=1) + "\n")
     print(f"wrote {out}/table2.md, plans.json and the fig8_*.png trees")

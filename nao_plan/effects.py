@@ -110,9 +110,13 @@ PRIMITIVES: dict[str, PrimitiveSpec] = {
 }
 
 ACTION_SETS: dict[str, tuple[str, ...]] = {
-    # The paper's b = 6: straight walk, three curve radii, turn in place, kick.
-    # Its Table II curves and turns one way; we take left (counter-clockwise).
-    "paper": ("straight", "curve_left_0.5", "curve_left_1.0", "curve_left_1.5", "turn_left", "kick"),
+    # The paper's b = 6: straight walk, three curve radii, turn in place, kick.  It says nothing that makes them turn
+    # one way only, and its own plans need both: each curve and the turn turns towards the side the geometry asks
+    # (`TURNING_TOWARDS`), so that at every node six of these ten apply.
+    "paper": ("straight", "curve_left_0.5", "curve_right_0.5", "curve_left_1.0", "curve_right_1.0", "curve_left_1.5",
+              "curve_right_1.5", "turn_left", "turn_right", "kick"),
+    # The one-way reading: every curve and the turn counter-clockwise, b = 6 everywhere.
+    "paper_left": ("straight", "curve_left_0.5", "curve_left_1.0", "curve_left_1.5", "turn_left", "kick"),
     # Both directions of every curve and turn, side and backward steps, and a
     # half quantum for the straight walk and the turns.
     "full": (
@@ -122,6 +126,16 @@ ACTION_SETS: dict[str, tuple[str, ...]] = {
         "turn_left", "turn_right", "turn_left_half", "turn_right_half", "kick",
     ),
 }
+
+
+# The action sets whose turning primitives (curves and turns) apply only towards the side the geometry asks
+# (`nao_plan.layered.rules.towards_side`): the paper's two-way reading.
+TURNING_TOWARDS = frozenset({"paper"})
+
+
+def turns_towards(actions) -> bool:
+    """Whether the action set `actions` (a name, names or None) is read with `TURNING_TOWARDS`."""
+    return isinstance(actions, str) and actions in TURNING_TOWARDS
 
 
 def twist_displacement(forward: float, lateral: float, turn: float, duration: float) -> np.ndarray:

@@ -23,7 +23,7 @@ from jax.sharding import PartitionSpec as P
 
 from nao_plan import schema as schema_lib
 from nao_plan import layered
-from nao_plan.effects import EffectModel, action_set, effect_table
+from nao_plan.effects import EffectModel, action_set, effect_table, turns_towards
 from nao_plan.propositions import NAMES as PROPOSITIONS
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
@@ -339,7 +339,8 @@ def search_options(config: PlannerConfig) -> layered.SearchOptions:
     """The search's static options of a configuration."""
     return layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
                                  cone_bound=config.cone_bound, graphplan_bound=config.graphplan_bound,
-                                 table_bound=config.table_bound, dedup_cell=config.dedup_cell)
+                                 table_bound=config.table_bound, dedup_cell=config.dedup_cell,
+                                 turn_towards=turns_towards(config.actions))
 
 
 def log_survival_rates(effects: EffectModel) -> jax.Array:

@@ -7,7 +7,9 @@ tests and the baseline of the benchmark.  No pruning but the model's own
 the optimal depth.  With a table's `Sequels` each action's effect is the one after
 the action before it (the first: after the scenario's `previous`, standing by default).
 A table whose robot aims its kicks (`EffectModel.kick_aim` 'target') has a kick's
-direction and displacement in the frame facing from the ball to the target.
+direction and displacement in the frame facing from the ball to the target.  The
+paper's two-way reading (`turn_towards`) applies a curve or a turn only towards the
+side the geometry asks.
 """
 
 from __future__ import annotations
@@ -49,8 +51,13 @@ class ReferencePlan:
 
 
 class Reference:
-    def __init__(self, effects: EffectModel, schema: Schema, tol: Tolerances = Tolerances()):
-        self.effects, self.schema, self.tol = effects, schema, tol
+    def __init__(self, effects: EffectModel, schema: Schema, tol: Tolerances = Tolerances(),
+                 turn_towards: bool = False):
+        """`turn_towards`: the paper's two-way reading (`nao_plan.effects.TURNING_TOWARDS`)."""
+        self.effects, self.schema, self.tol, self.turn_towards = effects, schema, tol, turn_towards
+        turning = [k in ("curve", "turn") for k in effects.kinds]
+        self.turn_sides = [(1 if m > 0 else -1 if m < 0 else 0) if t else 0
+                           for t, m in zip(turning, effects.mean[:, 2].tolist())]
         self.rows = [schema.row(k) for k in effects.kinds]
         # [R][A]: each action's mean, duration and path after each predecessor's row (one row without sequels).
         after = effects.after
@@ -75,6 +82,8 @@ class Reference:
         """The state after action `a`, or None where the model forbids it."""
         row = self.rows[a]
         if any(state.props[p] != v for p, v in row.pre):
+            return None
+        if self.turn_towards and self.turn_sides[a] not in (0, self._side(scenario, state)):
             return None
         x, y, th = state.pose
         kick = self.effects.kinds[a] == "kick"
@@ -112,6 +121,16 @@ class Reference:
                 return None
         return State(pose, ball, props, state.elapsed + self.durations[sequel][a],
                      self.effects.row(self.effects.names[a]))
+
+    def _side(self, scenario: Scenario, state: State) -> int:
+        """Where the paper's two-way reading turns: left (+1) or right (-1) towards the centre of the disc of kick
+        poses while outside it, towards the kick's direction inside it (left where straight ahead)."""
+        (x, y, th), (bx, by), (tx, ty) = state.pose, state.ball, scenario.target
+        gap = math.hypot(tx - bx, ty - by)
+        ux, uy = ((tx - bx) / gap, (ty - by) / gap) if gap > 0 else (0.0, 0.0)
+        kx, ky = bx - self.tol.kick_centre * ux - x, by - self.tol.kick_centre * uy - y
+        wanted = (kx, ky) if math.hypot(kx, ky) > self.tol.kick_disc else (ux, uy)
+        return 1 if math.cos(th) * wanted[1] - math.sin(th) * wanted[0] >= 0 else -1
 
     def _kick(self, ball, direction, distance, target, direction_sd):
         ux, uy = math.cos(direction), math.sin(direction)

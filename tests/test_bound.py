@@ -15,6 +15,7 @@ from conftest import near_kick_scenarios, planner
 
 # (action set, effect table, tolerances, depth the reference searches to): the reference's tree grows as b^depth.
 CASES = [("paper", "analytic", Tolerances(), 5), ("paper", "calibrated", Tolerances(), 5),
+         ("paper_left", "analytic", Tolerances(), 5),
          ("full", "analytic", Tolerances(), 3), ("full", "calibrated", EXECUTION_CONFIG.tolerances, 3)]
 
 
@@ -39,7 +40,7 @@ def test_no_bound_exceeds_the_optimal_remaining_depth(actions, table, tolerances
     chosen = planner(table, actions=actions, tolerances=tolerances, depth=depth)
     scenarios = near_kick_scenarios(100 + len(actions) + len(table), 120, tolerances)
     bounds = root_bounds(chosen, scenarios)
-    reference = Reference(chosen.effects, chosen.schema, tolerances)
+    reference = Reference(chosen.effects, chosen.schema, tolerances, chosen.options.turn_towards)
     tight = solved = 0
     for i in range(len(scenarios)):
         want = reference.plan(scenarios[i], depth)

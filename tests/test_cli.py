@@ -28,10 +28,14 @@ def test_plan_with_the_calibrated_table(capsys):
     straight_seconds = sum(s["duration"] for s in out["steps"] if s["action"].startswith("straight"))
     assert out["status"] == "planned" and actions[-1] == "kick" and straight_seconds > 3.0
     assert out["duration"] > sum(s["duration"] for s in out["steps"][:-1]) + 2.0
-    # The default table is the calibrated one; with the paper's left-only turns it has no plan from here: walking
-    # from standing veers right (0.12 rad), and only a full turn to the left could align the robot again.
-    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0
+    # The default table is the calibrated one; with the paper's turns read left-only it has no plan from here:
+    # walking from standing veers right (0.10 rad), and only a full turn to the left could align the robot again.
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--actions", "paper_left",
+                     "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["status"] == "no_plan"
+    # Read two-way, the paper's set plans it, turning right where the geometry asks.
+    assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "planned"
     assert cli.main(["plan", "--robot", "-2,0,0", "--ball", "0,0", "--target", "5,0", "--effects", "nope.json"]) == 2
 
 
@@ -61,15 +65,18 @@ def test_paper_writes_table_and_trees(tmp_path):
     assert cli.main(["paper", "--out", str(tmp_path)]) == 0
     table = (tmp_path / "table2.md").read_text()
     plans = json.loads((tmp_path / "plans.json").read_text())
-    assert set(plans) == {f"{e}/{a}" for e in cli.PAPER_SCENARIOS for a in ("paper", "full")}
+    assert set(plans) == {f"{e}/{a}" for e in cli.PAPER_SCENARIOS for a in cli.PAPER_READINGS}
     assert plans["experience_1/full"]["status"] == "planned"
+    # The paper's six actions, read two-way, plan both of its experiences within its depth of 10.
+    assert all(plans[f"{e}/paper"]["found"] and len(plans[f"{e}/paper"]["steps"]) <= 10 for e in cli.PAPER_SCENARIOS)
+    assert "| `paper_left` |" in table
     # Each plan's positions, as the planner predicted them, are what the report's tables show.
     for name, plan in plans.items():
         for i, step in enumerate(plan["steps"][:-1], 2):
             x, y, _ = step["pose"]
             assert f"| {i} | {plan['steps'][i - 1]['action']} | {x:.3f} | {y:.3f} |" in table, (name, i)
     assert "| 1 | -1.72624 | -1.11048 |" in table  # beside the paper's own Table II
-    assert len(list(tmp_path.glob("fig8_*.png"))) == 4
+    assert len(list(tmp_path.glob("fig8_*.png"))) == len(cli.PAPER_SCENARIOS) * len(cli.PAPER_READINGS)
 
 
 def test_plan_in_physics(capsys):

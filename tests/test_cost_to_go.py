@@ -88,7 +88,7 @@ def test_neither_table_exceeds_the_reference(actions, table, tolerances, depth):
 
     to_go = np.asarray(jax.vmap(seconds)(*(jnp.asarray(a, jnp.float32) for a in (
         scenarios.robot, scenarios.ball, scenarios.target))))
-    reference = Reference(chosen.effects, chosen.schema, tolerances)
+    reference = Reference(chosen.effects, chosen.schema, tolerances, chosen.options.turn_towards)
     solved = tight = 0
     for i in range(len(scenarios)):
         want = reference.plan(scenarios[i], depth)

@@ -8,10 +8,15 @@ import nao_plan
 from nao_plan.effects import PRIMITIVES, EffectModel, analytic_effects, displacement_twist, twist_displacement
 
 
-def test_paper_action_set_has_branching_six():
-    effects = analytic_effects("paper")
-    assert effects.num_actions == 6
-    assert effects.kinds.count("curve") == 3 and effects.kinds.count("kick") == 1
+def test_paper_action_sets_have_branching_six():
+    """The one-way reading: six primitives.  The two-way reading: each curve and the turn both ways, of which the
+    rule of `TURNING_TOWARDS` leaves one way at each node, so six apply there too."""
+    left = analytic_effects("paper_left")
+    assert left.num_actions == 6 and left.kinds.count("curve") == 3 and left.kinds.count("kick") == 1
+    both = analytic_effects("paper")
+    assert both.num_actions == 10 and both.kinds.count("curve") == 6 and both.kinds.count("turn") == 2
+    assert nao_plan.effects.turns_towards("paper") and not nao_plan.effects.turns_towards("paper_left")
+    assert not nao_plan.effects.turns_towards(nao_plan.ACTION_SETS["paper"])  # names alone: no rule
 
 
 def test_straight_walk_is_the_papers_0_6_m_per_second():
@@ -45,7 +50,7 @@ def test_save_load_roundtrip(tmp_path):
 
 
 def _table(**change):
-    data = analytic_effects("paper").to_json()
+    data = analytic_effects("paper_left").to_json()
     for i, p in enumerate(data["primitives"]):
         p.update({k: v[i] if isinstance(v, list) and len(v) == 6 else v for k, v in change.items()})
     return data
@@ -124,14 +129,14 @@ def test_sequels_round_trip_and_select_their_rows(tmp_path):
 
 
 def test_a_table_without_sequels_still_loads(tmp_path):
-    data = analytic_effects("paper").to_json()
+    data = analytic_effects("paper_left").to_json()
     data["format"] = "nao_plan.effects/1"
     back = EffectModel.from_json(data)
     assert back.after is None and back.means().shape == (6, 1, 3)
 
 
 def test_the_kick_aim_round_trips_and_older_formats_kick_along_the_heading(tmp_path):
-    aimed = dataclasses.replace(analytic_effects("paper"), kick_aim="target")
+    aimed = dataclasses.replace(analytic_effects("paper_left"), kick_aim="target")
     aimed.save(tmp_path / "effects.json")
     assert EffectModel.load(tmp_path / "effects.json").kick_aim == "target"
     data = aimed.to_json()
@@ -152,7 +157,7 @@ def test_the_kick_aim_round_trips_and_older_formats_kick_along_the_heading(tmp_p
     (lambda p: p[0]["after"]["standing"].update(mean=[0.1, 0.0, 4.0]), r"effects\.after\.mean"),
 ])
 def test_malformed_sequels_name_the_field(change, field):
-    data = _with_sequels(analytic_effects("paper")).to_json()
+    data = _with_sequels(analytic_effects("paper_left")).to_json()
     change(data["primitives"])
     with pytest.raises(ValueError, match=field):
         EffectModel.from_json(data)

@@ -2,6 +2,7 @@
 both schemas, both action sets and both tables, and on tiny tasks: start is goal, unsolvable within the depth, the
 depth cap, capacity overflow, obstacles."""
 
+import collections
 import math
 
 import jax
@@ -50,6 +51,31 @@ def test_other_action_sets_and_tables_agree_with_the_reference(actions, table, t
     _assert_agrees(chosen, near_kick_scenarios(14, BATCH, tolerances), depth, min_each=8, previous=previous)
 
 
+def test_the_two_way_reading_turns_towards_the_kick_poses_then_the_kick_direction():
+    """The paper set's rule (`rules.towards_side`): far from the kick poses towards them, among them towards the kick
+    direction; the search applies six of the ten primitives at each node, and agrees with the reference (above)."""
+    from nao_plan.layered.rules import towards_side
+
+    tol = nao_plan.Tolerances()
+    side = lambda robot, ball=(0.0, 0.0), direction=(1.0, 0.0): int(towards_side(
+        robot[0], robot[1], math.cos(robot[2]), math.sin(robot[2]), *ball, *direction, tol))
+    assert side((-1.7, -1.11, 0.0)) == 1 and side((-1.7, 1.11, 0.0)) == -1  # the paper's experience 1, and mirrored
+    assert side((-tol.kick_centre, 0.0, 0.3)) == -1 and side((-tol.kick_centre, 0.0, -0.3)) == 1  # align
+    assert side((2.0, 0.0, 0.0)) == 1  # straight ahead of the ball, facing away: left
+    chosen = exact_planner()
+    assert chosen.options.turn_towards and chosen.effects.num_actions == 10
+    tree = chosen.explore(Scenario(robot=(-1.0, -0.6, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0))).tree
+    sides = np.asarray(chosen.model.rules.turn_side)
+    children, turned = collections.Counter(), collections.defaultdict(set)
+    for d in range(1, tree.action.shape[0]):
+        for parent, action, valid in zip(tree.parent[d], tree.action[d], tree.valid[d]):
+            if valid:
+                children[d, int(parent)] += 1
+                turned[d, int(parent)] |= {int(sides[action])} - {0}
+    assert children and max(children.values()) <= 6
+    assert all(len(s) <= 1 for s in turned.values()) and any(turned.values())  # one way at each node
+
+
 @pytest.mark.slow
 def test_agreement_with_the_reference_at_depth_eight():
     _assert_agrees(exact_planner(depth=8, capacity=8192), near_ball_scenarios(13, 40), 8, min_each=5)
@@ -57,7 +83,7 @@ def test_agreement_with_the_reference_at_depth_eight():
 
 def _assert_agrees(chosen, scenarios, depth: int, min_each: int, previous=None):
     plans = chosen.plan(scenarios, previous=previous)
-    reference = Reference(chosen.effects, chosen.schema, chosen.config.tolerances)
+    reference = Reference(chosen.effects, chosen.schema, chosen.config.tolerances, chosen.options.turn_towards)
     outcomes = {"planned": 0, "no_plan": 0}
     for i in range(len(scenarios)):
         got, want = plans[i], reference.plan(scenarios[i], depth, previous=previous)
@@ -129,7 +155,7 @@ def test_obstacles_are_avoided_and_checked_against_the_reference():
     free, around = chosen.plan(clear), chosen.plan(blocked)
     assert free.actions == ("straight", "straight", "straight", "kick")
     assert around.status == "planned" and around.depth > free.depth
-    reference = Reference(chosen.effects, chosen.schema)
+    reference = Reference(chosen.effects, chosen.schema, turn_towards=chosen.options.turn_towards)
     assert reference.replay(blocked, free.actions) is None  # the straight line is blocked
     assert reference.replay(blocked, around.actions)[-1].props["BallTarg"]
     # An obstacle in the ball's path: the kick must pass beside it, and still reach the target.

@@ -14,13 +14,15 @@ from nao_plan import PlannerConfig, Reference
 from conftest import BATCH, ORACLE_DEPTH, exact_planner, near_ball_scenarios, planner
 
 
-def test_pruning_keeps_the_optimum():
+@pytest.mark.parametrize("actions,changes", [
+    ("paper", (dict(time_bound=False), dict(graphplan_bound=False), dict(dedup_cell=(1e-3, 1e-3)))),
+    ("paper_left", (dict(cone_bound=False),))])  # the cone bound: where every primitive turns one way
+def test_pruning_keeps_the_optimum(actions, changes):
     """Each pruning switched off alone (and duplicate pruning on) gives the same answers; the bounds prune."""
     scenarios = near_ball_scenarios(21, BATCH)
-    default = exact_planner(pool=None).plan(scenarios)  # one pass each: one compile per configuration
-    for change in (dict(cone_bound=False), dict(time_bound=False), dict(graphplan_bound=False),
-                   dict(dedup_cell=(1e-3, 1e-3))):
-        other = exact_planner(pool=None, **change).plan(scenarios)
+    default = exact_planner(pool=None, actions=actions).plan(scenarios)  # one pass each: one compile per configuration
+    for change in changes:
+        other = exact_planner(pool=None, actions=actions, **change).plan(scenarios)
         np.testing.assert_array_equal(other.found, default.found, err_msg=str(change))
         np.testing.assert_array_equal(np.where(default.found, other.depth, 0), np.where(default.found, default.depth, 0))
         np.testing.assert_allclose(np.where(default.found, other.duration, 0),
@@ -43,7 +45,7 @@ def test_a_beam_keeps_what_its_estimate_prefers_and_says_it_was_cut():
     beam = jax.device_get(jax.jit(functools.partial(layered.search, depth=ORACLE_DEPTH, capacity=4, options=options))(
         chosen.model, chosen.problems(scenarios)))
     full = exact_planner().plan(scenarios)
-    reference = Reference(chosen.effects, chosen.schema)
+    reference = Reference(chosen.effects, chosen.schema, turn_towards=chosen.options.turn_towards)
     assert not beam.exact.all() and beam.found.any()
     for i in np.flatnonzero(beam.found):
         actions = tuple(chosen.effects.names[a] for a in beam.actions[i, :beam.depth[i]])

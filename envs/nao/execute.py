@@ -33,9 +33,10 @@ from nao_plan.planner import Plan, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario
 
-# How `execute` plans unless given a planner.  The full action set: the paper's six primitives turn left only,
-# so a robot that drifted past its heading must turn nearly a full circle, beyond the depth, and re-planning in
-# physics with them mostly finds no plan (`experiments/execute_plans.py`).  Room for 1 024 nodes per layer: the
+# How `execute` plans unless given a planner.  The full action set: with the paper's six primitives read one way
+# (`paper_left`) a robot that drifted past its heading must turn nearly a full circle, beyond the depth, and
+# re-planning in physics with them mostly found no plan (`experiments/execute_plans.py`; the two-way reading, the
+# `paper` set now, was not tried in physics).  Room for 1 024 nodes per layer: the
 # full set overflows 256 in half of the random scenarios.  The kick zone's near edge at 0.15 m: a ball nearer
 # than 0.13 m touches the feet while the robot walks up to it (the kick primitive's approach).  Together these
 # took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.  Walks

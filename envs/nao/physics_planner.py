@@ -24,7 +24,7 @@ from nao_plan.planner import Plan, PlanBatch, PlannerConfig, log_survival_rates,
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
 
-# How the physics planner searches unless told otherwise: the full action set (the paper's six turn one way only),
+# How the physics planner searches unless told otherwise: the full action set (the paper's six read one way),
 # 16 nodes per layer and scenario (each costs a rollout of every action: on a 2-core CPU a layer of 16 x 16 one-second
 # rollouts takes about 3 s), the kick zone from 0.15 m (a nearer ball touches the feet on the approach, see
 # `execute.EXECUTION_CONFIG`), depth 10, one scenario per batch call.

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
-from nao_plan.layered.rules import Rules
+from nao_plan.layered.rules import Rules, towards_side
 from nao_plan.layered.types import BIG, NO_ACTION, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
 
@@ -55,7 +55,8 @@ class Expansion(NamedTuple):
 
 def _action_rules(rules: Rules) -> dict:
     """The rules per action, [A] each, split by proposition so that every array of the scan's step is [N]."""
-    rows = dict(is_kick=rules.is_kick, index=jnp.arange(rules.is_kick.shape[0], dtype=jnp.int32))
+    rows = dict(is_kick=rules.is_kick, turn_side=rules.turn_side,
+                index=jnp.arange(rules.is_kick.shape[0], dtype=jnp.int32))
     for p in range(rules.pre_mask.shape[1]):
         rows[f"pre_mask{p}"], rows[f"pre_value{p}"] = rules.pre_mask[:, p], rules.pre_value[:, p]
         rows[f"eff_code{p}"] = rules.eff_code[:, p]
@@ -74,7 +75,7 @@ def _ball_gap(nodes: Nodes, succ: Successors):
 
 
 def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstacles, to_target, succ: Successors,
-           act: dict, kick: bool, walks_move_ball: bool):
+           act: dict, kick: bool, walks_move_ball: bool, side):
     """The successors of one action ([N] each): propositions, whether the rules allow each, its bounds on the actions
     and the seconds to go and (for `SearchOptions.beam`) its estimate.  `obstacles`: (x, y, radius) [N, K] each, of
     the node's scenario."""
@@ -87,6 +88,8 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
         to_target = propositions.ball_to_target(succ.ball_x, succ.ball_y, tx, ty)
     new_props = propositions.evaluate(succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, tx, ty, tol, to_target)
     allowed = expanding & succ.done
+    if side is not None:  # the two-way reading: a turning action only towards the node's side, else masked
+        allowed &= (act["turn_side"] == 0) | (act["turn_side"] == side)
     for p, (old, new) in enumerate(zip((nodes.ha, nodes.dr, nodes.tg), new_props)):
         allowed &= ~act[f"pre_mask{p}"] | (old == act[f"pre_value{p}"])
         code = act[f"eff_code{p}"]
@@ -134,6 +137,11 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
     # A model whose walks leave the ball where it is: their successors reuse the node's ball terms.
     to_target = None if model.walks_move_ball else propositions.ball_to_target(
         nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
+    side = None
+    if options.turn_towards:
+        _, ux, uy = propositions.ball_to_target(nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
+        side = towards_side(nodes.x, nodes.y, nodes.cos, nodes.sin, nodes.ball_x, nodes.ball_y, ux, uy,
+                            options.tolerances)
 
     def one_action(_, xs):
         act, model_inputs = xs
@@ -141,7 +149,8 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
         def successors(kick: bool):
             succ = model.successors(nodes, model_inputs, kick, options)
             props, allowed, bound, to_go, estimate = _judge(model.rules, options, nodes, expanding, obstacles,
-                                                            to_target, succ, act, kick, model.walks_move_ball)
+                                                            to_target, succ, act, kick, model.walks_move_ball,
+                                                            side)
             # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
             # bound: a second one (whether it is kept) would have XLA compute the bound twice.
             return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,

@@ -1,10 +1,11 @@
 """What every successor is judged by, whichever model made it: the schema's preconditions and effects per action,
-which actions kick, the bound, and the pace of the beam's estimate."""
+which actions kick, which way each turns (`towards_side`), the bound, and the pace of the beam's estimate."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from nao_plan.effects import EffectModel
 from nao_plan.layered import heuristic
@@ -22,6 +23,8 @@ class Rules:
     pre_value: jax.Array  # [A, P] bool: to this value
     eff_code: jax.Array  # [A, P] int32: schema.KEEP, SET_FALSE, SET_TRUE or FREE
     is_kick: jax.Array  # [A] bool
+    # [A] int32: +1 a curve or turn to the left (its mean heading change > 0), -1 to the right, 0 any other action
+    turn_side: jax.Array
     bound: Bound
     pace: jax.Array  # [3] the beam's estimate's speeds (`heuristic.pace`)
 
@@ -33,8 +36,25 @@ def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None,
     compiled = schema.compile(effects)  # raises on a schema without a row for one of the kinds
     return Rules(pre_mask=jnp.asarray(compiled.pre_mask), pre_value=jnp.asarray(compiled.pre_value),
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
+                 turn_side=jnp.asarray(turn_sides(effects), jnp.int32),
                  bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds, cost),
                  pace=jnp.asarray(heuristic.pace(effects)))
+
+
+def turn_sides(effects: EffectModel) -> np.ndarray:
+    """[A] which way each action turns (`Rules.turn_side`): the sign of a curve's or a turn's mean heading change."""
+    turning = np.array([k in ("curve", "turn") for k in effects.kinds])
+    return np.where(turning, np.sign(effects.mean[:, 2]), 0).astype(np.int32)
+
+
+def towards_side(x, y, c, s, bx, by, ux, uy, tol):
+    """The side (+1 left, -1 right; scalars) the geometry asks a robot at (x, y) heading (c, s) to turn to, the ball at
+    (bx, by), (ux, uy) the direction from it to the target: towards the centre of the disc of kick poses
+    (`Tolerances.kick_disc`) while outside it, towards the kick's direction inside it (left where straight ahead)."""
+    kx, ky = bx - tol.kick_centre * ux - x, by - tol.kick_centre * uy - y
+    outside = kx * kx + ky * ky > tol.kick_disc ** 2
+    cross = jnp.where(outside, c * ky - s * kx, c * uy - s * ux)
+    return jnp.where(cross >= 0, 1, -1).astype(jnp.int32)
 
 
 def applicable(rules: Rules, props) -> jax.Array:

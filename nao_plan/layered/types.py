@@ -48,6 +48,9 @@ class SearchOptions:
     # its bound, so the result says `truncated`), at the cost of a sort in the capacity's branch.  The physics
     # planner's choice: its capacities cut deep into every layer.
     beam: bool = False
+    # The paper's two-way reading (`nao_plan.effects.TURNING_TOWARDS`): a curve or a turn applies only towards the side
+    # the geometry asks at its node (`rules.towards_side`); the others are masked, as a rule of the domain.
+    turn_towards: bool = False
 
 
 @pytree_dataclass
