@@ -5,7 +5,7 @@ machine's description to experiments/results/benchmark_planner/<device>.md and .
 On a CPU it asks JAX for one device per core (`nao_plan.use_cpu_cores`), as
 `nao-plan` does, and measures the largest batch on one device as well.
 
-    python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao]
+    python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
 """
 
 from __future__ import annotations
@@ -51,14 +51,16 @@ def main() -> None:
     ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
                     help="the effect table (default: the planner's)")
+    ap.add_argument("--actions", default=PlannerConfig.actions, choices=tuple(nao_plan.ACTION_SETS),
+                    help="the action set (default: the planner's)")
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     batches = [int(b) for b in args.batches.split(",")]
-    results: dict = {"machine": machine(), "config": {"depth": 10, "actions": "paper", "schema": "relaxed",
+    results: dict = {"machine": machine(), "config": {"depth": 10, "actions": args.actions, "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
                                                       "pool": PlannerConfig.pool, "chunk": args.chunk,
                                                       "effects": args.effects}}
-    planner = nao_plan.Planner(args.effects)
+    planner = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions))
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
     # One plan, after compile: a scenario whose optimal plan is deep (the paper's 10 s horizon, paper actions).
@@ -85,7 +87,8 @@ def main() -> None:
     runs = [(b, every) for b in batches] + ([(max(batches), first)] if len(every) > 1 else [])
     for b, devices in runs:
         part = scenarios.slice(0, b)
-        bench = nao_plan.Planner(args.effects, PlannerConfig(chunk=min(b, args.chunk)), devices=devices)
+        bench = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, chunk=min(b, args.chunk)),
+                                 devices=devices)
         bench.warm_up(b)
         seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))
         key = f"{b}" if devices is every else f"{b} on one device"
@@ -123,7 +126,7 @@ def main() -> None:
                 "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
     for name, change in variants.items():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
-        p = nao_plan.Planner(args.effects, PlannerConfig(pool=None, **change)).plan(part)
+        p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=None, **change)).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),
                          "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),
@@ -132,11 +135,12 @@ def main() -> None:
     results["pruning"] = pruning
 
     OUT.mkdir(parents=True, exist_ok=True)
-    name = jax.devices()[0].device_kind.replace(" ", "_").lower() + f"_{args.effects}"
+    name = jax.devices()[0].device_kind.replace(" ", "_").lower() + f"_{args.effects}" + (
+        "" if args.actions == PlannerConfig.actions else f"_{args.actions}")
     (OUT / f"{name}.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     m = results["machine"]
     lines = [f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs, JAX devices {', '.join(m['devices'])}, "
-             f"jax {m['jax']}; paper action set, the `{args.effects}` effect table.", "",
+             f"jax {m['jax']}; the `{args.actions}` action set, the `{args.effects}` effect table.", "",
              "| measurement | value |", "|---|---|",
              f"| one plan, depth {results['one_plan']['depth']}, p50 / p95 | {results['one_plan']['p50_ms']:.2f} / "
              f"{results['one_plan']['p95_ms']:.2f} ms |",

@@ -32,7 +32,7 @@ def main() -> None:
                     help="the effect table (default: the planner's)")
     args = ap.parse_args()
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
-    combos = [("paper", "paper"), ("relaxed", "paper"), ("relaxed", "full")]
+    combos = [("paper", "paper"), ("relaxed", "paper_left"), ("relaxed", "paper"), ("relaxed", "full")]
     rows, results = [], {}
     for schema, actions in combos:
         planner = nao_plan.Planner(args.effects, PlannerConfig(schema=schema, actions=actions, capacity=args.capacity))
