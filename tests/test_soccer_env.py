@@ -107,3 +107,42 @@ def test_a_kick_in_mjx_kicks_like_the_c_engine(env, batched):
         c_travel = c.ball[-1] - c.ball[0]
         assert np.linalg.norm(mjx_travel - c_travel) <= 0.05 * np.linalg.norm(c_travel), (left, mjx_travel, c_travel)
         assert mjx_travel[0] > 1.0
+
+
+def test_brax_training_wrappers_keep_their_state_and_reset_episodes():
+    """The wrapper every Brax user applies before `ppo` or `sac` (episode, vmap, auto-reset) on the registered goal
+    variant: reset and step under jit, no NaN, the wrappers' own keys kept, an episode truncated and begun again."""
+    from brax import envs
+    from brax.envs.wrappers import training
+
+    env = envs.get_environment("nao_soccer_goal", ball_range=FAR_BALL)
+    assert isinstance(env, soccer.NaoSoccerGoal) and isinstance(envs.get_environment("nao_soccer"), soccer.NaoSoccer)
+    wrapped = training.wrap(env, episode_length=3)
+    reset, step = jax.jit(wrapped.reset), jax.jit(wrapped.step)
+    state = reset(jax.random.split(jax.random.PRNGKey(3), 4))
+    assert state.obs.shape == (4, soccer.OBSERVATION_SIZE + 2)  # the target, in the robot frame, too
+    actions = jnp.tile(soccer.primitive_command("straight"), (4, 1))
+    for tick in range(4):
+        state = step(state, actions)
+        assert bool(jnp.all(jnp.isfinite(state.obs))) and bool(jnp.all(jnp.isfinite(state.reward)))
+        assert {"steps", "truncation", "first_obs", "motion", "gyro", "time"} <= set(state.info)
+        assert {"ball_distance", "target_distance"} <= set(state.metrics)
+        if tick == 2:  # the third step ends the episode ...
+            assert np.all(np.asarray(state.info["truncation"]) == 1) and np.all(np.asarray(state.done) == 1)
+    np.testing.assert_array_equal(np.asarray(state.info["steps"]), 1)  # ... and the fourth is the next one's first
+    with pytest.raises(ValueError, match="target: must be"):
+        soccer.NaoSoccer(target=(30.0, 0.0))
+
+
+@pytest.mark.slow
+def test_ppo_trains_on_the_wrapped_environment():
+    """`brax.training.agents.ppo` on the goal variant for a few thousand environment steps on the CPU: it completes
+    and reports finite metrics."""
+    from brax import envs
+    from brax.training.agents.ppo import train as ppo
+
+    metrics = []
+    ppo.train(environment=envs.get_environment("nao_soccer_goal"), num_timesteps=2048, episode_length=64,
+              num_envs=8, batch_size=8, num_minibatches=2, unroll_length=16, num_updates_per_batch=1,
+              num_evals=2, num_eval_envs=8, seed=0, progress_fn=lambda steps, m: metrics.append(m))
+    assert metrics and all(np.isfinite(float(v)) for m in metrics for v in m.values() if np.ndim(v) == 0)
