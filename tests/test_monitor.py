@@ -6,18 +6,21 @@ is tested at its thresholds without physics. The C engine runs a second of walki
 a re-plan uses the execution's planner, compiled once for the session (`execute.calibrated_planner`).
 """
 
+import dataclasses
 import math
 import types
 
 import numpy as np
 import pytest
 
+import nao_plan
 from nao_plan import Scenario
 from nao_plan.effects import PRIMITIVES
 from nao_plan.envs import Monitor, execute
 from nao_plan.envs.nao import execute as execute_module
 from nao_plan.envs.nao import model as nao_model
 from nao_plan.planner import Plan, Step
+from nao_plan.scenario import as_batch
 
 UNKNOWN = {"HaBall": False, "BallDir": False, "BallTarg": False}
 
@@ -91,7 +94,7 @@ def test_heading_drift_replans():
 
 def test_approach_timeout_replans():
     """The plan kicks a ball 3 m away at once: the approach (at most 0.3 m/s) cannot reach it in 4 s."""
-    run = execute(FAR, handmade(FAR, [("kick", FAR.robot, FAR.target)]), monitor=Monitor(max_seconds=3.0))
+    run = execute(FAR, handmade(FAR, [("kick", FAR.robot, FAR.target)]), monitor=Monitor(max_seconds=4.0))
     assert run.reasons and run.reasons[0].startswith("the kick had not begun 4.0 s"), run.reasons
     assert run.outcome == "gave_up" and not run.kicked_to_target
     assert run.time[-1] == pytest.approx(4.0, abs=0.03)
@@ -103,6 +106,32 @@ def test_time_runs_out():
     assert run.outcome == "gave_up" and run.replans == 0 and len(run.plans) == 1
     longer = execute(FAR, stay(FAR, "straight"), monitor=Monitor(max_seconds=1.5, max_replans=1))
     assert longer.replans == 1  # with time left it re-plans
+
+
+def test_max_seconds_stops_a_primitive_on_time():
+    """A primitive longer than the time left is cut on the tick the time runs out: the physics never runs longer."""
+    long_walk = handmade(FAR, [("straight", FAR.robot, FAR.ball), ("kick", FAR.robot, FAR.target)])
+    long_walk = dataclasses.replace(long_walk, steps=(dataclasses.replace(long_walk.steps[0], duration=30.0),
+                                                      long_walk.steps[1]))
+    run = execute(FAR, long_walk, monitor=Monitor(max_seconds=0.5))
+    assert run.outcome == "gave_up" and run.time[-1] == pytest.approx(0.5, abs=1e-6)
+    assert run.reasons[-1].startswith("the physics ran the monitor's max_seconds")
+
+
+def test_bad_arguments_are_refused_before_planning():
+    planner = execute_module.calibrated_planner()
+    batch = as_batch([FAR, FAR])
+    for kwargs, field in [(dict(scenario=batch), "scenario: execute runs one scenario"),
+                          (dict(scenario=FAR, plan="straight"), "plan: must be None or a Plan"),
+                          (dict(scenario=FAR, move_ball=(0.5, (math.nan, 0.0))), "move_ball: the point"),
+                          (dict(scenario=FAR, move_ball=(0.5, (30.0, 0.0))), "move_ball: the point"),
+                          (dict(scenario=FAR, move_ball=(-1.0, (0.0, 0.0))), "move_ball: the time"),
+                          (dict(scenario=FAR, move_ball=0.5), "move_ball: must be None or")]:
+        with pytest.raises(ValueError, match=field):
+            execute(planner=planner, **kwargs)
+    strange = dataclasses.replace(nao_plan.analytic_effects(("straight", "kick")), names=("stroll", "kick"))
+    with pytest.raises(ValueError, match="planner.effects: the motion controller runs only"):
+        execute(FAR, planner=nao_plan.Planner(strange, nao_plan.PlannerConfig(actions=None)))
 
 
 def test_replans_run_out():

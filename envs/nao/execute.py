@@ -102,11 +102,15 @@ def physics_planner():
 MODELS = ("table", "physics")
 
 
+class _OutOfTime(Exception):
+    """The physics ran `Monitor.max_seconds` (checked every tick, so that no primitive outruns it)."""
+
+
 class _World:
     """The robot and the ball in the C engine, run a primitive at a time as a plan's steps run, every tick
-    recorded."""
+    recorded, until `deadline` s of physics."""
 
-    def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball):
+    def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball, deadline: float = math.inf):
         self.walk_params, self.kick_params = walk.default_params(), kick.default_params()
         self.state = motion.init(self.walk_params)
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
@@ -114,9 +118,12 @@ class _World:
         self.times, self.bases, self.balls = [], [], []
         self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
         self._move = move_ball
+        self.deadline = deadline
 
     def advance(self, action) -> bool:
-        """One control tick; whether the robot has fallen."""
+        """One control tick; whether the robot has fallen (`_OutOfTime` once the deadline has come)."""
+        if self.sim.time >= self.deadline:
+            raise _OutOfTime
         if self._move is not None and self.sim.time >= self._move[0]:
             self.sim.place_ball(self._move[1])
             self._move = None
@@ -184,15 +191,25 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     given, 'table' (`calibrated_planner()`) or 'physics' (`physics_planner()`, which re-plans from the robot's
     physical state as it is).  `move_ball` = (time s, (x, y)): someone puts the ball elsewhere at that time (the
     world drifting away from the plan)."""
-    from nao_plan.envs.nao.physics_planner import PhysicsPlanner
-
     if model not in MODELS:
         raise ValueError(f"model: must be one of {MODELS} (got {model!r})")
     if planner is None:
         planner = physics_planner() if model == "physics" else calibrated_planner()
-    scenario = planner.check(scenario)[0]  # bad input is refused before anything runs
+    # Bad input is refused before anything runs.
+    batch = planner.check(scenario)
+    if len(batch) != 1:
+        raise ValueError(f"scenario: execute runs one scenario (got a batch of {len(batch)})")
+    scenario = batch[0]
+    unknown = [n for n in planner.effects.names if n not in PRIMITIVES]
+    if unknown:
+        raise ValueError(f"planner.effects: the motion controller runs only the primitives of "
+                         f"nao_plan.PRIMITIVES; the table has {unknown}")
+    if plan is not None and not isinstance(plan, Plan):
+        raise ValueError(f"plan: must be None or a Plan (got {type(plan).__name__})")
+    if move_ball is not None:
+        _check_move_ball(move_ball, planner.config.field)
     plan = planner.plan(scenario) if plan is None else plan
-    world = _World(scenario, scene, move_ball)
+    world = _World(scenario, scene, move_ball, monitor.max_seconds)
     radius = planner.config.tolerances.target_radius
     plans, reasons = [plan], []
 
@@ -200,6 +217,33 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
         return Execution(outcome=outcome, kicked_to_target=kicked, time_to_kick=kick_ended, replans=len(plans) - 1,
                          reasons=tuple(reasons), plans=tuple(plans), time=np.array(world.times),
                          base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
+
+    try:
+        return _monitored(world, planner, monitor, scenario, plans, reasons, radius, finish)
+    except _OutOfTime:
+        reasons.append(f"the physics ran the monitor's max_seconds ({monitor.max_seconds:g} s)")
+        return finish("gave_up")
+
+
+def _check_move_ball(move_ball, field) -> None:
+    """`execute`'s `move_ball` = (time s, (x, y)): a time >= 0 and a point on the field, else ValueError."""
+    try:
+        when, (x, y) = move_ball
+        when, x, y = float(when), float(x), float(y)
+    except (TypeError, ValueError):
+        raise ValueError(f"move_ball: must be None or (time s, (x, y)) (got {move_ball!r})") from None
+    if not (math.isfinite(when) and when >= 0):
+        raise ValueError(f"move_ball: the time must be a finite number >= 0 s (got {when!r})")
+    if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= field.length / 2 + field.border
+            and abs(y) <= field.width / 2 + field.border):
+        raise ValueError(f"move_ball: the point must lie on the field, |x| <= {field.length / 2 + field.border} m "
+                         f"and |y| <= {field.width / 2 + field.border} m (got ({x!r}, {y!r}))")
+
+
+def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list, reasons: list, radius: float,
+               finish) -> Execution:
+    """The plans run and re-planned as the monitor says (`execute`'s loop)."""
+    from nao_plan.envs.nao.physics_planner import PhysicsPlanner
 
     while True:
         if not plans[-1].found:
@@ -229,6 +273,7 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
         sim = world.sim
         if np.linalg.norm(sim.ball - world.target) <= radius:  # the robot walked it in
             return finish("scored")
+        # No re-plan once the time is out (the world's deadline also stops a primitive on the tick it comes).
         if len(plans) > monitor.max_replans or sim.time >= monitor.max_seconds:
             return finish("gave_up")
         measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
