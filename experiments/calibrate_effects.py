@@ -12,17 +12,12 @@ calibrated effect against the analytic table's, and what each walk does after ea
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
-import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from nao_plan.effects import PRIMITIVES, action_set, analytic_effects
-from nao_plan.envs.nao import calibrate, kick, rollouts, walk
+from nao_plan.effects import action_set, analytic_effects
+from nao_plan.envs.nao import calibrate
 
 OUT = Path(__file__).parent / "results" / "calibrate_effects"
 
@@ -34,33 +29,11 @@ def main(argv=None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=calibrate.EFFECTS_FILE)
     args = ap.parse_args(argv)
-    if args.rollouts < 2:
-        ap.error(f"--rollouts: must be >= 2 (got {args.rollouts})")
     names = action_set(args.actions)
 
-    jobs = calibrate.jobs(names, args.rollouts, args.seed)
-    start = time.time()
-    engine = rollouts.CEngine()
-    results = [None] * len(jobs)
-    # Walks and kicks in two batches: a kick is followed for KICK_SECONDS, a walk for at most a few seconds.
-    for label, kicking in (("walks", False), ("kicks", True)):
-        rows = [i for i, j in enumerate(jobs) if (PRIMITIVES[j.name].kind == "kick") == kicking]
-        if not rows:
-            continue
-        with tqdm(desc=f"{label} ({len(rows)} rollouts), ticks", unit="tick") as bar:
-            done = calibrate.run([jobs[i] for i in rows], engine, progress=lambda t: bar.update(1))
-        for i, r in zip(rows, done):
-            results[i] = r
-    engine.close()
-    provenance = {
-        "source": "experiments/calibrate_effects.py: MuJoCo C engine rollouts (nao_plan.envs.nao.calibrate)",
-        "rollouts_per_pair": args.rollouts, "seed": args.seed, "action_set": args.actions,
-        "lead_in_s": list(calibrate.LEAD_IN), "walk_params": json.dumps(walk.default_params()._asdict()),
-        "kick_params": json.dumps(kick.default_params()._asdict()),
-        "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "threads": engine.threads,
-        "date": time.strftime("%Y-%m-%d"),
-        "seconds": f"{time.time() - start:.0f}"}
-    effects = calibrate.effect_model(names, jobs, results, provenance)
+    effects, jobs, results = calibrate.calibrated_table(
+        names, args.rollouts, args.seed, "experiments/calibrate_effects.py", provenance={"action_set": args.actions})
+    provenance = dict(effects.provenance)
     by_name = {n: [r for j, r in zip(jobs, results) if j.name == n] for n in names}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     effects.save(args.out)

@@ -1,4 +1,5 @@
-"""The `nao-plan` command line: plan one scenario, sweep many, or re-plan the paper's two."""
+"""The `nao-plan` command line: plan one scenario, sweep many, re-plan the paper's two, run a plan in physics
+(`execute`) and render a run (`render`)."""
 
 from __future__ import annotations
 
@@ -75,8 +76,9 @@ def _effects(args) -> EffectModel:
     return EffectModel.load(args.effects)
 
 
-def _planner(args):
-    """The planner the arguments ask for: the table `Planner`, or the physics one (`nao_plan.envs`)."""
+def _planner(args, table_config: PlannerConfig = PlannerConfig()):
+    """The planner the arguments ask for: the table `Planner` (`table_config` where the arguments say nothing), or
+    the physics one (`nao_plan.envs`)."""
     given = dict(depth=args.depth, schema=args.schema)
     given.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
                   if getattr(args, k, None) is not None})
@@ -85,8 +87,7 @@ def _planner(args):
 
         return PhysicsPlanner(dataclasses.replace(PHYSICS_CONFIG, **given), engine=args.engine,
                               effects=_effects(args))
-    given.setdefault("actions", "paper")
-    return Planner(_effects(args), PlannerConfig(**given))
+    return Planner(_effects(args), dataclasses.replace(table_config, **given))
 
 
 def _layer_bar(args):
@@ -210,6 +211,76 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_execute(args) -> int:
+    from nao_plan.envs import execute
+    from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+    from nao_plan.plotting import plot_execution
+
+    planner = _planner(args, EXECUTION_CONFIG)
+    scenario = Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    run = execute(scenario, planner=planner)
+    seconds = time.perf_counter() - start
+    print(f"plan: {_describe(run.plans[0])}\n")
+    print(f"outcome: {run.outcome}" + (", kicked to the target" if run.kicked_to_target else "")
+          + (f"; the kick ended at {run.time_to_kick:.2f} s" if math.isfinite(run.time_to_kick) else "")
+          + f"; {run.time[-1]:.2f} s of physics, {seconds:.1f} s here")
+    print(f"re-plans: {run.replans}" + "".join(f"\n  {i}. {reason}" for i, reason in enumerate(run.reasons, 1)))
+    record = {"scenario": dataclasses.asdict(scenario), "outcome": run.outcome,
+              "kicked_to_target": run.kicked_to_target,
+              "time_to_kick_s": run.time_to_kick if math.isfinite(run.time_to_kick) else None,
+              "replans": run.replans, "reasons": list(run.reasons), "plans": [_plan_json(p) for p in run.plans],
+              "time_s": run.time.tolist(), "torso": run.base.tolist(), "ball": run.ball.tolist(),
+              "qpos": run.qpos.tolist()}
+    (out / "trajectory.json").write_text(json.dumps(record) + "\n")
+    plot_execution(out / "execution.png", scenario, run, planner.config.tolerances.target_radius,
+                   f"{run.outcome}, {run.replans} re-plans")
+    written = ["trajectory.json", "execution.png"]
+    if args.video:
+        written += _render(out / "execution.gif", run.qpos)
+    print(f"wrote {out}/" + ", ".join(written))
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from nao_plan.effects import action_set
+    from nao_plan.envs.nao import calibrate
+
+    effects, jobs, results = calibrate.calibrated_table(action_set(args.actions), args.rollouts, args.seed,
+                                                        "nao-plan calibrate", provenance={"action_set": args.actions})
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    effects.save(out)
+    kicks = [r for j, r in zip(jobs, results) if effects.kinds[effects.index(j.name)] == "kick"]
+    print(f"{len(jobs)} rollouts in {dict(effects.provenance)['seconds']} s; falls: {sum(r['fell'] for r in results)}; "
+          f"kicks not begun within their approach time: {sum(r['missed'] for r in kicks)} of {len(kicks)}")
+    print(f"wrote {out}; plan with it: nao-plan plan --effects {out} ...")
+    return 0
+
+
+def cmd_render(args) -> int:
+    try:
+        qpos = np.asarray(json.loads(Path(args.trajectory).read_text())["qpos"], np.float64)
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{args.trajectory}: not a trajectory of `nao-plan execute` ({err})") from None
+    written = _render(Path(args.out), qpos)
+    print(f"wrote {args.out}" if written else "nothing written")
+    return 0
+
+
+def _render(path: Path, qpos) -> list[str]:
+    """The run rendered to `path` (an animated GIF); where MuJoCo's renderer has no OpenGL, a line that says so."""
+    from nao_plan.envs.nao.render import NoRenderer, render
+
+    try:
+        return [render(path, qpos).name]
+    except NoRenderer as err:
+        print(f"nao-plan: no video: {err}", file=sys.stderr)
+        return []
+
+
 def cmd_paper(args) -> int:
     from nao_plan.plotting import plot_tree
 
@@ -271,6 +342,34 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(s)
     s.set_defaults(run=cmd_sweep)
+    e = sub.add_parser("execute", help="plan one scenario and run the plan in full physics (MuJoCo's C engine) with "
+                                        "the paper's monitor, which re-plans when the world drifts from the plan")
+    e.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH", help="the torso's pose (m, m, rad)")
+    e.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y", help="m")
+    e.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y", help="m")
+    e.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="m; repeatable")
+    e.add_argument("--out", default="nao-plan-out/execute",
+                   help="where trajectory.json (time, torso, ball, the scene's qpos per 20 ms tick; the plans) and "
+                   "execution.png go (default nao-plan-out/execute)")
+    e.add_argument("--video", action="store_true", help="also render execution.gif (MuJoCo's off-screen renderer: "
+                   "needs OpenGL, e.g. MUJOCO_GL=egl)")
+    _common(e)
+    e.set_defaults(run=cmd_execute)
+    c = sub.add_parser("calibrate", help="calibrate an effect table in physics: every primitive after every "
+                                          "predecessor, rolled out in MuJoCo's C engine on every core (32 rollouts "
+                                          "a pair: 4-5 min for the full set on a 2-core CPU)")
+    c.add_argument("--actions", default="full", choices=tuple(ACTION_SETS), help="the action set (default full)")
+    c.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor, >= 2 "
+                   "(default 32)")
+    c.add_argument("--seed", type=int, default=0, help="the rollouts' random lead-ins and balls (default 0)")
+    c.add_argument("--out", default="nao-plan-out/calibrate/effects.json",
+                   help="the table to write, for --effects (default nao-plan-out/calibrate/effects.json; the shipped "
+                   "table `nao` stays as it is)")
+    c.set_defaults(run=cmd_calibrate)
+    r = sub.add_parser("render", help="render a trajectory.json of `nao-plan execute` to an animated GIF")
+    r.add_argument("trajectory", help="a trajectory.json written by `nao-plan execute`")
+    r.add_argument("--out", default="nao-plan-out/execute/execution.gif", help="the GIF to write")
+    r.set_defaults(run=cmd_render)
     q = sub.add_parser("paper", help="re-plan the paper's two experiences with both action sets; write Table II "
                                       "and Fig. 8 analogues")
     q.add_argument("--out", default="nao-plan-out/paper")

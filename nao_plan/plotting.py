@@ -1,4 +1,5 @@
-"""Figures: the explored tree with the chosen plan (the paper's Fig. 8), and sweep histograms."""
+"""Figures: the explored tree with the chosen plan (the paper's Fig. 8), sweep histograms, and a run in physics from
+above (its Fig. 9)."""
 
 from __future__ import annotations
 
@@ -74,4 +75,28 @@ def plot_sweep(path, plans, title: str) -> None:
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_execution(path, scenario: Scenario, run, target_radius: float, title: str = "") -> None:
+    """A run in physics from above (the paper's Fig. 9): the torso's and the ball's paths, the target's radius, and
+    where each re-plan started (`run`: an `nao_plan.envs.Execution`)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 6))
+    ax.plot(run.base[:, 0], run.base[:, 1], color="tab:blue", lw=1.2, label="robot (torso)")
+    ax.plot(run.ball[:, 0], run.ball[:, 1], color="tab:orange", lw=1.2, label="ball")
+    starts = np.array([p.start[:2] for p in run.plans[1:]]).reshape(-1, 2)
+    if len(starts):
+        ax.plot(starts[:, 0], starts[:, 1], "x", color="tab:red", ms=8, label="re-plan")
+    ax.add_patch(plt.Circle(scenario.target, target_radius, fill=False, color="tab:green", label="target"))
+    for x, y, r in scenario.obstacles:
+        ax.add_patch(plt.Circle((x, y), r, color="0.5", alpha=0.5))
+    ax.plot(*scenario.robot[:2], "o", color="tab:blue")
+    ax.plot(*scenario.ball, "o", color="tab:orange")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.legend(loc="best", fontsize=8)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)

@@ -90,3 +90,41 @@ def test_plan_in_physics(capsys):
     assert 0.25 < out["steps"][0]["pose"][0] + 0.75 < 0.5  # a second's walk from standing in physics
     assert cli.main(args + ["--pool", "4"]) == 2
     assert "pool: must be None or >= capacity" in capsys.readouterr().err
+
+
+def test_execute_runs_the_plan_in_physics_and_render_draws_it_again(tmp_path, capsys):
+    """`nao-plan execute`: the plan, the outcome, the re-plans, a trajectory a renderer can replay and a plot;
+    `nao-plan render` of that trajectory writes an animated GIF, or says in one line that there is no OpenGL."""
+    out = tmp_path / "run"
+    assert cli.main(["execute", "--robot", "-1.0,-0.3,0.4", "--ball", "0,0", "--target", "4.5,0", "--out",
+                     str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "outcome: scored, kicked to the target" in printed and "re-plans: 0" in printed
+    record = json.loads((out / "trajectory.json").read_text())
+    assert record["outcome"] == "scored" and record["plans"][0]["steps"][-1]["action"] == "kick"
+    ticks = len(record["time_s"])
+    assert ticks == len(record["torso"]) == len(record["ball"]) == len(record["qpos"]) and ticks > 100
+    assert (out / "execution.png").stat().st_size > 0
+    gif = tmp_path / "run.gif"
+    assert cli.main(["render", str(out / "trajectory.json"), "--out", str(gif)]) == 0
+    assert gif.exists() or "nao-plan: no video: MuJoCo's off-screen renderer" in capsys.readouterr().err
+    (tmp_path / "bad.json").write_text("{}")
+    assert cli.main(["render", str(tmp_path / "bad.json")]) == 2
+    assert "not a trajectory of `nao-plan execute`" in capsys.readouterr().err
+
+
+def test_calibrate_refuses_too_few_rollouts_before_any_physics(capsys):
+    assert cli.main(["calibrate", "--rollouts", "1", "--out", "unused.json"]) == 2
+    assert "rollouts: must be an integer >= 2" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_calibrate_writes_a_table_the_planner_reads(tmp_path, capsys):
+    """`nao-plan calibrate` of the one-way paper set, 8 rollouts a pair (about a minute on a 2-core CPU): a table that
+    `--effects` plans with."""
+    table = tmp_path / "effects.json"
+    assert cli.main(["calibrate", "--actions", "paper_left", "--rollouts", "8", "--out", str(table)]) == 0
+    assert f"wrote {table}" in capsys.readouterr().out
+    assert cli.main(["plan", "--robot", "-0.5,0,0", "--ball", "0,0", "--target", "4,0", "--effects", str(table),
+                     "--actions", "paper_left", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "planned"

@@ -27,7 +27,11 @@ cores: the same physics, controller and tick as `c_engine.Simulation`.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import platform
+import time
 from typing import NamedTuple
 
 import jax
@@ -216,3 +220,43 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
                        kick=kick, kick_cov=kick_cov,
                        provenance=tuple(sorted((str(k), str(v)) for k, v in provenance.items())),
                        after=Sequels.of_rows(after, kinds), kick_aim="target")
+
+
+def calibrated_table(names, rollouts: int, seed: int, source: str, provenance: dict | None = None,
+                     progress: bool = True) -> tuple[EffectModel, list[Job], list[dict]]:
+    """The `EffectModel` of the primitives `names`, `rollouts` per primitive and predecessor, reproducible from
+    `seed`, with its provenance (`source`: what ran it; `provenance`: more entries), and the jobs and their results:
+    the walks and the kicks each in one batch of `rollouts.CEngine` on every core (a kick is followed for
+    `KICK_SECONDS`, a walk for a few seconds), each with a progress bar unless `progress` is False."""
+    from tqdm import tqdm
+
+    from nao_plan.envs.nao import kick, rollouts as rollouts_lib, walk
+
+    if not (isinstance(rollouts, int) and rollouts >= 2):
+        raise ValueError(f"rollouts: must be an integer >= 2 (a mean and a covariance need two; got {rollouts!r})")
+    names = tuple(names)
+    unknown = [n for n in names if n not in PRIMITIVES]
+    if unknown:
+        raise ValueError(f"actions: unknown primitives {unknown}; known: {tuple(PRIMITIVES)}")
+    todo = jobs(names, rollouts, seed)
+    start = time.time()
+    engine = rollouts_lib.CEngine()
+    results = [None] * len(todo)
+    try:
+        for label, kicking in (("walks", False), ("kicks", True)):
+            rows = [i for i, j in enumerate(todo) if (PRIMITIVES[j.name].kind == "kick") == kicking]
+            if not rows:
+                continue
+            with tqdm(desc=f"{label} ({len(rows)} rollouts), ticks", unit="tick", disable=not progress) as bar:
+                done = run([todo[i] for i in rows], engine, progress=lambda t: bar.update(1))
+            for i, r in zip(rows, done):
+                results[i] = r
+    finally:
+        engine.close()
+    provenance = {
+        "source": f"{source}: MuJoCo C engine rollouts (nao_plan.envs.nao.calibrate)", "rollouts_per_pair": rollouts,
+        "seed": seed, "lead_in_s": list(LEAD_IN), "walk_params": json.dumps(walk.default_params()._asdict()),
+        "kick_params": json.dumps(kick.default_params()._asdict()),
+        "machine": f"{platform.machine()}-{os.cpu_count()}cpu", "threads": engine.threads,
+        "date": time.strftime("%Y-%m-%d"), "seconds": f"{time.time() - start:.0f}", **(provenance or {})}
+    return effect_model(names, todo, results, provenance), todo, results

@@ -82,6 +82,7 @@ class Execution:
     time: np.ndarray  # [T] s, after each control tick
     base: np.ndarray  # [T, 3] the torso's (x, y, yaw)
     ball: np.ndarray  # [T, 2]
+    qpos: np.ndarray  # [T, nq] the scene's whole configuration after each tick (to render the run again)
 
 
 @functools.lru_cache(maxsize=1)
@@ -115,7 +116,7 @@ class _World:
         self.state = motion.init(self.walk_params)
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
         self.target = np.asarray(scenario.target)
-        self.times, self.bases, self.balls = [], [], []
+        self.times, self.bases, self.balls, self.qpos = [], [], [], []
         self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
         self._move = move_ball
         self.deadline = deadline
@@ -133,6 +134,7 @@ class _World:
         self.times.append(self.sim.time)
         self.bases.append(self.sim.torso())
         self.balls.append(self.sim.ball)
+        self.qpos.append(self.sim.data.qpos.copy())
         return self.sim.fallen()
 
     def walk(self, step) -> bool:
@@ -216,7 +218,8 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     def finish(outcome: str, kicked: bool = False, kick_ended: float = math.nan) -> Execution:
         return Execution(outcome=outcome, kicked_to_target=kicked, time_to_kick=kick_ended, replans=len(plans) - 1,
                          reasons=tuple(reasons), plans=tuple(plans), time=np.array(world.times),
-                         base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
+                         base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2),
+                         qpos=np.array(world.qpos).reshape(len(world.qpos), world.sim.model.nq))
 
     try:
         return _monitored(world, planner, monitor, scenario, plans, reasons, radius, finish)
