@@ -33,6 +33,17 @@ PAPER_TABLE_II = ((-1.72624, -1.11048), (-1.12624, -1.11048), (-0.526237, -1.110
                   (-0.526237, -1.11048), (-0.00301497, -0.515413))
 
 
+def _seed(text: str) -> int:
+    """A seed for `jax.random.key`: an integer in [0, 2**32 - 1]."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value < 2 ** 32:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**32 - 1] (got {text!r})")
+    return value
+
+
 def _numbers(n: int):
     def parse(text: str) -> tuple[float, ...]:
         try:
@@ -336,7 +347,7 @@ def parser() -> argparse.ArgumentParser:
     p.set_defaults(run=cmd_plan)
     s = sub.add_parser("sweep", help="plan N random scenarios and summarise")
     s.add_argument("--n", type=int, default=10_000)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0, help="the scenarios' random key, in [0, 2**32 - 1] (default 0)")
     s.add_argument("--out", default="nao-plan-out/sweep")
     s.add_argument("--chunk", type=int, help="scenarios per device and compiled call")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -361,7 +372,8 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--actions", default="full", choices=tuple(ACTION_SETS), help="the action set (default full)")
     c.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor, >= 2 "
                    "(default 32)")
-    c.add_argument("--seed", type=int, default=0, help="the rollouts' random lead-ins and balls (default 0)")
+    c.add_argument("--seed", type=_seed, default=0, help="the rollouts' random lead-ins and balls, in [0, 2**32 - 1] "
+                   "(default 0)")
     c.add_argument("--out", default="nao-plan-out/calibrate/effects.json",
                    help="the table to write, for --effects (default nao-plan-out/calibrate/effects.json; the shipped "
                    "table `nao` stays as it is)")

@@ -161,9 +161,14 @@ def displacement_twist(delta: np.ndarray) -> np.ndarray:
     return np.array([(a * dx + b * dy) / det, (-b * dx + a * dy) / det, dtheta])
 
 
+MAX_FILE_BYTES = 64 << 20  # an effect table's file: the full set's with sequels takes 0.3 MB
+
+
 def _check(condition: bool, field: str, allowed: str, got) -> None:
     if not condition:
-        raise ValueError(f"{field}: must be {allowed} (got {got!r})")
+        shown = repr(got)
+        shown = shown if len(shown) <= 200 else shown[:200] + f"... ({len(shown)} characters)"
+        raise ValueError(f"{field}: must be {allowed} (got {shown})")
 
 
 def _freeze_arrays(table, prefix: str, shapes: dict) -> None:
@@ -174,6 +179,28 @@ def _freeze_arrays(table, prefix: str, shapes: dict) -> None:
         _check(bool(np.all(np.isfinite(value))), f"{prefix}.{field}", "finite", value)
         value.setflags(write=False)
         object.__setattr__(table, field, value)
+
+
+# The largest numbers a table may hold: they are searched in float32, and beyond these they mean nothing for a robot
+# on the 21 m x 14 m field (whose diagonal is 25 m) or a motion primitive of a plan of seconds.
+MAX_DURATION = 60.0  # s, of one primitive (the monitor's default time for a whole run)
+MAX_TRAVEL = 25.0  # m, a primitive's displacement or a kick's travel
+
+
+def _check_ranges(table, prefix: str) -> None:
+    """Durations in (0, MAX_DURATION] s, displacements and kick travels within MAX_TRAVEL m, heading changes in
+    (-pi, pi), variances below MAX_TRAVEL ** 2 (a table's `duration`, `mean`, `kick` and covariances)."""
+    _check(bool(np.all((table.duration > 0) & (table.duration <= MAX_DURATION))), f"{prefix}.duration",
+           f"in (0, {MAX_DURATION:g}] s", table.duration)
+    _check(bool(np.all(np.abs(table.mean[..., :2]) <= MAX_TRAVEL)), f"{prefix}.mean[..., :2]",
+           f"within {MAX_TRAVEL:g} m", table.mean[..., :2])
+    _check(bool(np.all(np.abs(table.mean[..., 2]) < math.pi)), f"{prefix}.mean[..., 2]",
+           "a heading change in (-pi, pi)", table.mean[..., 2])
+    _check(bool(np.all(np.abs(table.kick[..., 0]) <= MAX_TRAVEL)), f"{prefix}.kick[..., 0]",
+           f"a travel within {MAX_TRAVEL:g} m", table.kick[..., 0])
+    for field in ("cov", "kick_cov"):
+        _check(bool(np.all(np.abs(getattr(table, field)) <= MAX_TRAVEL ** 2)), f"{prefix}.{field}",
+               f"entries within {MAX_TRAVEL ** 2:g}", getattr(table, field))
 
 
 def _check_covariances(table, prefix: str) -> None:
@@ -200,9 +227,7 @@ class Sequels:
         a = self.mean.shape[1] if np.ndim(self.mean) == 3 else -1
         _freeze_arrays(self, "effects.after", {"mean": (a + 1, a, 3), "cov": (a + 1, a, 3, 3), "duration": (a + 1, a),
                                                "kick": (a + 1, a, 2), "kick_cov": (a + 1, a, 2, 2)})
-        _check(bool(np.all(self.duration > 0)), "effects.after.duration", "> 0 s", self.duration)
-        _check(bool(np.all(np.abs(self.mean[..., 2]) < math.pi)), "effects.after.mean[..., 2]",
-               "a heading change in (-pi, pi)", self.mean[..., 2])
+        _check_ranges(self, "effects.after")
         _check_covariances(self, "effects.after")
 
     @classmethod
@@ -246,6 +271,8 @@ class EffectModel:
         a = len(self.names)
         _check(self.kick_aim in KICK_AIMS, "effects.kick_aim", f"one of {KICK_AIMS}", self.kick_aim)
         _check(a >= 1, "effects.names", "at least one primitive", self.names)
+        _check(all(isinstance(n, str) for n in self.names), "effects.names", "strings", self.names)
+        _check(all(isinstance(k, str) for k in self.kinds), "effects.kinds", "strings", self.kinds)
         _check(len(set(self.names)) == a, "effects.names", "unique", self.names)
         _check(len(self.kinds) == a, "effects.kinds", f"one kind per primitive ({a})", len(self.kinds))
         for name, kind in zip(self.names, self.kinds):
@@ -253,11 +280,9 @@ class EffectModel:
         _check("kick" in self.kinds, "effects.kinds", "holding at least one 'kick' (the goal needs one)", self.kinds)
         _freeze_arrays(self, "effects", {"duration": (a,), "mean": (a, 3), "cov": (a, 3, 3), "fall_rate": (a,),
                                          "kick": (a, 2), "kick_cov": (a, 2, 2)})
-        _check(bool(np.all(self.duration > 0)), "effects.duration", "> 0 s", self.duration)
+        _check_ranges(self, "effects")
         _check(bool(np.all((self.fall_rate >= 0) & (self.fall_rate <= 1))), "effects.fall_rate", "in [0, 1]",
                self.fall_rate)
-        _check(bool(np.all(np.abs(self.mean[:, 2]) < math.pi)), "effects.mean[:, 2]",
-               "a heading change in (-pi, pi) per primitive", self.mean[:, 2])
         _check_covariances(self, "effects")
         is_kick = np.array([k == "kick" for k in self.kinds])
         _check(bool(np.all(self.kick[is_kick, 0] > 0)), "effects.kick[:, 0]", "> 0 m for every kick", self.kick)
@@ -333,8 +358,11 @@ class EffectModel:
         _check(isinstance(prims, list) and len(prims) > 0, "effects.primitives", "a non-empty list", prims)
         fields = ("name", "kind", "duration", "mean", "cov", "fall_rate", "kick", "kick_cov")
         for i, p in enumerate(prims):
+            _check(isinstance(p, dict), f"effects.primitives[{i}]", "an object", p)
             missing = [f for f in fields if f not in p]
             _check(not missing, f"effects.primitives[{i}]", f"an object with the keys {fields}", missing)
+        provenance = data.get("provenance", {})
+        _check(isinstance(provenance, dict), "effects.provenance", "an object of strings", provenance)
 
         def column(field):
             try:
@@ -346,7 +374,7 @@ class EffectModel:
             names=tuple(p["name"] for p in prims), kinds=tuple(p["kind"] for p in prims),
             duration=column("duration"), mean=column("mean"), cov=column("cov"), fall_rate=column("fall_rate"),
             kick=column("kick"), kick_cov=column("kick_cov"),
-            provenance=tuple(sorted(data.get("provenance", {}).items())),
+            provenance=tuple(sorted(provenance.items())),
             kick_aim=data.get("kick_aim") if data["format"] == FORMAT else "heading")
         with_after = [isinstance(p, dict) and "after" in p for p in prims]
         if not any(with_after):
@@ -359,7 +387,17 @@ class EffectModel:
 
     @classmethod
     def load(cls, path) -> "EffectModel":
-        return cls.from_json(json.loads(Path(path).read_text()))
+        """The table in the JSON file `path` (at most `MAX_FILE_BYTES`), checked as `from_json` checks it."""
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+        _check(len(raw) <= MAX_FILE_BYTES, "effects", f"a file of at most {MAX_FILE_BYTES >> 20} MB", str(path))
+        try:
+            data = json.loads(raw)
+        except RecursionError:
+            raise ValueError(f"effects: {path} nests its JSON too deeply to be an effect table") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ValueError(f"effects: {path} is not JSON ({err})") from None
+        return cls.from_json(data)
 
 
 def _sequels_of_json(marginal: EffectModel, prims: list) -> Sequels:

@@ -128,3 +128,9 @@ def test_calibrate_writes_a_table_the_planner_reads(tmp_path, capsys):
     assert cli.main(["plan", "--robot", "-0.5,0,0", "--ball", "0,0", "--target", "4,0", "--effects", str(table),
                      "--actions", "paper_left", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["status"] == "planned"
+
+
+def test_a_seed_out_of_range_is_one_line(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--n", "3", "--seed", str(2 ** 70)])
+    assert "--seed: must be an integer in [0, 2**32 - 1]" in capsys.readouterr().err

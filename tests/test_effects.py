@@ -63,6 +63,9 @@ def _table(**change):
     (dict(mean=[[float("nan"), 0.0, 0.0]] * 6), "effects.mean"),
     (dict(cov=[[[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]] * 6), "effects.cov"),
     (dict(kind="hop"), "effects.kinds"),
+    (dict(duration=[1e300] * 6), "effects.duration: must be in"),  # (0, 60] s
+    (dict(mean=[[1e39, 0.0, 0.0]] * 6), "effects.mean[..., :2]: must be within 25 m"),
+    (dict(cov=[[[1e39, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]] * 6), "effects.cov: must be entries within"),
 ])
 def test_malformed_table_names_the_field(change, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.").replace("[", r"\[")):
@@ -160,4 +163,35 @@ def test_malformed_sequels_name_the_field(change, field):
     data = _with_sequels(analytic_effects("paper_left")).to_json()
     change(data["primitives"])
     with pytest.raises(ValueError, match=field):
+        EffectModel.from_json(data)
+
+
+@pytest.mark.parametrize("text,field", [
+    ('{"format": "nao_plan.effects/3", "kick_aim": "heading", "primitives": [1, 2]}', r"effects\.primitives\[0\]"),
+    ("[" * 100_000 + "]" * 100_000, "nests its JSON too deeply"),
+    ("not json", "is not JSON"),
+])
+def test_hostile_files_get_one_line_naming_what_is_wrong(tmp_path, text, field):
+    path = tmp_path / "effects.json"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=field):
+        EffectModel.load(path)
+
+
+def test_names_and_provenance_must_be_what_they_say_and_big_files_are_refused(tmp_path, monkeypatch):
+    data = analytic_effects("paper_left").to_json()
+    data["primitives"][0]["name"] = ["straight"]
+    with pytest.raises(ValueError, match="effects.names: must be strings"):
+        EffectModel.from_json(data)
+    data = analytic_effects("paper_left").to_json()
+    data["provenance"] = ["a list"]
+    with pytest.raises(ValueError, match="effects.provenance: must be an object"):
+        EffectModel.from_json(data)
+    analytic_effects("paper_left").save(tmp_path / "effects.json")
+    monkeypatch.setattr(nao_plan.effects, "MAX_FILE_BYTES", 1000)
+    with pytest.raises(ValueError, match="effects: must be a file of at most"):
+        EffectModel.load(tmp_path / "effects.json")
+    data = analytic_effects("paper_left").to_json()
+    data["primitives"][0]["kind"] = "x" * 100_000
+    with pytest.raises(ValueError, match=r"\.\.\. \(100002 characters\)\)$"):  # a long value, cut short
         EffectModel.from_json(data)
