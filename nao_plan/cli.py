@@ -57,6 +57,17 @@ def _numbers(n: int):
     return parse
 
 
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH", help="the torso's pose (m, m, rad)")
+    p.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y", help="m")
+    p.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y", help="m")
+    p.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="m; repeatable")
+
+
+def _scenario(args) -> Scenario:
+    return Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
+
+
 def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True) -> None:
     p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan (default 10)")
     if actions:
@@ -137,7 +148,7 @@ def _describe(plan: Plan) -> str:
 
 def cmd_plan(args) -> int:
     planner = _planner(args)
-    scenario = Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
+    scenario = _scenario(args)
     if args.model == "physics":
         bar, progress = _layer_bar(args)
         with bar:
@@ -228,7 +239,7 @@ def cmd_execute(args) -> int:
     from nao_plan.plotting import plot_execution
 
     planner = _planner(args, EXECUTION_CONFIG)
-    scenario = Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
+    scenario = _scenario(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -338,10 +349,7 @@ def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="nao-plan", description=__doc__)
     sub = top.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", help="plan one scenario")
-    p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH")
-    p.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y")
-    p.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y")
-    p.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="repeatable")
+    _scenario_args(p)
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     _common(p)
     p.set_defaults(run=cmd_plan)
@@ -355,10 +363,7 @@ def parser() -> argparse.ArgumentParser:
     s.set_defaults(run=cmd_sweep)
     e = sub.add_parser("execute", help="plan one scenario and run the plan in full physics (MuJoCo's C engine) with "
                                         "the paper's monitor, which re-plans when the world drifts from the plan")
-    e.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH", help="the torso's pose (m, m, rad)")
-    e.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y", help="m")
-    e.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y", help="m")
-    e.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="m; repeatable")
+    _scenario_args(e)
     e.add_argument("--out", default="nao-plan-out/execute",
                    help="where trajectory.json (time, torso, ball, the scene's qpos per 20 ms tick; the plans) and "
                    "execution.png go (default nao-plan-out/execute)")
