@@ -36,6 +36,15 @@ class Field:
     def half_extent(self) -> tuple[float, float]:
         return self.length / 2 + self.border, self.width / 2 + self.border
 
+    def point(self, name: str, value) -> tuple[float, float]:
+        """`value` as a point (x, y) on the field, else ValueError naming `name` and the allowed range."""
+        x, y = _floats(name, value, 2)
+        hx, hy = self.half_extent
+        if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= hx and abs(y) <= hy):
+            raise ValueError(f"{name}: must be on the field, |x| <= {hx:g} m and |y| <= {hy:g} m (got x={x:g}, "
+                             f"y={y:g})")
+        return x, y
+
 
 def _floats(name: str, value, n: int) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)):  # a string iterates as characters: "123" is not (1, 2, 3)

@@ -143,9 +143,9 @@ class _World:
         return any(self.advance(action) for _ in range(round(step.duration / constants.CONTROL_DT)))
 
     def kick(self, step, approach_seconds: float) -> str | None:
-        """The kick primitive (with the foot `step` names, else the one on the ball's side): walk up to the ball,
-        aiming at the target, until the kick begins, then kick.  'fell', 'late' (the kick had not begun `approach_seconds` after it was
-        asked for) or None (it was done)."""
+        """The kick primitive (with the foot `step` names, else the one on the ball's side): walk up to the ball, aiming
+        at the target, until the kick begins, then kick. 'fell', 'late' (the kick had not begun
+        `approach_seconds` after it was asked for) or None (it was done)."""
         action = motion.primitive_action("kick", step.foot)
         asked = self.sim.time
         while not bool(self.state.kicking):
@@ -231,16 +231,13 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
 def _check_move_ball(move_ball, field) -> None:
     """`execute`'s `move_ball` = (time s, (x, y)): a time >= 0 and a point on the field, else ValueError."""
     try:
-        when, (x, y) = move_ball
-        when, x, y = float(when), float(x), float(y)
+        when, point = move_ball
+        when = float(when)
     except (TypeError, ValueError):
         raise ValueError(f"move_ball: must be None or (time s, (x, y)) (got {move_ball!r})") from None
     if not (math.isfinite(when) and when >= 0):
         raise ValueError(f"move_ball: the time must be a finite number >= 0 s (got {when!r})")
-    if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= field.length / 2 + field.border
-            and abs(y) <= field.width / 2 + field.border):
-        raise ValueError(f"move_ball: the point must lie on the field, |x| <= {field.length / 2 + field.border} m "
-                         f"and |y| <= {field.width / 2 + field.border} m (got ({x!r}, {y!r}))")
+    field.point("move_ball: the point", point)
 
 
 def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list, reasons: list, radius: float,

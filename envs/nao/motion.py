@@ -1,15 +1,15 @@
 """The robot's motion controller: an action [4] per 20 ms tick -> the walk or the kick -> leg joint targets.
 
-An action is (forward m/s, left m/s, turn rad/s, kick). While the kick component is <= 0.5 the walk
-engine follows the twist. A kick (component > 0.5) is the planner's kick primitive: the robot first
-walks until the ball lies at the kick spot of the kicking foot, turning meanwhile about the ball until its
-heading points where the kick is to send the ball (the `aim`, as RoboCup teams' kick approaches do); the
-foot is chosen when the kick is first asked for: the foot the component names (`KICK_LEFT`, `KICK_RIGHT`),
-else the foot on the ball's side (`KICK_BALL_SIDE`); the kick begins at a foot exchange where both feet
-stand in their nominal places with the ball within `SPOT_TOLERANCE` of the spot and the aim within
-`AIM_TOLERANCE` of the heading, and ends standing, when the walk takes over again. A kick still asked for after it ended begins the next one; a kick asked for while
-kicking changes nothing, and taking the ask back during a kick does not stop it (a kick cut short
-would leave the robot on one foot).
+An action is (forward m/s, left m/s, turn rad/s, kick). While the kick component is <= 0.5 the walk engine follows
+the twist. A kick (component > 0.5) is the planner's kick primitive: the robot first walks until the ball lies at
+the kick spot of the kicking foot, turning meanwhile about the ball until its heading points where the kick is to
+send the ball (the `aim`, as RoboCup teams' kick approaches do); the foot is chosen when the kick is first asked
+for: the foot the component names (`KICK_LEFT`, `KICK_RIGHT`), else the foot on the ball's side (`KICK_BALL_SIDE`);
+the kick begins at a foot exchange where both feet stand in their nominal places with the ball within
+`SPOT_TOLERANCE` of the spot and the aim within `AIM_TOLERANCE` of the heading, and ends standing, when the walk
+takes over again. A kick still asked for after it ended begins the next one; a kick asked for while kicking changes
+nothing, and taking the ask back during a kick does not stop it (a kick cut short would leave the robot on one
+foot).
 
 The ball comes in the torso's yaw frame (x ahead, y left, m), as a robot's vision would give it, and the aim as
 the direction (rad, in that frame; 0: straight ahead) from the ball to the point the kick is for, as its
@@ -37,7 +37,8 @@ AIM_TOLERANCE = 0.04  # rad, the aim's largest angle from the heading at which a
 APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot and the aim
 # rad: a kick with the left foot sends the ball this much right of the heading it began with (the right foot: left),
 # so the approach turns the heading this much past the aim.  Measured in the C engine, 40 aimed kicks from across
-# the kick zone, aims within 0.3 rad of the heading: -0.056 +- 0.031 rad (left), +0.057 +- 0.031 (right).
+# the kick zone, aims within 0.3 rad of the heading, the ball's direction over its first metre: -0.056 +- 0.031 rad
+# (left), +0.058 +- 0.032 (right).
 KICK_DEFLECTION = 0.056
 NO_AIM = float("nan")  # `control`'s aim where the kick is for no particular point
 # How the kick primitive is run as a plan's step (the calibration, the execution and the physics-built search):

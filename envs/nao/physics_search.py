@@ -1,16 +1,16 @@
 """The search tree built from physics: every depth layer rolled out from the real physical states of the layer above.
 
-The physics successor model of `nao_plan.layered`: each node carries the full physical state of its robot and
-ball (MuJoCo's state, the motion controller's state, the gyro reading), and layer d + 1 is one batch of rollouts
-of every applicable action from every kept node of layer d (`search`).  The primitives run as a plan's step
-runs in `execute`: a walking primitive for its quantum through the walk engine, carrying on from the node's gait;
-the kick walks up to the ball, turning to aim at the target (`motion.aim`), kicks, and the ball is followed until
-it rests or has passed its closest approach to the target (the table model's kicked ball stops at that point when
-it is within the target's radius, so the two models' goals mean the same).  A rollout whose robot fell or that pushed the ball before a kick (`PUSH_SPEED`),
-or a kick that did not begin within `motion.APPROACH_SECONDS`, gives no successor.  The kick takes the foot on the
-ball's side, and the plan names the foot each of its kicks was rolled out with (`Searched.feet`), so that running
-the plan again does what the search saw.  Propositions, rules, bound, goal test, tie-break, capacity and the
-statuses are the search's own (`nao_plan.layered`); the bound is built from what the robot was measured to do at
+The physics successor model of `nao_plan.layered`: each node carries the full physical state of its robot and ball
+(MuJoCo's state, the motion controller's state, the gyro reading), and layer d + 1 is one batch of rollouts of every
+applicable action from every kept node of layer d (`search`). The primitives run as a plan's step runs in `execute`:
+a walking primitive for its quantum through the walk engine, carrying on from the node's gait; the kick walks up to
+the ball, turning to aim at the target (`motion.aim`), kicks, and the ball is followed until it rests or has passed
+its closest approach to the target (the table model's kicked ball stops at that point when it is within the target's
+radius, so the two models' goals mean the same). A rollout whose robot fell or that pushed the ball before a kick
+(`PUSH_SPEED`), or a kick that did not begin within `motion.APPROACH_SECONDS`, gives no successor. The kick takes
+the foot on the ball's side, and the plan names the foot each of its kicks was rolled out with (`Searched.feet`), so
+that running the plan again does what the search saw. Propositions, rules, bound, goal test, tie-break, capacity and
+the statuses are the search's own (`nao_plan.layered`); the bound is built from what the robot was measured to do at
 most (`physics_reach`), so that it stays admissible for the physics.
 """
 
@@ -120,10 +120,10 @@ def roll_walks(engine, robots: rollouts.Robots, names) -> Rolled:
 
 def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_misses: bool) -> Rolled:
     """Each robot runs the kick primitive: walks up to the ball, turning to aim at its target, until the kick begins
-    (within `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come within
-    `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless `follow_misses`, a
-    ball whose closest approach is outside the radius is not followed to rest either (its kick cannot be a goal).
-    An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done."""
+    (within `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come
+    within `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless
+    `follow_misses`, a ball whose closest approach is outside the radius is not followed to rest either (its kick
+    cannot be a goal). An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done."""
     dt = constants.CONTROL_DT
     count = len(robots)
     approach_ticks, roll_ticks = round(motion.APPROACH_SECONDS / dt), round(motion.ROLL_SECONDS / dt)

@@ -68,15 +68,7 @@ class NaoSoccer(PipelineEnv):
         self._ball_range = np.asarray(ball_range, np.float32)
         if self._ball_range.shape != (2, 2) or np.any(self._ball_range[:, 0] > self._ball_range[:, 1]):
             raise ValueError(f"ball_range: expected ((x lo, x hi), (y lo, y hi)) with lo <= hi, got {ball_range}")
-        self._target = None
-        if target is not None:
-            field = Field()
-            point = np.asarray(target, np.float64)
-            if (point.shape != (2,) or not np.all(np.isfinite(point)) or abs(point[0]) > field.length / 2
-                    or abs(point[1]) > field.width / 2):
-                raise ValueError(f"target: must be (x, y) on the field, |x| <= {field.length / 2} m and |y| <= "
-                                 f"{field.width / 2} m (got {target!r})")
-            self._target = jnp.asarray(point, jnp.float32)
+        self._target = None if target is None else jnp.asarray(Field().point("target", target), jnp.float32)
         super().__init__(mjcf.load_model(model), backend="mjx", n_frames=base.Addresses.of(model).substeps)
         a = base.Addresses.of(model)
         self._legs, self._gyro, self._ball_qpos, self._ball_qvel = jnp.asarray(a.legs), a.gyro, a.ball_qpos, a.ball_qvel
