@@ -6,20 +6,26 @@ kick in JAX (`nao/walk.py`, `nao/kick.py`, tuned parameters in `nao/walk_params.
 runners for MuJoCo's C engine (`nao/c_engine.py`) and MJX batches (`nao/mjx_engine.py`), the Brax
 environment (`nao/soccer.py`), the calibration of the planner's effect table (`nao/calibrate.py`,
 shipped as the planner's `nao` table, `nao_plan/tables/nao.json`), the execution of plans in full physics with the monitor
-(`nao/execute.py`: `execute`, `Monitor`, `Execution`), and the cross-entropy method that tuned the
-motions (`cem.py`). It imports the planner's types; the planner never imports it.
+(`nao/execute.py`: `execute`, `Monitor`, `Execution`), the reactive behaviour RoboCup teams use instead of a
+planner and its comparison with the planner's executions (`nao/reactive.py`: `run_reactive`, `ReactiveParams`;
+`nao/comparison.py`: `compare`), and the cross-entropy method that tuned the motions (`cem.py`). It imports the
+planner's types; the planner never imports it.
 """
 
-_EXECUTE = ("execute", "replay", "Monitor", "Execution", "Replay")
+# Imported on first use, so that importing the package loads no physics: name -> (module, its name there).
+_LAZY = {"execute": ("execute", "execute"), "replay": ("execute", "replay"), "Monitor": ("execute", "Monitor"),
+         "Execution": ("execute", "Execution"), "Replay": ("execute", "Replay"),
+         "run_reactive": ("reactive", "run"), "ReactiveParams": ("reactive", "ReactiveParams"),
+         "compare": ("comparison", "compare")}
 
 
 def __getattr__(name):
-    # Imported on first use, so that importing the package loads no physics.
-    if name in _EXECUTE:
-        from nao_plan.envs.nao import execute as module
+    if name in _LAZY:
+        import importlib
 
-        return getattr(module, name)
+        module, attribute = _LAZY[name]
+        return getattr(importlib.import_module(f"nao_plan.envs.nao.{module}"), attribute)
     raise AttributeError(f"module 'nao_plan.envs' has no attribute {name!r}")
 
 
-__all__ = list(_EXECUTE)
+__all__ = list(_LAZY)

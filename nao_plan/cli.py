@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -18,20 +19,6 @@ from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
 from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
-
-# The paper job's capacity unless given: with the nao table the full set's plan of experience 1 is proven at 4 096
-# nodes a layer (at 256 and 1 024 it is found, and reported truncated).
-PAPER_CAPACITY = 4096
-PAPER_SCENARIOS = {
-    "experience_1": Scenario(robot=(-1.7, -1.11, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
-    "experience_2": Scenario(robot=(-3.09, 0.37, 0.0), ball=(0.0, 0.0), target=(7.0, 0.0)),
-}
-# The action sets `nao-plan paper` plans with: the paper's two readings and the full set.
-PAPER_READINGS = ("paper", "paper_left", "full")
-# The paper's Table II: the robot's position before each of its six actions (experience 1).
-PAPER_TABLE_II = ((-1.72624, -1.11048), (-1.12624, -1.11048), (-0.526237, -1.11048), (-0.526237, -1.11048),
-                  (-0.526237, -1.11048), (-0.00301497, -0.515413))
-
 
 def _seed(text: str) -> int:
     """A seed for `jax.random.key`: an integer in [0, 2**32 - 1]."""
@@ -136,16 +123,6 @@ def _plan_json(plan: Plan) -> dict:
                        "propositions": s.propositions, "foot": s.foot} for s in plan.steps]}
 
 
-def _describe(plan: Plan) -> str:
-    head = f"status: {plan.status}"
-    if plan.found:
-        head += f", {plan.depth} actions, {plan.duration:.2f} s: " + " -> ".join(plan.actions)
-    else:
-        head += f" (searched {plan.depth} layers)"
-    return head + f"\nnodes expanded: {plan.nodes_expanded}, generated: {plan.nodes_generated}\n" + (
-        plan.table() if plan.found else "")
-
-
 def cmd_plan(args) -> int:
     planner = _planner(args)
     scenario = _scenario(args)
@@ -155,7 +132,7 @@ def cmd_plan(args) -> int:
             plan = planner.plan(scenario, progress=progress)
     else:
         plan = planner.plan(scenario)
-    print(json.dumps(_plan_json(plan), indent=1) if args.json else _describe(plan))
+    print(json.dumps(_plan_json(plan), indent=1) if args.json else plan.describe())
     return 0
 
 
@@ -245,7 +222,7 @@ def cmd_execute(args) -> int:
     start = time.perf_counter()
     run = execute(scenario, planner=planner)
     seconds = time.perf_counter() - start
-    print(f"plan: {_describe(run.plans[0])}\n")
+    print(f"plan: {run.plans[0].describe()}\n")
     print(f"outcome: {run.outcome}" + (", kicked to the target" if run.kicked_to_target else "")
           + (f"; the kick ended at {run.time_to_kick:.2f} s" if math.isfinite(run.time_to_kick) else "")
           + f"; {run.time[-1]:.2f} s of physics, {seconds:.1f} s here")
@@ -263,6 +240,69 @@ def cmd_execute(args) -> int:
     if args.video:
         written += _render(out / "execution.gif", run.qpos)
     print(f"wrote {out}/" + ", ".join(written))
+    return 0
+
+
+# `nao-plan baseline`'s scenarios: those of the planner's executions (`experiments/execute_plans.py`).
+BASELINE_ROBOT_DISTANCE = (0.3, 2.0)  # m from the ball
+BASELINE_TARGET_DISTANCE = (2.0, 6.0)  # m from the ball: within the kick's 5.8 m and the target's radius
+
+
+def cmd_baseline(args) -> int:
+    import platform
+
+    import jax
+    from tqdm import tqdm
+
+    from nao_plan.envs.nao import comparison
+    from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+
+    if args.n < 1:
+        raise ValueError(f"--n: must be >= 1 (got {args.n})")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    planner = _planner(args, EXECUTION_CONFIG)
+    scenarios = random_scenarios(jax.random.key(args.seed), args.n, robot_distance=BASELINE_ROBOT_DISTANCE,
+                                 target_distance=BASELINE_TARGET_DISTANCE)
+    start = time.perf_counter()
+    with tqdm(total=args.n, unit="scenario", disable=args.quiet, file=sys.stderr) as bar:
+        result = comparison.compare(scenarios, planner, progress=bar.update)
+    seconds = time.perf_counter() - start
+    meta = {"n": args.n, "seed": args.seed, "robot_distance_m": BASELINE_ROBOT_DISTANCE,
+            "target_distance_m": BASELINE_TARGET_DISTANCE, "actions": planner.config.actions,
+            "capacity": planner.config.capacity, "effects": dict(planner.effects.provenance),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "date": time.strftime("%Y-%m-%d"),
+            "seconds": round(seconds, 1)}
+
+    def number(v: float) -> float | None:
+        return v if math.isfinite(v) else None
+
+    record = {"meta": meta, "both_scored": result.both_scored,
+              "planner_time_saved": number(result.planner_time_saved),
+              "paired_time_to_kick_s": {k: number(v) for k, v in result.paired_time_to_kick.items()},
+              "summaries": {k: {**dataclasses.asdict(v), "time_to_kick_mean": number(v.time_to_kick_mean),
+                                "time_to_kick_p50": number(v.time_to_kick_p50)} for k, v in result.summaries.items()},
+              "runs": {k: [{**dataclasses.asdict(r), "time_to_kick": number(r.time_to_kick)} for r in runs]
+                       for k, runs in result.runs.items()}}
+    (out / "baseline.json").write_text(json.dumps(record, indent=1) + "\n")
+    lines = [f"{args.n} random scenarios (seed {args.seed}; the robot {BASELINE_ROBOT_DISTANCE[0]}-"
+             f"{BASELINE_ROBOT_DISTANCE[1]} m from the ball, the target {BASELINE_TARGET_DISTANCE[0]}-"
+             f"{BASELINE_TARGET_DISTANCE[1]} m beyond it), each run in MuJoCo's C engine by the planner (actions "
+             f"{planner.config.actions}, table {args.effects}, with the "
+             f"monitor) and by the reactive baseline; {meta['date']}, {meta['machine']}, {seconds:.0f} s.", "",
+             "| | " + " | ".join(comparison.OUTCOMES) + " | success | time to kick, mean / p50 (scored) |",
+             "|---" * (len(comparison.OUTCOMES) + 3) + "|"]
+    for name, summary in result.summaries.items():
+        lines.append(f"| {name} | " + " | ".join(str(summary.outcomes[o]) for o in comparison.OUTCOMES)
+                     + f" | {summary.success_rate:.1%} | {summary.time_to_kick_mean:.2f} / "
+                     f"{summary.time_to_kick_p50:.2f} s |")
+    paired = result.paired_time_to_kick
+    lines += ["", f"Both scored {result.both_scored} of {args.n}; there the time to kick averaged "
+              f"{paired['planner']:.2f} s planned and {paired['reactive']:.2f} s reactive: the planner kicked "
+              f"{result.planner_time_saved:.1%} sooner."]
+    (out / "baseline.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"wrote {out}/baseline.md, baseline.json")
     return 0
 
 
@@ -304,45 +344,99 @@ def _render(path: Path, qpos) -> list[str]:
 
 
 def cmd_paper(args) -> int:
+    import platform
+
+    from tqdm import tqdm
+
+    from nao_plan import paper
     from nao_plan.plotting import plot_tree
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    report = ["# The paper's two experiences, re-planned", "",
-              "Ball (0, 0), target (7, 0); robot heading 0 (the paper does not give it).", ""]
-    results = {}
     if args.capacity is None:
-        args.capacity = PAPER_CAPACITY
-    for actions in PAPER_READINGS:
-        args.actions = actions
-        planner = _planner(args)
-        for name, scenario in PAPER_SCENARIOS.items():
-            plan = planner.plan(scenario)
-            results[f"{name}/{actions}"] = _plan_json(plan)
-            print(f"{name}, robot {scenario.robot[:2]}, actions {actions}, schema {args.schema}:\n{_describe(plan)}\n")
-            report += [f"## {name}: robot at {scenario.robot[:2]}, action set `{actions}`", "",
-                       _describe(plan).replace("\n", "\n\n", 1), ""]
-            figure = out / f"fig8_{name}_{actions}.png"
-            plot_tree(figure, scenario, planner.explore(scenario), planner.effects.names,
-                      f"{name}, actions {actions}: {plan.status}" + (f", {plan.depth} actions" if plan.found else ""))
-            report += [f"![explored tree]({figure.name})", ""]
-    report += ["## The paper's Table II (experience 1), for comparison", "",
-               "| # | x (m) | y (m) |", "|---|---|---|"]
-    report += [f"| {i} | {x} | {y} |" for i, (x, y) in enumerate(PAPER_TABLE_II, 1)]
-    report += ["", "## The readings of the paper's action set", "",
-               f"The paper's plan of experience 1 has {len(PAPER_TABLE_II)} actions. `paper`: its six primitives, each "
-               "curve and the turn towards the side the geometry asks at each node (b = 6); `paper_left`: all of them "
-               "counter-clockwise; `full`: the 16 primitives, both ways, side and backward steps, half quanta.", "",
-               "| reading | " + " | ".join(PAPER_SCENARIOS) + " |", "|---|" + "---|" * len(PAPER_SCENARIOS)]
-    for actions in PAPER_READINGS:
-        cells = [results[f"{name}/{actions}"] for name in PAPER_SCENARIOS]
-        report.append(f"| `{actions}` | " + " | ".join(
-            f"{c['status']}, {len(c['steps'])} actions, {c['duration']:.2f} s" if c["found"] else c["status"]
-            for c in cells) + " |")
-    (out / "table2.md").write_text("\n".join(report) + "\n")
+        args.capacity = paper.CAPACITY
+    started = time.perf_counter()
+    # The readings of the paper's set and the full set with the chosen table, and the paper's set with the analytic
+    # table (the paper's own speeds) unless that is the chosen one.
+    readings = [(actions, actions, args.effects) for actions in paper.READINGS]
+    if args.effects != "analytic":
+        readings.append(("paper_analytic", "paper", "analytic"))
+    physics = {"none": (), "table": ("table",), "all": ("table", "physics")}[args.physics]
+    stages = len(readings) * len(paper.SCENARIOS) + 2 * len(physics) * len(paper.SCENARIOS)
+    bar = tqdm(total=stages, unit="stage", disable=args.quiet, file=sys.stderr)
+    plans, planners, results, executions, figures = {}, {}, {}, {}, {}
+    effects_choice = args.effects
+    for label, actions, effects in readings:
+        args.actions, args.effects = actions, effects
+        planner = planners[label] = _planner(args)
+        for name, scenario in paper.SCENARIOS.items():
+            bar.set_description(f"planning {name}, {label}")
+            plan = plans[f"{name}/{label}"] = planner.plan(scenario)
+            results[f"{name}/{label}"] = _plan_json(plan)
+            figure = figures[f"fig8/{name}/{label}"] = f"fig8_{name}_{label}.png"
+            plot_tree(out / figure, scenario, planner.explore(scenario), planner.effects.names,
+                      f"{name}, actions {actions} ({effects} table): {plan.status}"
+                      + (f", {plan.depth} actions" if plan.found else ""))
+            bar.update()
+    args.effects = effects_choice
+    if physics:
+        executions = _paper_executions(args, out, physics, planners["paper"], plans, results, figures, bar)
+    bar.close()
+    seconds = time.perf_counter() - started
     (out / "plans.json").write_text(json.dumps(results, indent=1) + "\n")
-    print(f"wrote {out}/table2.md, plans.json and the fig8_*.png trees")
+    (out / "executions.json").write_text(json.dumps(executions, indent=1) + "\n")
+    settings = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "date": time.strftime("%Y-%m-%d"),
+                "effects": args.effects, "schema": args.schema, "depth": args.depth, "capacity": args.capacity}
+    (out / "report.md").write_text(paper.report(results, executions, figures, planners["paper"].effects, settings,
+                                                seconds))
+    (out / "table2.md").write_text(paper.table2(plans) + "\n")
+    print(paper.summary(results, executions))
+    print(f"wrote {out}/report.md, table2.md, plans.json, executions.json and the figures ({seconds:.0f} s)")
     return 0
+
+
+def _paper_executions(args, out: Path, physics, table_planner, plans, results, figures, bar) -> dict:
+    """The `paper` set's plans of both experiences run in physics with the monitor: the table's (re-planning with the
+    table planner) and, with `physics` holding 'physics', the physics-built search's (re-planning with it); Fig. 9 and
+    a rendered animation of each (one line where there is no OpenGL)."""
+    from nao_plan import paper
+    from nao_plan.envs import execute
+    from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
+    from nao_plan.envs.nao.render import NoRenderer, render
+    from nao_plan.plotting import plot_execution
+
+    planners = {"table": table_planner}
+    if "physics" in physics:
+        planners["physics"] = PhysicsPlanner(dataclasses.replace(PHYSICS_CONFIG, actions="paper", depth=args.depth,
+                                                                 schema=args.schema), effects=_effects(args))
+    executions, renderer = {}, None
+    for model in physics:
+        planner = planners[model]
+        radius = planner.config.tolerances.target_radius
+        for name, scenario in paper.SCENARIOS.items():
+            key = f"{name}/{model}"
+            if model == "physics":
+                bar.set_description(f"physics-built search, {name}")
+                plans[f"{name}/physics"] = planner.plan(scenario)
+                results[f"{name}/physics"] = _plan_json(plans[f"{name}/physics"])
+                bar.update()
+            bar.set_description(f"executing {name} ({model} plan)")
+            run = execute(scenario, plan=plans[f"{name}/{'paper' if model == 'table' else 'physics'}"],
+                          planner=planner)
+            executions[key] = paper.execution_record(scenario, run, radius)
+            figure = figures[f"fig9/{name}/{model}"] = f"fig9_{name}_{model}.png"
+            plot_execution(out / figure, scenario, run, radius, f"{name}, the {model} model's plan in physics: "
+                           f"{run.outcome}, {run.replans} re-plans")
+            if renderer is None:
+                try:
+                    figures[f"video/{name}/{model}"] = render(out / f"fig9_{name}_{model}.gif", run.qpos).name
+                except NoRenderer as err:
+                    renderer = str(err)
+                    print(f"nao-plan: no video: {err}", file=sys.stderr)
+            bar.update()
+    if renderer is not None:
+        figures["video/none"] = renderer
+    return executions
 
 
 def parser() -> argparse.ArgumentParser:
@@ -383,13 +477,29 @@ def parser() -> argparse.ArgumentParser:
                    help="the table to write, for --effects (default nao-plan-out/calibrate/effects.json; the shipped "
                    "table `nao` stays as it is)")
     c.set_defaults(run=cmd_calibrate)
+    b = sub.add_parser("baseline", help="the planner's executions in physics beside the reactive behaviour RoboCup "
+                                         "teams use (walk behind the ball, face the target, kick), on the same random "
+                                         "scenarios: success, falls, time to kick")
+    b.add_argument("--n", type=int, default=20, help="random scenarios (default 20; each is run twice, about 2 s)")
+    b.add_argument("--seed", type=_seed, default=3, help="the scenarios' random key, in [0, 2**32 - 1] (default 3)")
+    b.add_argument("--out", default="nao-plan-out/baseline", help="where baseline.md and baseline.json go "
+                   "(default nao-plan-out/baseline)")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    _common(b, model=False)
+    b.set_defaults(run=cmd_baseline)
     r = sub.add_parser("render", help="render a trajectory.json of `nao-plan execute` to an animated GIF")
     r.add_argument("trajectory", help="a trajectory.json written by `nao-plan execute`")
     r.add_argument("--out", default="nao-plan-out/execute/execution.gif", help="the GIF to write")
     r.set_defaults(run=cmd_render)
-    q = sub.add_parser("paper", help="re-plan the paper's two experiences with both action sets; write Table II "
-                                      "and Fig. 8 analogues")
-    q.add_argument("--out", default="nao-plan-out/paper")
+    q = sub.add_parser("paper", help="the paper's two experiences reproduced: planned with the readings of its "
+                                      "action set and the full set, the paper set's plans executed in physics with "
+                                      "the monitor; Table II, Fig. 8, Fig. 9, videos and report.md")
+    q.add_argument("--out", default="nao-plan-out/paper", help="where the report and the figures go "
+                   "(default nao-plan-out/paper)")
+    q.add_argument("--physics", default="all", choices=("all", "table", "none"),
+                   help="what runs in physics: 'all' (the default) the table's plans and the physics-built search's "
+                   "plans, each executed; 'table' the table's plans only; 'none' nothing (planning only)")
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(q, actions=False, model=False)
     q.set_defaults(run=cmd_paper)
     return top

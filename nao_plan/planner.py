@@ -107,6 +107,16 @@ class Plan:
     nodes_generated: int
     falls: int = 0  # rollouts of the search whose robot fell (the physics-built search; the table model has none)
 
+    def describe(self) -> str:
+        """The status, the actions and the nodes, and for a plan found its `table`."""
+        head = f"status: {self.status}"
+        if self.found:
+            head += f", {self.depth} actions, {self.duration:.2f} s: " + " -> ".join(self.actions)
+        else:
+            head += f" (searched {self.depth} layers)"
+        return head + f"\nnodes expanded: {self.nodes_expanded}, generated: {self.nodes_generated}\n" + (
+            self.table() if self.found else "")
+
     def table(self) -> str:
         """The plan as the paper's Table II: the pose and time before each action; the propositions after it."""
         lines = ["| # | action | x (m) | y (m) | theta (rad) | t (s) | HaBall after | BallDir after | BallTarg after |",

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from nao_plan import cli
+from nao_plan import cli, paper
 
 
 def test_plan_json(capsys):
@@ -61,22 +61,80 @@ def test_sweep_writes_a_summary(tmp_path, capsys):
     assert (out / "sweep.png").stat().st_size > 0 and "| planned |" in (out / "summary.md").read_text()
 
 
-def test_paper_writes_table_and_trees(tmp_path):
-    assert cli.main(["paper", "--out", str(tmp_path)]) == 0
+def test_paper_plans_executes_and_reports(tmp_path, capsys):
+    """`nao-plan paper --physics table`: the plans of every reading, the `paper` set's plans run in physics with the
+    monitor, Table II with the executed positions beside the planned and the paper's, Fig. 8 and 9, and the report."""
+    assert cli.main(["paper", "--out", str(tmp_path), "--physics", "table", "--quiet"]) == 0
     table = (tmp_path / "table2.md").read_text()
     plans = json.loads((tmp_path / "plans.json").read_text())
-    assert set(plans) == {f"{e}/{a}" for e in cli.PAPER_SCENARIOS for a in cli.PAPER_READINGS}
+    readings = (*paper.READINGS, "paper_analytic")
+    assert set(plans) == {f"{e}/{a}" for e in paper.SCENARIOS for a in readings}
     assert plans["experience_1/full"]["status"] == "planned"
-    # The paper's six actions, read two-way, plan both of its experiences within its depth of 10.
-    assert all(plans[f"{e}/paper"]["found"] and len(plans[f"{e}/paper"]["steps"]) <= 10 for e in cli.PAPER_SCENARIOS)
-    assert "| `paper_left` |" in table
-    # Each plan's positions, as the planner predicted them, are what the report's tables show.
+    # The paper's six actions, read two-way, plan both of its experiences within its depth of 10; with the analytic
+    # table (the paper's speeds) experience 1 in the paper's six actions.
+    assert all(plans[f"{e}/paper"]["found"] and len(plans[f"{e}/paper"]["steps"]) <= 10 for e in paper.SCENARIOS)
+    assert len(plans["experience_1/paper_analytic"]["steps"]) == len(paper.TABLE_II)
+    # Each plan's positions, as the planner predicted them, are what the tables show.
     for name, plan in plans.items():
         for i, step in enumerate(plan["steps"][:-1], 2):
             x, y, _ = step["pose"]
             assert f"| {i} | {plan['steps'][i - 1]['action']} | {x:.3f} | {y:.3f} |" in table, (name, i)
     assert "| 1 | -1.72624 | -1.11048 |" in table  # beside the paper's own Table II
-    assert len(list(tmp_path.glob("fig8_*.png"))) == len(cli.PAPER_SCENARIOS) * len(cli.PAPER_READINGS)
+    assert len(list(tmp_path.glob("fig8_*.png"))) == len(paper.SCENARIOS) * len(readings)
+    runs = json.loads((tmp_path / "executions.json").read_text())
+    assert set(runs) == {f"{e}/table" for e in paper.SCENARIOS}
+    report = (tmp_path / "report.md").read_text()
+    for name, run in runs.items():
+        experience = name.split("/")[0]
+        assert run["outcome"] in ("scored", "missed", "fell", "no_plan", "gave_up")
+        assert (tmp_path / f"fig9_{experience}_table.png").stat().st_size > 0
+        # The executed steps begin with the first plan's first step, at the robot's start, at time 0.
+        first = run["steps"][0]
+        assert first["time"] == 0 and first["action"] == plans[f"{experience}/paper"]["steps"][0]["action"]
+        assert max(abs(a - b) for a, b in zip(first["planned"], paper.SCENARIOS[experience].robot)) < 1e-5
+        assert f"{run['ball_nearest_to_target_m']:.2f} m of the target" in report
+    assert "## Why the results differ from the paper's" in report and "| the paper |" in report
+    assert "the paper's x, y (m) |" in report  # Table II's column beside experience 1's executed steps
+    # Without OpenGL, one line says there is no video (the report says it too); with it, a GIF of each run.
+    assert list(tmp_path.glob("fig9_*.gif")) or "nao-plan: no video" in capsys.readouterr().err
+
+
+def test_executed_steps_follow_the_replans():
+    """`paper.executed_steps`: a run's steps in order, each plan's up to the re-plan that cut it, with the pose the
+    plan had and the torso's pose at each step's start."""
+    import numpy as np
+
+    from nao_plan.planner import Plan, Step
+
+    def plan(start, actions):
+        steps, pose = [], start
+        for a in actions:
+            pose = (pose[0] + 0.5, pose[1], pose[2])
+            steps.append(Step(a, 1.0, pose, (0.0, 0.0), {}))
+        return Plan("planned", True, tuple(actions), (1.0,) * len(actions), tuple(steps), start, len(actions), 3.0,
+                    1.0, 0, 0)
+
+    time = np.arange(1, 301) * 0.02
+    base = np.stack([time * 0.4, 0 * time, 0 * time], axis=1)
+    first, second = plan((0.0, 0.0, 0.0), ["straight", "straight", "kick"]), plan((0.8, 0.0, 0.0), ["straight", "kick"])
+    run = type("Run", (), {"time": time, "base": base, "plans": (first, second), "replan_times": (2.0,)})
+    rows = paper.executed_steps(run)
+    assert [(r.plan, r.action, r.time) for r in rows] == [(0, "straight", 0.0), (0, "straight", 1.0),
+                                                          (1, "straight", 2.0), (1, "kick", 3.0)]
+    assert rows[1].planned == (0.5, 0.0, 0.0) and abs(rows[1].executed[0] - 0.4) < 1e-9
+    assert rows[2].planned == (0.8, 0.0, 0.0) and abs(rows[3].executed[0] - 1.2) < 1e-9
+
+
+@pytest.mark.slow
+def test_paper_with_the_physics_built_search(tmp_path):
+    """The whole job (`--physics all`): the physics-built search's plans of both experiences beside the table's,
+    each executed in physics."""
+    assert cli.main(["paper", "--out", str(tmp_path), "--quiet"]) == 0
+    plans = json.loads((tmp_path / "plans.json").read_text())
+    runs = json.loads((tmp_path / "executions.json").read_text())
+    assert all(plans[f"{e}/physics"]["found"] for e in paper.SCENARIOS)
+    assert set(runs) == {f"{e}/{m}" for e in paper.SCENARIOS for m in ("table", "physics")}
+    assert "physics-built search" in (tmp_path / "report.md").read_text()
 
 
 def test_plan_in_physics(capsys):
@@ -134,3 +192,17 @@ def test_a_seed_out_of_range_is_one_line(capsys):
     with pytest.raises(SystemExit):
         cli.main(["sweep", "--n", "3", "--seed", str(2 ** 70)])
     assert "--seed: must be an integer in [0, 2**32 - 1]" in capsys.readouterr().err
+
+
+def test_baseline_runs_the_planner_and_the_reactive_behaviour_on_the_same_scenarios(tmp_path, capsys):
+    assert cli.main(["baseline", "--n", "2", "--seed", "5", "--out", str(tmp_path), "--quiet"]) == 0
+    record = json.loads((tmp_path / "baseline.json").read_text())
+    assert set(record["runs"]) == {"planner", "reactive"} and all(len(r) == 2 for r in record["runs"].values())
+    for name, runs in record["runs"].items():
+        summary = record["summaries"][name]
+        assert sum(summary["outcomes"].values()) == 2
+        assert summary["success_rate"] == sum(r["outcome"] == "scored" for r in runs) / 2
+    printed = capsys.readouterr().out
+    assert "| planner |" in printed and "| reactive |" in printed and (tmp_path / "baseline.md").exists()
+    assert cli.main(["baseline", "--n", "0", "--out", str(tmp_path)]) == 2
+    assert "--n: must be >= 1" in capsys.readouterr().err

@@ -78,6 +78,7 @@ class Execution:
     time_to_kick: float  # s from the start until the last kick ended (the plan's duration includes its kick)
     replans: int
     reasons: tuple[str, ...]  # why each re-plan happened, in order
+    replan_times: tuple[float, ...]  # s, when each re-plan started (as many as the plans after the first)
     plans: tuple[Plan, ...]  # the first plan and each re-plan
     time: np.ndarray  # [T] s, after each control tick
     base: np.ndarray  # [T, 3] the torso's (x, y, yaw)
@@ -107,9 +108,9 @@ class _OutOfTime(Exception):
     """The physics ran `Monitor.max_seconds` (checked every tick, so that no primitive outruns it)."""
 
 
-class _World:
-    """The robot and the ball in the C engine, run a primitive at a time as a plan's steps run, every tick
-    recorded, until `deadline` s of physics."""
+class World:
+    """The robot and the ball in the C engine, run a tick at a time (a plan's primitives, `walk` and `kick`, or any
+    behaviour's actions, `advance`), every tick recorded, until `deadline` s of physics."""
 
     def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball, deadline: float = math.inf):
         self.walk_params, self.kick_params = walk.default_params(), kick.default_params()
@@ -118,6 +119,7 @@ class _World:
         self.target = np.asarray(scenario.target)
         self.times, self.bases, self.balls, self.qpos = [], [], [], []
         self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
+        self.replan_times = []
         self._move = move_ball
         self.deadline = deadline
 
@@ -153,12 +155,26 @@ class _World:
                 return "late"
             if self.advance(action):
                 return "fell"
+        return self.kick_through()
+
+    def kick_through(self) -> str | None:
+        """A kick that has begun, run until it ends, the robot standing: 'fell' or None."""
         self.kick_began = len(self.balls)
         while bool(self.state.kicking):
-            if self.advance(_REST):
+            if self.advance(REST):
                 return "fell"
         self.kick_ended = self.sim.time
         return None
+
+    def execution(self, outcome: str, kicked: bool = False, plans=(), reasons=()) -> Execution:
+        """The run so far as an `Execution` that ended with `outcome`; `kicked`: it ended with the kick's ball
+        followed (`kicked_to_target` if it scored, `time_to_kick` the kick's end)."""
+        return Execution(outcome=outcome, kicked_to_target=kicked and outcome == "scored",
+                         time_to_kick=self.kick_ended if kicked else math.nan, replans=max(len(plans) - 1, 0),
+                         reasons=tuple(reasons), replan_times=tuple(self.replan_times[:max(len(plans) - 1, 0)]),
+                         plans=tuple(plans), time=np.array(self.times),
+                         base=np.array(self.bases).reshape(-1, 3), ball=np.array(self.balls).reshape(-1, 2),
+                         qpos=np.array(self.qpos).reshape(len(self.qpos), self.sim.model.nq))
 
     def follow_ball(self, radius: float, past_closest: bool = False) -> str:
         """After a kick, the ball followed until its path comes within `radius` of the target ('scored') or it comes
@@ -178,11 +194,11 @@ class _World:
             resting = np.linalg.norm(self.balls[-1] - self.balls[-2]) / constants.CONTROL_DT < motion.REST_SPEED
             if resting or self.sim.time - self.kick_ended >= motion.ROLL_SECONDS:
                 return "scored" if scored else "missed"
-            if self.advance(_REST):
+            if self.advance(REST):
                 return "fell"
 
 
-_REST = np.zeros(4, np.float32)  # no walk, no kick: the robot stands
+REST = np.zeros(4, np.float32)  # the action of no walk and no kick: the robot stands
 
 
 def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor: Monitor = Monitor(),
@@ -211,15 +227,12 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     if move_ball is not None:
         _check_move_ball(move_ball, planner.config.field)
     plan = planner.plan(scenario) if plan is None else plan
-    world = _World(scenario, scene, move_ball, monitor.max_seconds)
+    world = World(scenario, scene, move_ball, monitor.max_seconds)
     radius = planner.config.tolerances.target_radius
     plans, reasons = [plan], []
 
-    def finish(outcome: str, kicked: bool = False, kick_ended: float = math.nan) -> Execution:
-        return Execution(outcome=outcome, kicked_to_target=kicked, time_to_kick=kick_ended, replans=len(plans) - 1,
-                         reasons=tuple(reasons), plans=tuple(plans), time=np.array(world.times),
-                         base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2),
-                         qpos=np.array(world.qpos).reshape(len(world.qpos), world.sim.model.nq))
+    def finish(outcome: str, kicked: bool = False) -> Execution:
+        return world.execution(outcome, kicked, plans, reasons)
 
     try:
         return _monitored(world, planner, monitor, scenario, plans, reasons, radius, finish)
@@ -266,7 +279,7 @@ def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list
             outcome = world.follow_ball(radius)
             if outcome == "fell":
                 return finish("fell")
-            return finish(outcome, outcome == "scored", world.kick_ended)
+            return finish(outcome, kicked=True)
         if reason is None:  # a plan whose kick did not end the run: cannot happen for a plan that ends in a kick
             reason = "the plan ended without a kick"
         reasons.append(reason)
@@ -278,6 +291,7 @@ def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list
             return finish("gave_up")
         measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
                             obstacles=scenario.obstacles)
+        world.replan_times.append(sim.time)
         try:
             if isinstance(planner, PhysicsPlanner):  # from the world as it is, gait and all
                 robots = planner.engine.of_data([sim.data], jax.tree.map(lambda v: np.asarray(v)[None], world.state),
@@ -309,7 +323,7 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
     """Run `plan`'s primitives in order from `scenario`'s start in the C engine's `scene`, open loop (no monitor, no
     re-plan), to compare where each step ends with where the plan predicted it (`tolerances.target_radius`: the
     target's)."""
-    world = _World(scenario, scene, None)
+    world = World(scenario, scene, None)
     poses, balls, outcome = [], [], "missed"
     for step in plan.steps:
         if PRIMITIVES[step.action].kind != "kick":
