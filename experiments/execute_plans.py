@@ -28,10 +28,9 @@ from tqdm import tqdm
 import nao_plan
 from nao_plan.envs import execute
 from nao_plan.envs.nao import calibrate
-from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+from nao_plan.envs.nao.execute import EXECUTION_CONFIG, OUTCOMES
 
 OUT = Path(__file__).parent / "results" / "execute_plans"
-OUTCOMES = ("scored", "missed", "fell", "no_plan", "gave_up")
 
 
 def main() -> None:

@@ -45,10 +45,14 @@ def _numbers(n: int):
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH", help="the torso's pose (m, m, rad)")
-    p.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y", help="m")
-    p.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y", help="m")
-    p.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R", help="m; repeatable")
+    p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH",
+                   help="the torso's pose on the field: x, y (m, the field centre the origin, |x| <= 10.5, |y| <= 7) "
+                   "and the heading (rad, 0 along +x)")
+    p.add_argument("--ball", type=_numbers(2), required=True, metavar="X,Y", help="the ball's centre on the field (m)")
+    p.add_argument("--target", type=_numbers(2), required=True, metavar="X,Y",
+                   help="where the ball is to go (m; more than the target's 1 m radius from the ball)")
+    p.add_argument("--obstacle", type=_numbers(3), action="append", metavar="X,Y,R",
+                   help="a disc to keep clear of: centre (m) and radius in (0, 5] m; repeatable (default none)")
 
 
 def _scenario(args) -> Scenario:
@@ -56,13 +60,13 @@ def _scenario(args) -> Scenario:
 
 
 def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True) -> None:
-    p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan (default 10)")
+    p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan, in [1, 24] (default 10)")
     if actions:
         p.add_argument("--actions", choices=tuple(ACTION_SETS),
                        help="action set (default: paper with the table model, full with the physics model)")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
-    p.add_argument("--capacity", type=int, help=f"nodes kept per layer and scenario (default: {PlannerConfig.capacity} "
-                   "with the table model, 16 with the physics model)")
+    p.add_argument("--capacity", type=int, help=f"nodes kept per layer and scenario, in [1, 65536] (default: "
+                   f"{PlannerConfig.capacity} with the table model, 16 with the physics model)")
     p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
                    f"default {PlannerConfig.pool})")
     p.add_argument("--effects", default=DEFAULT_TABLE,
@@ -117,7 +121,9 @@ def _layer_bar(args):
 def _plan_json(plan: Plan) -> dict:
     return {"status": plan.status, "found": plan.found, "depth": plan.depth,
             "duration": plan.duration if math.isfinite(plan.duration) else None,
-            "success_probability": plan.success_probability, "nodes_expanded": plan.nodes_expanded,
+            # No plan has no probability of success to give (the Plan's field is the empty product, 1).
+            "success_probability": plan.success_probability if plan.found else None,
+            "nodes_expanded": plan.nodes_expanded,
             "start": plan.start,
             "steps": [{"action": s.action, "duration": s.duration, "pose": s.pose, "ball": s.ball,
                        "propositions": s.propositions, "foot": s.foot} for s in plan.steps]}
@@ -144,6 +150,8 @@ def cmd_sweep(args) -> int:
 
     if args.n < 1:
         raise ValueError(f"--n: must be >= 1 (got {args.n})")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)  # a folder that cannot be written fails now, not after the sweep
     planner = _planner(args)
     scenarios = random_scenarios(jax.random.key(args.seed), args.n)
     physics = args.model == "physics"
@@ -181,13 +189,12 @@ def cmd_sweep(args) -> int:
         "nodes_expanded_mean": float(plans.nodes_expanded.mean()),
         "effects": dict(planner.effects.provenance),
     }
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     rows = ["| quantity | value |", "|---|---|"]
     rows += [f"| scenarios | {args.n} (seed {args.seed}) |", f"| model / actions / schema / depth / capacity | "
              f"{args.model} / {planner.config.actions} / {args.schema} / {args.depth} / {planner.config.capacity} |"]
     rows += [f"| {k} | {v} ({v / args.n:.1%}) |" for k, v in counts.items()]
+    rows.append(f"| a plan found (planned, or truncated with a plan) | {int(found.sum())} ({found.mean():.1%}) |")
     if summary["duration_s"]:
         d = summary["duration_s"]
         rows.append(f"| plan duration mean / p50 / p95 | {d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s |")
@@ -198,11 +205,13 @@ def cmd_sweep(args) -> int:
         rows.append(f"| rollouts whose robot fell | {summary['falls']} |")
     (out / "summary.md").write_text("\n".join(rows) + "\n")
     with open(out / "plans.csv", "w") as f:
+        # depth and duration: the plan's; empty where there is none (a search's layers are not a plan's length).
         f.write("robot_x,robot_y,robot_theta,ball_x,ball_y,target_x,target_y,status,depth,duration,actions\n")
         for i in range(len(plans)):
             p = plans[i]
+            length = f"{p.depth},{p.duration:.3f}" if p.found else ","
             f.write(",".join(f"{v:.4f}" for v in (*scenarios.robot[i], *scenarios.ball[i], *scenarios.target[i]))
-                    + f",{p.status},{p.depth},{p.duration:.3f},{' '.join(p.actions)}\n")
+                    + f",{p.status},{length},{' '.join(p.actions)}\n")
     plot_sweep(out / "sweep.png", plans, f"{args.n} scenarios, {args.model} model, actions {planner.config.actions}, "
                f"schema {args.schema}")
     print("\n".join(rows))
@@ -255,7 +264,7 @@ def cmd_baseline(args) -> int:
     from tqdm import tqdm
 
     from nao_plan.envs.nao import comparison
-    from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+    from nao_plan.envs.nao.execute import EXECUTION_CONFIG, OUTCOMES
 
     if args.n < 1:
         raise ValueError(f"--n: must be >= 1 (got {args.n})")
@@ -290,10 +299,10 @@ def cmd_baseline(args) -> int:
              f"{BASELINE_TARGET_DISTANCE[1]} m beyond it), each run in MuJoCo's C engine by the planner (actions "
              f"{planner.config.actions}, table {args.effects}, with the "
              f"monitor) and by the reactive baseline; {meta['date']}, {meta['machine']}, {seconds:.0f} s.", "",
-             "| | " + " | ".join(comparison.OUTCOMES) + " | success | time to kick, mean / p50 (scored) |",
-             "|---" * (len(comparison.OUTCOMES) + 3) + "|"]
+             "| | " + " | ".join(OUTCOMES) + " | success | time to kick, mean / p50 (scored) |",
+             "|---" * (len(OUTCOMES) + 3) + "|"]
     for name, summary in result.summaries.items():
-        lines.append(f"| {name} | " + " | ".join(str(summary.outcomes[o]) for o in comparison.OUTCOMES)
+        lines.append(f"| {name} | " + " | ".join(str(summary.outcomes[o]) for o in OUTCOMES)
                      + f" | {summary.success_rate:.1%} | {summary.time_to_kick_mean:.2f} / "
                      f"{summary.time_to_kick_p50:.2f} s |")
     paired = result.paired_time_to_kick
@@ -448,10 +457,13 @@ def parser() -> argparse.ArgumentParser:
     _common(p)
     p.set_defaults(run=cmd_plan)
     s = sub.add_parser("sweep", help="plan N random scenarios and summarise")
-    s.add_argument("--n", type=int, default=10_000)
+    s.add_argument("--n", type=int, default=10_000, help="random scenarios, >= 1 (default 10000; "
+                   "nao_plan.random_scenarios: the ball on the field, the robot 0.5-5 m from it, the target 1-7 m)")
     s.add_argument("--seed", type=_seed, default=0, help="the scenarios' random key, in [0, 2**32 - 1] (default 0)")
-    s.add_argument("--out", default="nao-plan-out/sweep")
-    s.add_argument("--chunk", type=int, help="scenarios per device and compiled call")
+    s.add_argument("--out", default="nao-plan-out/sweep", help="where summary.md/json, plans.csv and sweep.png go "
+                   "(default nao-plan-out/sweep)")
+    s.add_argument("--chunk", type=int, help=f"scenarios per device and compiled call, in [1, 2**20] (default "
+                   f"{PlannerConfig.chunk})")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(s)
     s.set_defaults(run=cmd_sweep)

@@ -166,7 +166,7 @@ MAX_FILE_BYTES = 64 << 20  # an effect table's file: the full set's with sequels
 
 def _check(condition: bool, field: str, allowed: str, got) -> None:
     if not condition:
-        shown = repr(got)
+        shown = " ".join(repr(got).split())  # one line: an array's repr breaks its rows
         shown = shown if len(shown) <= 200 else shown[:200] + f"... ({len(shown)} characters)"
         raise ValueError(f"{field}: must be {allowed} (got {shown})")
 
@@ -314,6 +314,9 @@ class EffectModel:
     def select(self, names) -> "EffectModel":
         """The sub-table of the named primitives, in the given order."""
         names = tuple(names)
+        unknown = [n for n in names if n not in self.names]
+        if unknown:
+            raise ValueError(f"actions: the effect table has no primitive {unknown[0]!r}; it has {self.names}")
         idx = [self.index(n) for n in names]
         return EffectModel(
             names=names, kinds=tuple(self.kinds[i] for i in idx), duration=self.duration[idx],
@@ -430,7 +433,10 @@ def action_set(name_or_names) -> tuple[str, ...]:
             raise ValueError(f"actions: must be one of {tuple(ACTION_SETS)} or a list of primitive names "
                              f"(got {name_or_names!r})")
         return ACTION_SETS[name_or_names]
-    names = tuple(name_or_names)
+    try:
+        names = tuple(name_or_names)
+    except TypeError:
+        names = ()
     if not names or not all(isinstance(n, str) for n in names):
         raise ValueError(f"actions: must be a non-empty list of primitive names (got {name_or_names!r})")
     return names

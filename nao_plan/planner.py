@@ -339,6 +339,8 @@ class Planner:
         """The whole search of one scenario, explored tree included (for plots and inspection)."""
         index = self.previous_index(previous)
         batch = self.check(scenario)
+        if len(batch) != 1:  # the tree of one search; a batch's would answer for its first scenario only
+            raise ValueError(f"scenario: explore searches one scenario (got a batch of {len(batch)})")
         result = jax.device_get(self._tree(self.model, self.problems(batch, index), pool=self.config.capacity))
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))

@@ -95,7 +95,7 @@ def plot_sweep(path, plans, title: str) -> None:
     left.bar(np.arange(depth_max + 1), np.bincount(plans.depth[found], minlength=depth_max + 1), color="tab:blue")
     left.set_xlabel("actions in the plan")
     left.set_ylabel("scenarios")
-    left.set_title(f"solved {found.mean():.1%} of {len(plans)}")
+    left.set_title(f"a plan found in {found.mean():.1%} of {len(plans)} (planned, or truncated with one)")
     if found.any():
         right.hist(plans.duration[found], bins=20, color="tab:green")
     right.set_xlabel("plan duration (s)")

@@ -25,12 +25,11 @@ class Field:
     border: float = 0.0  # m
 
     def __post_init__(self):
-        for name in ("length", "width"):
+        for name in ("length", "width", "border"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"field.{name}: must be a finite number > 0 (got {v!r})")
-        if not (math.isfinite(self.border) and self.border >= 0):
-            raise ValueError(f"field.border: must be a finite number >= 0 (got {self.border!r})")
+            if not (_is_real(v) and math.isfinite(v) and (v > 0 or name == "border" and v == 0)):
+                raise ValueError(f"field.{name}: must be a finite number {'>= 0' if name == 'border' else '> 0'} "
+                                 f"(got {_cut(v)})")
 
     @property
     def half_extent(self) -> tuple[float, float]:
@@ -46,21 +45,68 @@ class Field:
         return x, y
 
 
+def _is_real(value) -> bool:
+    """A real number (an int or a float, numpy's too), not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _floats(name: str, value, n: int) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)):  # a string iterates as characters: "123" is not (1, 2, 3)
-        raise ValueError(f"{name}: must be {n} numbers, not a string (got {value!r})")
+        raise ValueError(f"{name}: must be {n} numbers, not a string (got {_cut(value)})")
     try:
-        out = tuple(float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: must be {n} numbers (got {value!r})") from None
+        items = tuple(value)
+    except TypeError:
+        raise ValueError(f"{name}: must be {n} numbers (got {_cut(value)})") from None
+    # A bool is not a number here (True would be read as 1), nor a complex one (float would drop its imaginary part).
+    if any(isinstance(v, (bool, np.bool_, complex, np.complexfloating, str, bytes)) for v in items):
+        raise ValueError(f"{name}: must be {n} real numbers (got {_cut(value)})")
+    try:
+        out = tuple(float(v) for v in items)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name}: must be {n} numbers (got {_cut(value)})") from None
     if len(out) != n:
         raise ValueError(f"{name}: must be {n} numbers (got {len(out)})")
+    big = [v for v in out if math.isfinite(v) and abs(v) > _FLOAT32_MAX]
+    if big:
+        raise ValueError(f"{name}: must be numbers within float32's range, |v| <= {_FLOAT32_MAX:.3g} (got {big[0]:g})")
     return out
+
+
+def _cut(value, limit: int = 200) -> str:
+    """`value`'s repr, at most `limit` characters (a message is one readable line)."""
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= limit else text[:limit] + "..."
+
+
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+# m: a ball whose centre lies nearer the robot's than this overlaps its torso (a box 0.10 m deep: half of it, and the
+# ball's 0.042 m radius; `../shared/nao-facts.md`'s figures of the 2011 model).
+BALL_ON_ROBOT = 0.05 + 0.042
+
+
+def _real(name: str, value) -> np.ndarray:
+    """`value` as a float64 array of real numbers within float32's range (the search's precision), else ValueError."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: must be real numbers (got an array of {a.dtype})")
+    a = a.astype(np.float64)
+    big = np.isfinite(a) & (np.abs(a) > _FLOAT32_MAX)
+    if big.any():
+        raise ValueError(f"{name}: must be numbers within float32's range, |v| <= {_FLOAT32_MAX:.3g} (got "
+                         f"{a[big].flat[0]:g})")
+    return a
+
+
+def wrap_angle(angle):
+    """Angles in [-pi, pi), computed in float64 (a float32 search would lose a large angle's radians)."""
+    angle = np.asarray(angle, np.float64)
+    finite = np.isfinite(angle)
+    return np.where(finite, np.remainder(np.where(finite, angle, 0.0) + np.pi, 2 * np.pi) - np.pi, angle)
 
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    robot: tuple[float, float, float]  # x, y (m), heading (rad, taken modulo 2 pi)
+    robot: tuple[float, float, float]  # x, y (m), heading (rad; planned modulo 2 pi, wrapped in float64)
     ball: tuple[float, float]
     target: tuple[float, float]
     obstacles: tuple[tuple[float, float, float], ...] = ()  # x, y, radius (m)
@@ -77,25 +123,26 @@ class Scenario:
         object.__setattr__(self, "obstacles", obstacles)
 
     def batch(self) -> "ScenarioBatch":
-        obstacles = np.array(self.obstacles, np.float32).reshape(1, len(self.obstacles), 3)
-        return ScenarioBatch(np.array([self.robot], np.float32), np.array([self.ball], np.float32),
-                             np.array([self.target], np.float32), obstacles)
+        obstacles = np.array(self.obstacles, np.float64).reshape(1, len(self.obstacles), 3)
+        return ScenarioBatch(np.array([self.robot]), np.array([self.ball]), np.array([self.target]), obstacles)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class ScenarioBatch:
-    robot: np.ndarray  # [B, 3]
+    robot: np.ndarray  # [B, 3] float32; the heading wrapped into [-pi, pi) (in float64, before the cast)
     ball: np.ndarray  # [B, 2]
     target: np.ndarray  # [B, 2]
     obstacles: np.ndarray  # [B, K, 3]; radius 0 pads
 
     def __post_init__(self):
         for name, width in (("robot", 3), ("ball", 2), ("target", 2)):
-            v = np.asarray(getattr(self, name), np.float32)
+            v = _real(name, getattr(self, name))
             if v.ndim != 2 or v.shape[1] != width:
                 raise ValueError(f"{name}: must have shape [B, {width}] (got {v.shape})")
-            object.__setattr__(self, name, v)
-        obstacles = np.asarray(self.obstacles, np.float32)
+            if name == "robot":
+                v = np.concatenate([v[:, :2], wrap_angle(v[:, 2:])], axis=1)
+            object.__setattr__(self, name, v.astype(np.float32))
+        obstacles = _real("obstacles", self.obstacles).astype(np.float32)
         if obstacles.ndim == 2 and obstacles.shape[1] == 0:
             obstacles = obstacles.reshape(len(obstacles), 0, 3)
         if obstacles.ndim != 3 or obstacles.shape[2] != 3:
@@ -170,6 +217,11 @@ def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_rad
             i = _first_bad(off)
             raise ValueError(f"{where(i)}{name}: must lie on the field, |x| <= {hx:g} m and |y| <= {hy:g} m "
                              f"(got x={v[i, 0]:g}, y={v[i, 1]:g})")
+    on_robot = np.hypot(*(batch.ball - batch.robot[:, :2]).T) < BALL_ON_ROBOT
+    if on_robot.any():
+        i = _first_bad(on_robot)
+        raise ValueError(f"{where(i)}ball: must lie outside the robot, more than {BALL_ON_ROBOT:g} m from its centre "
+                         f"(got {math.dist(batch.ball[i], batch.robot[i, :2]):.3g} m)")
     gap = np.hypot(*(batch.target - batch.ball).T)
     near = gap <= target_radius
     if near.any():
@@ -183,6 +235,11 @@ def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_rad
             i, j = np.argwhere(bad)[0]
             raise ValueError(f"{where(i)}obstacles[{j}]: must be finite x, y and a radius in (0, 5] m "
                              f"(got {obs[i, j].tolist()})")
+        off = ((np.abs(obs[..., 0]) > hx) | (np.abs(obs[..., 1]) > hy)) & (obs[..., 2] > 0)
+        if off.any():
+            i, j = np.argwhere(off)[0]
+            raise ValueError(f"{where(i)}obstacles[{j}]: its centre must lie on the field, |x| <= {hx:g} m and |y| <= "
+                             f"{hy:g} m (got {obs[i, j].tolist()})")
         inside = (np.hypot(obs[..., 0] - batch.robot[:, None, 0], obs[..., 1] - batch.robot[:, None, 1])
                   < obs[..., 2] + robot_radius) & (obs[..., 2] > 0)
         if inside.any():
@@ -208,9 +265,10 @@ def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5
     n = int(n)
     if not (isinstance(key, jax.Array) and (jnp.issubdtype(key.dtype, jax.dtypes.prng_key) or key.shape == (2,))):
         raise ValueError(f"key: must be a JAX random key, e.g. jax.random.key(0) (got {type(key).__name__})")
-    for name, (lo, hi) in (("robot_distance", robot_distance), ("target_distance", target_distance)):
-        if not (0 <= lo <= hi):
-            raise ValueError(f"{name}: must be (low, high) with 0 <= low <= high (got {(lo, hi)})")
+    for name, distances in (("robot_distance", robot_distance), ("target_distance", target_distance)):
+        lo, hi = _floats(name, distances, 2)
+        if not (0 <= lo <= hi and math.isfinite(hi)):
+            raise ValueError(f"{name}: must be (low, high) m with 0 <= low <= high, finite (got {(lo, hi)})")
     hx, hy = field.length / 2, field.width / 2
     if not 0 <= ball_margin < min(hx, hy):
         raise ValueError(f"ball_margin: must be in [0, {min(hx, hy):g}) m (got {ball_margin})")

@@ -118,6 +118,22 @@ def test_max_seconds_stops_a_primitive_on_time():
     assert run.reasons[-1].startswith("the physics ran the monitor's max_seconds")
 
 
+def test_a_robot_that_leaves_the_field_ends_the_run():
+    """A walk out over the line ends the run on the tick the torso crosses it, with its own outcome and reason."""
+    edge = Scenario(robot=(10.2, 0.0, 0.0), ball=(8.0, 0.0), target=(4.5, 0.0))
+    run = execute(edge, stay(edge, "straight"))
+    assert run.outcome == "left_field" and run.reasons[-1].startswith("the robot left the field at (10.5")
+    assert abs(run.base[-1, 0]) <= 10.5 and run.time[-1] < 2.0
+
+
+def test_a_physics_state_gone_unstable_ends_the_run():
+    """MuJoCo resets a state it finds unstable and carries on; the run ends there instead, saying so."""
+    scene = nao_model.load_model()
+    scene.opt.gravity[:] = (0.0, 0.0, -1e10)
+    run = execute(FAR, stay(FAR, "straight"), scene=scene)
+    assert run.outcome == "diverged" and "unstable" in run.reasons[-1] and len(run.time) == 0
+
+
 def test_bad_arguments_are_refused_before_planning():
     planner = execute_module.calibrated_planner()
     batch = as_batch([FAR, FAR])

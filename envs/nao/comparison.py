@@ -15,11 +15,10 @@ import math
 import numpy as np
 
 from nao_plan.envs.nao import reactive
-from nao_plan.envs.nao.execute import Execution, execute
+from nao_plan.envs.nao.execute import OUTCOMES, Execution, execute
 from nao_plan.planner import Planner
 from nao_plan.scenario import ScenarioBatch
 
-OUTCOMES = ("scored", "missed", "fell", "no_plan", "gave_up")
 CONTENDERS = ("planner", "reactive")
 
 

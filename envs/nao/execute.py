@@ -31,7 +31,7 @@ from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import c_engine, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
-from nao_plan.scenario import Scenario
+from nao_plan.scenario import Field, Scenario
 
 # How `execute` plans unless given a planner.  The full action set: with the paper's six primitives read one way
 # (`paper_left`) a robot that drifted past its heading must turn nearly a full circle, beyond the depth, and
@@ -72,7 +72,8 @@ class Execution:
 
     # 'scored' (the ball came within the target's radius), 'missed' (kicked, not to the target), 'fell',
     # 'no_plan' (the planner had none, or the world left its domain), 'gave_up' (`Monitor.max_replans` or
-    # `max_seconds` ran out)
+    # `max_seconds` ran out), 'left_field' (the robot's torso left the field), 'diverged' (the physics became
+    # unstable); the last three say why in `reasons`
     outcome: str
     kicked_to_target: bool  # the kick sent it there (a walk can push the ball into the target too)
     time_to_kick: float  # s from the start until the last kick ended (the plan's duration includes its kick)
@@ -102,17 +103,30 @@ def physics_planner():
 
 
 MODELS = ("table", "physics")
+OUTCOMES = ("scored", "missed", "fell", "no_plan", "gave_up", "left_field", "diverged")  # `Execution.outcome`
 
 
-class _OutOfTime(Exception):
-    """The physics ran `Monitor.max_seconds` (checked every tick, so that no primitive outruns it)."""
+class RunEnded(Exception):
+    """The world ended the run on a tick, whatever the plan was doing: `outcome` ('gave_up' when the physics ran
+    its time, 'left_field' when the robot's torso left the field, 'diverged' when MuJoCo found the physics state
+    unstable) and `reason`."""
+
+    def __init__(self, outcome: str, reason: str):
+        super().__init__(reason)
+        self.outcome, self.reason = outcome, reason
+
+
+# MuJoCo's warnings of a physics state gone bad: it resets the state to the model's rest pose and carries on, so a
+# run that met one would go on from a teleported robot.
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
 class World:
     """The robot and the ball in the C engine, run a tick at a time (a plan's primitives, `walk` and `kick`, or any
     behaviour's actions, `advance`), every tick recorded, until `deadline` s of physics."""
 
-    def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball, deadline: float = math.inf):
+    def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball, deadline: float = math.inf,
+                 field: Field = Field(), deadline_reason: str = "its time limit"):
         self.walk_params, self.kick_params = walk.default_params(), kick.default_params()
         self.state = motion.init(self.walk_params)
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
@@ -121,20 +135,30 @@ class World:
         self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
         self.replan_times = []
         self._move = move_ball
-        self.deadline = deadline
+        self.deadline, self._deadline_reason = deadline, deadline_reason
+        self.field = field
 
     def advance(self, action) -> bool:
-        """One control tick; whether the robot has fallen (`_OutOfTime` once the deadline has come)."""
+        """One control tick; whether the robot has fallen (`RunEnded` once the deadline has come, or when the robot
+        has left the field or the physics became unstable)."""
         if self.sim.time >= self.deadline:
-            raise _OutOfTime
+            raise RunEnded("gave_up", f"the physics ran {self._deadline_reason} ({self.deadline:g} s)")
         if self._move is not None and self.sim.time >= self._move[0]:
             self.sim.place_ball(self._move[1])
             self._move = None
         self.state, targets = _control(self.walk_params, self.kick_params, self.state, action, self.sim.seen_ball(),
                                        self.sim.aim(self.target), self.sim.gyro)
+        unstable = sum(self.sim.data.warning[w].number for w in _UNSTABLE)
         self.sim.tick(targets)
+        if sum(self.sim.data.warning[w].number for w in _UNSTABLE) > unstable:
+            raise RunEnded("diverged", f"MuJoCo found the physics state unstable at {self.sim.time:.2f} s (and reset it)")
+        torso = self.sim.torso()
+        hx, hy = self.field.half_extent
+        if abs(torso[0]) > hx or abs(torso[1]) > hy:
+            raise RunEnded("left_field", f"the robot left the field at ({torso[0]:.2f}, {torso[1]:.2f}) m, "
+                         f"{self.sim.time:.2f} s")
         self.times.append(self.sim.time)
-        self.bases.append(self.sim.torso())
+        self.bases.append(torso)
         self.balls.append(self.sim.ball)
         self.qpos.append(self.sim.data.qpos.copy())
         return self.sim.fallen()
@@ -227,7 +251,7 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     if move_ball is not None:
         _check_move_ball(move_ball, planner.config.field)
     plan = planner.plan(scenario) if plan is None else plan
-    world = World(scenario, scene, move_ball, monitor.max_seconds)
+    world = World(scenario, scene, move_ball, monitor.max_seconds, planner.config.field, "the monitor's max_seconds")
     radius = planner.config.tolerances.target_radius
     plans, reasons = [plan], []
 
@@ -236,9 +260,9 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
 
     try:
         return _monitored(world, planner, monitor, scenario, plans, reasons, radius, finish)
-    except _OutOfTime:
-        reasons.append(f"the physics ran the monitor's max_seconds ({monitor.max_seconds:g} s)")
-        return finish("gave_up")
+    except RunEnded as end:
+        reasons.append(end.reason)
+        return finish(end.outcome)
 
 
 def _check_move_ball(move_ball, field) -> None:

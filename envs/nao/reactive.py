@@ -25,7 +25,7 @@ import numpy as np
 
 from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import motion
-from nao_plan.envs.nao.execute import EXECUTION_CONFIG, Execution, Monitor, World
+from nao_plan.envs.nao.execute import EXECUTION_CONFIG, Execution, Monitor, RunEnded, World
 from nao_plan.scenario import Scenario, validate
 
 
@@ -120,8 +120,10 @@ def run(scenario: Scenario, params: ReactiveParams = ReactiveParams(), scene: mu
         target_radius: float = EXECUTION_CONFIG.tolerances.target_radius) -> Execution:
     """The behaviour run in the C engine's `scene` from `scenario` (the robot standing), every tick recorded, until
     its kick's ball scores (its path within `target_radius` of the target) or comes to rest ('missed'), the robot
-    falls ('fell'), or `max_seconds` of physics pass before a kick ('gave_up'); a ball the robot walks into the
-    target scores without a kick.  The outcomes and `time_to_kick` are `execute`'s."""
+    falls ('fell'), `max_seconds` of physics pass ('gave_up'), the robot leaves the field or the physics becomes
+    unstable; a ball the robot walks into the target scores without a kick.  The outcomes (`execute.OUTCOMES`) and
+    `time_to_kick` are `execute`'s; `reasons` says why a run ended early.  Deterministic: the same scenario runs the
+    same."""
     if not isinstance(params, ReactiveParams):
         raise ValueError(f"params: must be a ReactiveParams (got {type(params).__name__})")
     if not (isinstance(max_seconds, (int, float)) and not isinstance(max_seconds, bool) and math.isfinite(max_seconds)
@@ -131,18 +133,19 @@ def run(scenario: Scenario, params: ReactiveParams = ReactiveParams(), scene: mu
         raise ValueError(f"scenario: must be a Scenario (got {type(scenario).__name__})")
     tolerances = EXECUTION_CONFIG.tolerances
     validate(scenario.batch(), EXECUTION_CONFIG.field, tolerances.target_radius, tolerances.robot_radius)
-    world = World(scenario, scene, None)
+    world = World(scenario, scene, None, max_seconds, EXECUTION_CONFIG.field, "its max_seconds")
     act = _compiled(params)
     target = np.asarray(scenario.target, np.float32)
-    while not bool(world.state.kicking):
-        if world.sim.time >= max_seconds:
-            return world.execution("gave_up")
-        if np.linalg.norm(world.sim.ball - target) <= target_radius:  # walked into the target
-            return world.execution("scored")
-        kick_under_way = bool(world.state.approaching | world.state.kicking)
-        if world.advance(np.asarray(act(world.sim.torso(), world.sim.ball, target, kick_under_way))):
+    try:
+        while not bool(world.state.kicking):
+            if np.linalg.norm(world.sim.ball - target) <= target_radius:  # walked into the target
+                return world.execution("scored")
+            kick_under_way = bool(world.state.approaching | world.state.kicking)
+            if world.advance(np.asarray(act(world.sim.torso(), world.sim.ball, target, kick_under_way))):
+                return world.execution("fell")
+        if world.kick_through() == "fell":
             return world.execution("fell")
-    if world.kick_through() == "fell":
-        return world.execution("fell")
-    outcome = world.follow_ball(target_radius)
-    return world.execution(outcome, kicked=outcome != "fell")
+        outcome = world.follow_ball(target_radius)
+        return world.execution(outcome, kicked=outcome != "fell")
+    except RunEnded as end:
+        return world.execution(end.outcome, reasons=(end.reason,))

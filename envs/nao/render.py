@@ -21,6 +21,9 @@ class NoRenderer(RuntimeError):
     """MuJoCo's off-screen renderer could not start (no OpenGL context)."""
 
 
+_no_context: str | None = None  # why the renderer could not start, once it could not
+
+
 def render(path, qpos: np.ndarray, ticks_per_frame: int = FRAME_TICKS, size=(360, 480)) -> Path:
     """The configurations `qpos` [T, nq] (one per control tick, as `Execution.qpos` holds them) as an animated GIF
     at `path`, a frame every `ticks_per_frame` ticks, seen by a camera that follows the torso."""
@@ -30,13 +33,17 @@ def render(path, qpos: np.ndarray, ticks_per_frame: int = FRAME_TICKS, size=(360
     qpos = np.asarray(qpos, np.float64)
     if qpos.ndim != 2 or qpos.shape[1] != model.nq or not len(qpos):
         raise ValueError(f"qpos: must be [T, {model.nq}] with T >= 1 (got shape {qpos.shape})")
+    global _no_context
+    if _no_context is not None:  # a second try in the same process can abort it (GLFW), so it is not made
+        raise NoRenderer(_no_context)
     try:
         with warnings.catch_warnings():  # GLFW warns of a missing display before it fails
             warnings.simplefilter("ignore")
             renderer = mujoco.Renderer(model, *size)
     except Exception as err:  # the GL backends raise their own types
-        raise NoRenderer(f"MuJoCo's off-screen renderer found no OpenGL context ({type(err).__name__}); set "
-                         "MUJOCO_GL=egl (with libEGL) or MUJOCO_GL=osmesa (with libOSMesa)") from None
+        _no_context = (f"MuJoCo's off-screen renderer found no OpenGL context ({type(err).__name__}); set "
+                       "MUJOCO_GL=egl (with libEGL) or MUJOCO_GL=osmesa (with libOSMesa)")
+        raise NoRenderer(_no_context) from None
     data, camera = mujoco.MjData(model), mujoco.MjvCamera()
     camera.distance, camera.elevation, camera.azimuth = 2.5, -25.0, 135.0
     frames = []
