@@ -33,6 +33,11 @@ MAX_CAPACITY = 1 << 16
 # shape, which `warm_up` compiles, rather than one per power of two of however many were cut.
 SECOND_PASS_CHUNK = 64
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
+# Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
+# of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
+# actions, depth 5-20, 2 048 slots: within 1 % of each); `tests/test_planner_memory.py` checks them against it.
+SLOT_BYTES, CHILD_BYTES, LAYER_BYTES = 180, 35, 35
+MEMORY_SHARE = 0.8  # the share of a device's memory (a CPU's: the host's, which its devices share) a search may take
 
 
 @dataclasses.dataclass(frozen=True)
@@ -244,6 +249,8 @@ class Planner:
             raise ValueError(f"batch_size: must be an integer >= 1 (got {batch_size!r})")
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
         for k, pool in enumerate(self._passes(batch_size)):
+            self._check_memory(batch_size, pool, second=k > 0)
+        for k, pool in enumerate(self._passes(batch_size)):
             fn, size = self._call(batch_size, pool, second=k > 0)
             jax.block_until_ready(fn(*self._arguments(probe.pad_to(size), NO_PREVIOUS, single=batch_size == 1)))
 
@@ -276,6 +283,28 @@ class Planner:
         per_device = -(-batch_size // len(self.devices))
         chunk = min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (per_device - 1).bit_length())
         return self._batched[pool], chunk * len(self.devices)
+
+    def memory_estimate(self, slots: int) -> int:
+        """Bytes a compiled search of `slots` node slots in all (scenarios times slots per scenario) needs."""
+        per_slot = SLOT_BYTES + CHILD_BYTES * self.effects.num_actions + LAYER_BYTES * (self.config.depth + 1)
+        return slots * per_slot + sum(np.asarray(a).nbytes for a in jax.tree.leaves(self._arrays))
+
+    def _check_memory(self, batch_size: int, pool: int, second: bool) -> None:
+        """Refuse, before anything is allocated, a pass whose search would not fit the devices' memory."""
+        _, size = self._call(batch_size, pool, second)
+        devices = 1 if batch_size == 1 else len(self.devices)
+        need = self.memory_estimate(size // devices * pool)
+        cpu = self.devices[0].platform == "cpu"
+        have = _device_memory(self.devices[0])
+        if have is None:
+            return
+        total = need * devices if cpu else need  # a CPU's devices share the host's memory
+        if total > MEMORY_SHARE * have:
+            raise ValueError(
+                f"capacity: a search of {size} scenarios at a time with {pool} node slots each needs about "
+                f"{total / 2 ** 30:.1f} GiB; {'this host' if cpu else 'the device'} has {have / 2 ** 30:.1f} GiB "
+                f"(a search may take {MEMORY_SHARE:.0%}): lower capacity ({self.config.capacity}), pool "
+                f"({self.config.pool}), chunk ({self.config.chunk}) or depth ({self.config.depth})")
 
     def _arguments(self, batch: ScenarioBatch, previous: int, single: bool) -> tuple:
         if single:
@@ -317,6 +346,8 @@ class Planner:
         index = self.previous_index(previous)
         batch = self.check(scenarios)
         passes = self._passes(len(batch))
+        for k, pool in enumerate(passes):
+            self._check_memory(len(batch), pool, second=k > 0)
         plans, cut = self._plan_at(batch, index, passes[0], progress)
         if len(passes) > 1 and cut.any():
             again = np.flatnonzero(cut)
@@ -341,6 +372,7 @@ class Planner:
         batch = self.check(scenario)
         if len(batch) != 1:  # the tree of one search; a batch's would answer for its first scenario only
             raise ValueError(f"scenario: explore searches one scenario (got a batch of {len(batch)})")
+        self._check_memory(1, self.config.capacity, second=False)
         result = jax.device_get(self._tree(self.model, self.problems(batch, index), pool=self.config.capacity))
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
@@ -395,6 +427,17 @@ def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, o
         return jax.jit(run)
     mesh = Mesh(np.array(devices), ("chunk",))
     return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk")), out_specs=P("chunk"), check_vma=False))
+
+
+def _device_memory(device) -> int | None:
+    """Bytes of memory `device` has (a CPU device: the host's physical memory), None where it does not say."""
+    if device.platform == "cpu":
+        try:
+            return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            return None
+    stats = device.memory_stats() or {}
+    return stats.get("bytes_limit")
 
 
 def use_cpu_cores(count: int | None = None) -> int:

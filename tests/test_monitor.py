@@ -118,6 +118,16 @@ def test_max_seconds_stops_a_primitive_on_time():
     assert run.reasons[-1].startswith("the physics ran the monitor's max_seconds")
 
 
+def test_a_push_shoves_the_robot():
+    """`push`: an impulse on the torso at its time; the robot is knocked sideways and walks on."""
+    plan = stay(FAR, "straight")
+    calm = execute(FAR, plan, monitor=Monitor(max_seconds=1.0))
+    pushed = execute(FAR, plan, monitor=Monitor(max_seconds=1.0), push=(0.3, (0.0, 1.0)))
+    knocked = pushed.base[:, 1] - calm.base[:, 1]
+    assert knocked[14:25].max() > 0.005 and abs(knocked[-1]) > 0.02 and pushed.outcome == "gave_up"
+    np.testing.assert_array_equal(pushed.base[:14], calm.base[:14])  # nothing before the push
+
+
 def test_a_robot_that_leaves_the_field_ends_the_run():
     """A walk out over the line ends the run on the tick the torso crosses it, with its own outcome and reason."""
     edge = Scenario(robot=(10.2, 0.0, 0.0), ball=(8.0, 0.0), target=(4.5, 0.0))
@@ -142,7 +152,11 @@ def test_bad_arguments_are_refused_before_planning():
                           (dict(scenario=FAR, move_ball=(0.5, (math.nan, 0.0))), "move_ball: the point"),
                           (dict(scenario=FAR, move_ball=(0.5, (30.0, 0.0))), "move_ball: the point"),
                           (dict(scenario=FAR, move_ball=(-1.0, (0.0, 0.0))), "move_ball: the time"),
-                          (dict(scenario=FAR, move_ball=0.5), "move_ball: must be None or")]:
+                          (dict(scenario=FAR, move_ball=0.5), "move_ball: must be None or"),
+                          (dict(scenario=FAR, push=(-1.0, (0.0, 0.0))), "push: the time"),
+                          (dict(scenario=FAR, push=(0.5, (20.0, 0.0))), "push: the impulse"),
+                          (dict(scenario=FAR, push=(0.5, (math.nan, 0.0))), "push: the impulse"),
+                          (dict(scenario=FAR, push=0.5), "push: must be None or")]:
         with pytest.raises(ValueError, match=field):
             execute(planner=planner, **kwargs)
     strange = dataclasses.replace(nao_plan.analytic_effects(("straight", "kick")), names=("stroll", "kick"))

@@ -126,7 +126,7 @@ class World:
     behaviour's actions, `advance`), every tick recorded, until `deadline` s of physics."""
 
     def __init__(self, scenario: Scenario, scene: mujoco.MjModel | None, move_ball, deadline: float = math.inf,
-                 field: Field = Field(), deadline_reason: str = "its time limit"):
+                 field: Field = Field(), deadline_reason: str = "its time limit", push=None):
         self.walk_params, self.kick_params = walk.default_params(), kick.default_params()
         self.state = motion.init(self.walk_params)
         self.sim = c_engine.Simulation(self.state.walk.targets, scene, ball=scenario.ball, pose=scenario.robot)
@@ -134,7 +134,7 @@ class World:
         self.times, self.bases, self.balls, self.qpos = [], [], [], []
         self.kick_began, self.kick_ended, self.closest_ball = 0, math.nan, None
         self.replan_times = []
-        self._move = move_ball
+        self._move, self._push = move_ball, push
         self.deadline, self._deadline_reason = deadline, deadline_reason
         self.field = field
 
@@ -146,10 +146,13 @@ class World:
         if self._move is not None and self.sim.time >= self._move[0]:
             self.sim.place_ball(self._move[1])
             self._move = None
+        push = None
+        if self._push is not None and self.sim.time >= self._push[0]:
+            push, self._push = np.array([*self._push[1], 0.0]), None
         self.state, targets = _control(self.walk_params, self.kick_params, self.state, action, self.sim.seen_ball(),
                                        self.sim.aim(self.target), self.sim.gyro)
         unstable = sum(self.sim.data.warning[w].number for w in _UNSTABLE)
-        self.sim.tick(targets)
+        self.sim.tick(targets, push)
         if sum(self.sim.data.warning[w].number for w in _UNSTABLE) > unstable:
             raise RunEnded("diverged", f"MuJoCo found the physics state unstable at {self.sim.time:.2f} s (and reset it)")
         torso = self.sim.torso()
@@ -227,12 +230,13 @@ REST = np.zeros(4, np.float32)  # the action of no walk and no kick: the robot s
 
 def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor: Monitor = Monitor(),
             scene: mujoco.MjModel | None = None, move_ball: tuple[float, tuple[float, float]] | None = None,
-            model: str = "table") -> Execution:
+            model: str = "table", push: tuple[float, tuple[float, float]] | None = None) -> Execution:
     """Run `plan` (default: `planner`'s plan of `scenario`) in the C engine's `scene` (default the shipped one),
     re-planning with `planner` as `monitor` says.  `model`: the planner's successor model when no planner is
     given, 'table' (`calibrated_planner()`) or 'physics' (`physics_planner()`, which re-plans from the robot's
     physical state as it is).  `move_ball` = (time s, (x, y)): someone puts the ball elsewhere at that time (the
-    world drifting away from the plan)."""
+    world drifting away from the plan); `push` = (time s, (x, y) N s): someone shoves the robot's torso with that
+    horizontal impulse at that time (the walk survives 1 N s, `experiments/walk_robustness.py`)."""
     if model not in MODELS:
         raise ValueError(f"model: must be one of {MODELS} (got {model!r})")
     if planner is None:
@@ -250,8 +254,11 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
         raise ValueError(f"plan: must be None or a Plan (got {type(plan).__name__})")
     if move_ball is not None:
         _check_move_ball(move_ball, planner.config.field)
+    if push is not None:
+        _check_push(push)
     plan = planner.plan(scenario) if plan is None else plan
-    world = World(scenario, scene, move_ball, monitor.max_seconds, planner.config.field, "the monitor's max_seconds")
+    world = World(scenario, scene, move_ball, monitor.max_seconds, planner.config.field, "the monitor's max_seconds",
+                  push)
     radius = planner.config.tolerances.target_radius
     plans, reasons = [plan], []
 
@@ -263,6 +270,22 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     except RunEnded as end:
         reasons.append(end.reason)
         return finish(end.outcome)
+
+
+MAX_PUSH = 10.0  # N s: `execute`'s largest push (ten times what the walk survives); more is no experiment
+
+
+def _check_push(push) -> None:
+    """`execute`'s `push` = (time s, (x, y) N s): a time >= 0 and an impulse of at most `MAX_PUSH`, else ValueError."""
+    try:
+        when, (x, y) = push
+        when, x, y = float(when), float(x), float(y)
+    except (TypeError, ValueError):
+        raise ValueError(f"push: must be None or (time s, (x, y) N s) (got {push!r})") from None
+    if not (math.isfinite(when) and when >= 0):
+        raise ValueError(f"push: the time must be a finite number >= 0 s (got {when!r})")
+    if not (math.isfinite(x) and math.isfinite(y) and math.hypot(x, y) <= MAX_PUSH):
+        raise ValueError(f"push: the impulse must be finite and at most {MAX_PUSH:g} N s (got ({x:g}, {y:g}))")
 
 
 def _check_move_ball(move_ball, field) -> None:
