@@ -142,6 +142,9 @@ def cmd_plan(args) -> int:
     return 0
 
 
+SWEEP_MEMORY_SHARE = 0.5  # of the host's memory, for a sweep's scenarios and plans (the search takes its own share)
+
+
 def cmd_sweep(args) -> int:
     import jax
     from tqdm import tqdm
@@ -150,6 +153,13 @@ def cmd_sweep(args) -> int:
 
     if args.n < 1:
         raise ValueError(f"--n: must be >= 1 (got {args.n})")
+    # The scenarios and their plans stay in memory (twice: the calls' parts, then joined) until they are written.
+    need = 2 * args.n * (7 * 4 + PlanBatch.bytes_per_plan(args.depth))
+    host = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > SWEEP_MEMORY_SHARE * host:
+        raise ValueError(f"--n: {args.n} scenarios and their plans need about {need / 2 ** 30:.1f} GiB, more than "
+                         f"{SWEEP_MEMORY_SHARE:.0%} of this host's {host / 2 ** 30:.1f} GiB; sweep at most "
+                         f"{int(SWEEP_MEMORY_SHARE * host / need * args.n):,} at a time (other seeds for the rest)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)  # a folder that cannot be written fails now, not after the sweep
     planner = _planner(args)

@@ -166,6 +166,12 @@ class PlanBatch:
     def solved(self) -> np.ndarray:
         return self.found
 
+    @staticmethod
+    def bytes_per_plan(depth: int, props: int = 3) -> int:
+        """The bytes of one scenario's row of a batch of plans of `depth` (its arrays as `Planner` fills them)."""
+        return (3 * 4 + 1 + 1 + 4 + 4 + depth * 4 + (depth + 1) * (3 * 4 + 2 * 4 + props + 4) + 4 + 4 + 4 + 4
+                + depth)
+
     def __len__(self) -> int:
         return len(self.status)
 

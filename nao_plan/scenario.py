@@ -248,6 +248,9 @@ def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_rad
                              f"robot_radius={robot_radius:g} m from its centre (got {obs[i, j].tolist()})")
 
 
+RANDOM_CHUNK = 1 << 20  # scenarios drawn at once by `random_scenarios` (a draw takes about 0.5 KB a scenario)
+
+
 def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5.0),
                      target_distance=(1.0, 7.0), ball_margin: float = 0.5) -> ScenarioBatch:
     """`n` random placements, reproducible from `key`.
@@ -258,7 +261,8 @@ def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5
     ball in a uniform direction.  Robot and target are drawn 32 times and the
     first draw on the field is kept (one in all 32 is off the field only when
     the annulus hardly touches it; that scenario keeps its first draw, clipped
-    onto the field).
+    onto the field).  More than `RANDOM_CHUNK` are drawn a chunk at a time, chunk
+    i from `jax.random.fold_in(key, i)`.
     """
     if not (isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1):
         raise ValueError(f"n: must be an integer >= 1 (got {n!r})")
@@ -270,8 +274,13 @@ def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5
         if not (0 <= lo <= hi and math.isfinite(hi)):
             raise ValueError(f"{name}: must be (low, high) m with 0 <= low <= high, finite (got {(lo, hi)})")
     hx, hy = field.length / 2, field.width / 2
-    if not 0 <= ball_margin < min(hx, hy):
+    if not (_is_real(ball_margin) and 0 <= ball_margin < min(hx, hy)):
         raise ValueError(f"ball_margin: must be in [0, {min(hx, hy):g}) m (got {ball_margin})")
+    if n > RANDOM_CHUNK:  # drawn in chunks (keys folded in by chunk), so that the 32 draws need bounded memory
+        parts = [random_scenarios(jax.random.fold_in(key, i), min(RANDOM_CHUNK, n - start), field, robot_distance,
+                                  target_distance, ball_margin) for i, start in enumerate(range(0, n, RANDOM_CHUNK))]
+        return ScenarioBatch(*(np.concatenate([getattr(p, f) for p in parts]) for f in
+                               ("robot", "ball", "target", "obstacles")))
     draws = 32
     k_ball, k_robot, k_target = jax.random.split(key, 3)
     ball = jax.random.uniform(k_ball, (n, 2), minval=jnp.array([-hx, -hy]) + ball_margin,

@@ -206,3 +206,9 @@ def test_baseline_runs_the_planner_and_the_reactive_behaviour_on_the_same_scenar
     assert "| planner |" in printed and "| reactive |" in printed and (tmp_path / "baseline.md").exists()
     assert cli.main(["baseline", "--n", "0", "--out", str(tmp_path)]) == 2
     assert "--n: must be >= 1" in capsys.readouterr().err
+
+
+def test_a_sweep_that_would_not_fit_in_memory_is_refused_first(tmp_path, capsys):
+    assert cli.main(["sweep", "--n", "100000000000", "--out", str(tmp_path / "s")]) == 2
+    assert "--n: 100000000000 scenarios and their plans need about" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()  # refused before anything was made

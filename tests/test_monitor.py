@@ -131,9 +131,11 @@ def test_a_push_shoves_the_robot():
 def test_a_robot_that_leaves_the_field_ends_the_run():
     """A walk out over the line ends the run on the tick the torso crosses it, with its own outcome and reason."""
     edge = Scenario(robot=(10.2, 0.0, 0.0), ball=(8.0, 0.0), target=(4.5, 0.0))
-    run = execute(edge, stay(edge, "straight"))
-    assert run.outcome == "left_field" and run.reasons[-1].startswith("the robot left the field at (10.5")
-    assert abs(run.base[-1, 0]) <= 10.5 and run.time[-1] < 2.0
+    long_walk = dataclasses.replace(stay(edge, "straight"), steps=(dataclasses.replace(
+        stay(edge, "straight").steps[0], duration=30.0), stay(edge, "straight").steps[1]))
+    run = execute(edge, long_walk)
+    assert run.outcome == "left_field" and run.reasons[-1].startswith("the robot left the field at (11.5")
+    assert abs(run.base[-1, 0]) <= 10.5 + execute_module.OFF_FIELD and run.time[-1] < 5.0
 
 
 def test_a_physics_state_gone_unstable_ends_the_run():

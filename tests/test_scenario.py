@@ -96,3 +96,16 @@ def test_hostile_arguments_are_refused_naming_the_field(planner):
         planner.plan(Scenario(**BASE), previous="moonwalk")
     # A numpy integer is an integer; a legacy key is a key.
     assert len(nao_plan.random_scenarios(jax.random.PRNGKey(1), np.int64(3))) == 3
+
+
+def test_many_random_scenarios_are_drawn_a_chunk_at_a_time(monkeypatch):
+    from nao_plan import scenario as scenario_module
+
+    key = jax.random.key(4)
+    monkeypatch.setattr(scenario_module, "RANDOM_CHUNK", 4)
+    many = scenario_module.random_scenarios(key, 10)
+    first = scenario_module.random_scenarios(jax.random.fold_in(key, 0), 4)
+    last = scenario_module.random_scenarios(jax.random.fold_in(key, 2), 2)
+    assert len(many) == 10
+    np.testing.assert_array_equal(many.robot[:4], first.robot)
+    np.testing.assert_array_equal(many.target[8:], last.target)

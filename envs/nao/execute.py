@@ -72,7 +72,7 @@ class Execution:
 
     # 'scored' (the ball came within the target's radius), 'missed' (kicked, not to the target), 'fell',
     # 'no_plan' (the planner had none, or the world left its domain), 'gave_up' (`Monitor.max_replans` or
-    # `max_seconds` ran out), 'left_field' (the robot's torso left the field), 'diverged' (the physics became
+    # `max_seconds` ran out), 'left_field' (the torso went `OFF_FIELD` beyond the lines), 'diverged' (the physics became
     # unstable); the last three say why in `reasons`
     outcome: str
     kicked_to_target: bool  # the kick sent it there (a walk can push the ball into the target too)
@@ -116,6 +116,9 @@ class RunEnded(Exception):
         self.outcome, self.reason = outcome, reason
 
 
+# m: a robot this far beyond the field's lines has left the game (a step or two over them, going round a ball near the
+# line, has not; with the pushes of `experiments/disturbed_executions.py` 4 of 200 runs stepped just over a line).
+OFF_FIELD = 1.0
 # MuJoCo's warnings of a physics state gone bad: it resets the state to the model's rest pose and carries on, so a
 # run that met one would go on from a teleported robot.
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
@@ -157,7 +160,7 @@ class World:
             raise RunEnded("diverged", f"MuJoCo found the physics state unstable at {self.sim.time:.2f} s (and reset it)")
         torso = self.sim.torso()
         hx, hy = self.field.half_extent
-        if abs(torso[0]) > hx or abs(torso[1]) > hy:
+        if abs(torso[0]) > hx + OFF_FIELD or abs(torso[1]) > hy + OFF_FIELD:
             raise RunEnded("left_field", f"the robot left the field at ({torso[0]:.2f}, {torso[1]:.2f}) m, "
                          f"{self.sim.time:.2f} s")
         self.times.append(self.sim.time)
