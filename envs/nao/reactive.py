@@ -126,9 +126,10 @@ def run(scenario: Scenario, params: ReactiveParams = ReactiveParams(), scene: mu
     same."""
     if not isinstance(params, ReactiveParams):
         raise ValueError(f"params: must be a ReactiveParams (got {type(params).__name__})")
-    if not (isinstance(max_seconds, (int, float)) and not isinstance(max_seconds, bool) and math.isfinite(max_seconds)
-            and max_seconds > 0):
-        raise ValueError(f"max_seconds: must be a finite number > 0 s (got {max_seconds!r})")
+    for name, value in (("max_seconds", max_seconds), ("target_radius", target_radius)):
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                and value > 0):
+            raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: must be a Scenario (got {type(scenario).__name__})")
     tolerances = EXECUTION_CONFIG.tolerances
