@@ -346,8 +346,9 @@ def cmd_render(args) -> int:
         qpos = np.asarray(json.loads(Path(args.trajectory).read_text())["qpos"], np.float64)
     except (KeyError, TypeError, json.JSONDecodeError) as err:
         raise ValueError(f"{args.trajectory}: not a trajectory of `nao-plan execute` ({err})") from None
-    written = _render(Path(args.out), qpos)
-    print(f"wrote {args.out}" if written else "nothing written")
+    if not _render(Path(args.out), qpos):
+        return 1  # no OpenGL: `_render` said so in one line
+    print(f"wrote {args.out}")
     return 0
 
 
@@ -404,8 +405,11 @@ def cmd_paper(args) -> int:
     seconds = time.perf_counter() - started
     (out / "plans.json").write_text(json.dumps(results, indent=1) + "\n")
     (out / "executions.json").write_text(json.dumps(executions, indent=1) + "\n")
+    from nao_plan.envs import Monitor
+
     settings = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "date": time.strftime("%Y-%m-%d"),
-                "effects": args.effects, "schema": args.schema, "depth": args.depth, "capacity": args.capacity}
+                "effects": args.effects, "schema": args.schema, "depth": args.depth, "capacity": args.capacity,
+                "tolerances": planners["paper"].config.tolerances, "monitor": Monitor()}
     (out / "report.md").write_text(paper.report(results, executions, figures, planners["paper"].effects, settings,
                                                 seconds))
     (out / "table2.md").write_text(paper.table2(plans) + "\n")

@@ -133,7 +133,8 @@ def _steps_table(run: dict, with_paper: bool) -> list[str]:
 
 def report(results: dict, executions: dict, figures: dict, effects, settings: dict, seconds: float) -> str:
     """`report.md`: each result beside the paper's, with what explains every difference; every figure in it read from
-    `results` (`plans.json`), `executions` (`executions.json`) and `effects` (the table the plans used)."""
+    `results` (`plans.json`), `executions` (`executions.json`), `effects` (the table the plans used) and `settings`
+    (machine, date, table, schema, depth, capacity, and the `tolerances` and `monitor` the runs used)."""
     lines = ["# The paper's two experiences, reproduced", "",
              f"`nao-plan paper` on {settings['machine']}, {settings['date']}, {seconds:.0f} s. Ball (0, 0), target "
              f"(7, 0), the robot at the paper's positions facing +x (the paper gives no heading). Table "
@@ -163,11 +164,12 @@ def report(results: dict, executions: dict, figures: dict, effects, settings: di
                   "`trajectory.json` (of `nao-plan execute`) where OpenGL is available.", ""]
     lines += ["## The explored trees (Fig. 8)", ""]
     lines += [f"![{key}]({figure})" for key, figure in figures.items() if key.startswith("fig8/")]
-    lines += ["", "## Why the results differ from the paper's", ""] + _differences(results, executions, effects)
+    lines += ["", "## Why the results differ from the paper's", ""] + _differences(
+        results, executions, effects, settings["tolerances"], settings["monitor"])
     return "\n".join(lines) + "\n"
 
 
-def _differences(results: dict, executions: dict, effects) -> list[str]:
+def _differences(results: dict, executions: dict, effects, tolerances, monitor) -> list[str]:
     """The report's explanations, each with the numbers it rests on."""
     out = []
     one = [results.get(f"experience_1/{label}") for label in ("paper", "paper_left", "paper_analytic")]
@@ -189,11 +191,15 @@ def _differences(results: dict, executions: dict, effects) -> list[str]:
         travel, spread = kick
         reached = [f"{n}: {r['outcome']}, the ball came within {r['ball_nearest_to_target_m']:.2f} m of the target"
                    for n, r in ((k.split("/")[0] + f" ({k.split('/')[1]} plan)", r) for k, r in executions.items())]
-        out.append(f"- **The kick's reach and the target's radius.** The paper's target is 7 m from the ball and it "
-                   f"gives no radius; ours is 1 m (half a goal of 2011), and a goal counts when the ball's path enters "
-                   f"it. This project's kick rolls {travel:.2f} +- {spread:.2f} m after a straight walk (the table), "
-                   f"so only the longer kicks reach 6 m; the table planner counts a kick when its path enters the "
-                   f"radius with probability >= 0.5, and at 7 m that is a near thing. "
+        scenario = SCENARIOS["experience_1"]
+        gap = math.dist(scenario.ball, scenario.target)
+        reach = gap - tolerances.target_radius
+        out.append(f"- **The kick's reach and the target's radius.** The paper's target is {gap:g} m from the ball and "
+                   f"it gives no radius; ours is {tolerances.target_radius:g} m (half a goal of 2011), and a goal "
+                   f"counts when the ball's path enters it. This project's kick rolls {travel:.2f} +- {spread:.2f} m "
+                   f"after a straight walk (the table), so only the longer kicks reach {reach:g} m; the table planner "
+                   f"counts a kick when its path enters the radius with probability >= "
+                   f"{tolerances.goal_probability:g}, and at {gap:g} m that is a near thing. "
                    + ("In physics: " + "; ".join(reached) + "." if reached else ""))
     if "experience_1/physics" in results:
         out.append(f"- **The physics-built search** rolls every layer out in MuJoCo from the real physical states, so "
@@ -201,11 +207,14 @@ def _differences(results: dict, executions: dict, effects) -> list[str]:
                    f"{_plan_cell(results['experience_1/physics'])}, experience 2 "
                    f"{_plan_cell(results.get('experience_2/physics'))} (status `truncated`: its beam keeps 16 nodes "
                    f"a layer, so it does not prove the plan the fastest).")
-    out.append("- **Tolerances.** The paper gives none; ours (`nao_plan.Tolerances`): the ball 0.10-0.40 m ahead of "
-               "the robot's centre and within 0.15 m of its heading line (HaBall), the heading within 0.3 rad of the "
-               "ball-to-target direction (BallDir), the target's radius 1 m (BallTarg). The monitor re-plans when the "
-               "ball is 0.15 m off, the robot 0.3 m or 0.3 rad off, or a kick has not begun 4 s after it was asked "
-               "for; the paper's re-planned when the robot had not reached the ball after 10 s.")
+    t, m = tolerances, monitor
+    out.append(f"- **Tolerances.** The paper gives none; ours (`nao_plan.Tolerances`): the ball {t.kick_near:.2f}-"
+               f"{t.kick_far:.2f} m ahead of the robot's centre and within {t.kick_half_width:.2f} m of its heading "
+               f"line (HaBall), the heading within {t.heading:g} rad of the ball-to-target direction (BallDir), the "
+               f"target's radius {t.target_radius:g} m (BallTarg). The monitor re-plans when the ball is "
+               f"{m.ball_moved:g} m off, the robot {m.position_drift:g} m or {m.heading_drift:g} rad off, or a kick "
+               f"has not begun {m.approach_seconds:g} s after it was asked for; the paper's re-planned when the robot "
+               f"had not reached the ball after 10 s.")
     out.append("- **Simulator and robot.** The paper ran the RoboCup 3D simulator (SimSpark, ODE) and its team's walk; "
                "this is MuJoCo with a NAO model written from the 2011 SimSpark figures and this project's walk and "
                "kick (the README's physics section).")

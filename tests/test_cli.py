@@ -164,8 +164,9 @@ def test_execute_runs_the_plan_in_physics_and_render_draws_it_again(tmp_path, ca
     assert ticks == len(record["torso"]) == len(record["ball"]) == len(record["qpos"]) and ticks > 100
     assert (out / "execution.png").stat().st_size > 0
     gif = tmp_path / "run.gif"
-    assert cli.main(["render", str(out / "trajectory.json"), "--out", str(gif)]) == 0
-    assert gif.exists() or "nao-plan: no video: MuJoCo's off-screen renderer" in capsys.readouterr().err
+    code = cli.main(["render", str(out / "trajectory.json"), "--out", str(gif)])
+    assert (code == 0 and gif.exists()) or (
+        code == 1 and "nao-plan: no video: MuJoCo's off-screen renderer" in capsys.readouterr().err)
     (tmp_path / "bad.json").write_text("{}")
     assert cli.main(["render", str(tmp_path / "bad.json")]) == 2
     assert "not a trajectory of `nao-plan execute`" in capsys.readouterr().err
