@@ -59,14 +59,17 @@ def _scenario(args) -> Scenario:
     return Scenario(robot=args.robot, ball=args.ball, target=args.target, obstacles=tuple(args.obstacle or ()))
 
 
-def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True) -> None:
+def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True, executes: bool = False) -> None:
+    """The planner's flags; `executes`: the command plans as `execute` does (its defaults are EXECUTION_CONFIG's)."""
     p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan, in [1, 24] (default 10)")
     if actions:
-        p.add_argument("--actions", choices=tuple(ACTION_SETS),
-                       help="action set (default: paper with the table model, full with the physics model)")
+        p.add_argument("--actions", choices=tuple(ACTION_SETS), help="action set (default: " + (
+            "full, as execute plans" if executes else "paper with the table model, full with the physics model")
+            + ")")
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
-    p.add_argument("--capacity", type=int, help=f"nodes kept per layer and scenario, in [1, 65536] (default: "
-                   f"{PlannerConfig.capacity} with the table model, 16 with the physics model)")
+    p.add_argument("--capacity", type=int, help="nodes kept per layer and scenario, in [1, 65536] (default: " + (
+        "1024 with the table model, as execute plans" if executes else f"{PlannerConfig.capacity} with the table model")
+        + ", 16 with the physics model)")
     p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
                    f"default {PlannerConfig.pool})")
     p.add_argument("--effects", default=DEFAULT_TABLE,
@@ -489,13 +492,13 @@ def parser() -> argparse.ArgumentParser:
                    "execution.png go (default nao-plan-out/execute)")
     e.add_argument("--video", action="store_true", help="also render execution.gif (MuJoCo's off-screen renderer: "
                    "needs OpenGL, e.g. MUJOCO_GL=egl)")
-    _common(e)
+    _common(e, executes=True)
     e.set_defaults(run=cmd_execute)
     c = sub.add_parser("calibrate", help="calibrate an effect table in physics: every primitive after every "
                                           "predecessor, rolled out in MuJoCo's C engine on every core (32 rollouts "
                                           "a pair: 4-5 min for the full set on a 2-core CPU)")
     c.add_argument("--actions", default="full", choices=tuple(ACTION_SETS), help="the action set (default full)")
-    c.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor, >= 2 "
+    c.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor, in [2, 256] "
                    "(default 32)")
     c.add_argument("--seed", type=_seed, default=0, help="the rollouts' random lead-ins and balls, in [0, 2**32 - 1] "
                    "(default 0)")
@@ -511,7 +514,7 @@ def parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="nao-plan-out/baseline", help="where baseline.md and baseline.json go "
                    "(default nao-plan-out/baseline)")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
-    _common(b, model=False)
+    _common(b, model=False, executes=True)
     b.set_defaults(run=cmd_baseline)
     r = sub.add_parser("render", help="render a trajectory.json of `nao-plan execute` to an animated GIF")
     r.add_argument("trajectory", help="a trajectory.json written by `nao-plan execute`")

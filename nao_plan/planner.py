@@ -35,7 +35,7 @@ SECOND_PASS_CHUNK = 64
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
-# actions, depth 5-20, 2 048 slots: within 1 % of each); `tests/test_planner_memory.py` checks them against it.
+# actions, depth 5-20, 2 048 slots: within 1.5 % of each); `tests/test_planner_memory.py` checks them against it.
 SLOT_BYTES, CHILD_BYTES, LAYER_BYTES = 180, 35, 35
 MEMORY_SHARE = 0.8  # the share of a device's memory (a CPU's: the host's, which its devices share) a search may take
 
@@ -66,6 +66,12 @@ class PlannerConfig:
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 raise ValueError(f"{name}: must be an integer in [{lo}, {hi}] (got {v!r})")
 
+        for name, cls in (("tolerances", Tolerances), ("field", Field)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: must be a {cls.__name__} (got {type(getattr(self, name)).__name__})")
+        for name in ("time_bound", "cone_bound", "graphplan_bound", "table_bound"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         integer("chunk", 1, 1 << 20)

@@ -184,7 +184,10 @@ def as_batch(scenarios) -> ScenarioBatch:
         return scenarios
     if isinstance(scenarios, Scenario):
         return scenarios.batch()
-    items = list(scenarios)
+    try:
+        items = list(scenarios)
+    except TypeError:  # None, a number
+        items = []
     if not items or not all(isinstance(s, Scenario) for s in items):
         raise ValueError("scenarios: must be a Scenario, a ScenarioBatch or a non-empty list of Scenarios")
     k = max(len(s.obstacles) for s in items)

@@ -1,5 +1,6 @@
 import json
 
+import jax
 import pytest
 
 from nao_plan import cli, paper
@@ -174,7 +175,9 @@ def test_execute_runs_the_plan_in_physics_and_render_draws_it_again(tmp_path, ca
 
 def test_calibrate_refuses_too_few_rollouts_before_any_physics(capsys):
     assert cli.main(["calibrate", "--rollouts", "1", "--out", "unused.json"]) == 2
-    assert "rollouts: must be an integer >= 2" in capsys.readouterr().err
+    assert "rollouts: must be an integer in [2, 256]" in capsys.readouterr().err
+    assert cli.main(["calibrate", "--rollouts", "100000", "--out", "unused.json"]) == 2
+    assert "rollouts: must be an integer in [2, 256]" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -213,3 +216,35 @@ def test_a_sweep_that_would_not_fit_in_memory_is_refused_first(tmp_path, capsys)
     assert cli.main(["sweep", "--n", "100000000000", "--out", str(tmp_path / "s")]) == 2
     assert "--n: 100000000000 scenarios and their plans need about" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()  # refused before anything was made
+
+
+@pytest.mark.parametrize("command", ["execute", "baseline"])
+def test_the_help_of_commands_that_execute_gives_executions_defaults(command, capsys):
+    from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+
+    with pytest.raises(SystemExit):
+        cli.main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"(default: {EXECUTION_CONFIG.actions}, as execute plans)" in text
+    assert f"(default: {EXECUTION_CONFIG.capacity} with the table model, as execute plans" in text
+
+
+def test_issue_13_cases_stay_fixed(tmp_path, capsys):
+    """The hostile-input issue's cases: --chunk 0 refused; a plan not found has no success probability in JSON and
+    no depth in the sweep's CSV; explore searches one scenario."""
+    import nao_plan
+
+    assert cli.main(["sweep", "--n", "4", "--chunk", "0", "--out", str(tmp_path / "c")]) == 2
+    assert "chunk: must be an integer in [1," in capsys.readouterr().err
+    # Depth 1: no plan from 3 m.
+    assert cli.main(["plan", "--robot", "-3,0,0", "--ball", "0,0", "--target", "4,0", "--depth", "1", "--effects",
+                     "analytic", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == "no_plan" and out["success_probability"] is None and out["duration"] is None
+    assert cli.main(["sweep", "--n", "8", "--depth", "1", "--effects", "analytic", "--out", str(tmp_path / "s"),
+                     "--quiet"]) == 0
+    rows = [line.split(",") for line in (tmp_path / "s" / "plans.csv").read_text().splitlines()[1:]]
+    assert rows and all(r[8] == r[9] == "" for r in rows if r[7] == "no_plan")
+    planner = nao_plan.Planner("analytic")
+    with pytest.raises(ValueError, match="scenario: explore searches one scenario"):
+        planner.explore(nao_plan.random_scenarios(jax.random.key(0), 2))

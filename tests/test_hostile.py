@@ -131,6 +131,11 @@ def test_a_bad_array_is_refused_naming_its_field(field, kind, n):
     refused(lambda: PLANNER.check(nao_plan.ScenarioBatch(**arrays)), field)
 
 
+@pytest.mark.parametrize("scenarios", [None, 3, "scenario", [], [GOOD, "x"], {"robot": (0, 0, 0)}])
+def test_what_is_not_a_scenario_is_refused(scenarios):
+    refused(lambda: nao_plan.plan(scenarios, "analytic"), "scenarios")
+
+
 def test_a_huge_heading_plans_as_the_same_heading_wrapped():
     """Headings are wrapped in float64 before the float32 search: 1e6 rad plans as 1e6 mod 2 pi does."""
     wrapped = math.remainder(1e6, 2 * math.pi)
@@ -151,7 +156,11 @@ SETTINGS = {
     "PlannerConfig": (nao_plan.PlannerConfig, {"depth": bad_integer, "capacity": bad_integer, "chunk": bad_integer,
                                                "pool": bad_integer.filter(lambda v: v is not None),
                                                "actions": st.sampled_from(["bogus", ("straight", "jump"), 7, ""]),
-                                               "schema": st.sampled_from(["bogus", 3, ""])}),
+                                               "schema": st.sampled_from(["bogus", 3, ""]),
+                                               "tolerances": st.sampled_from(["strict", 1, None, {}]),
+                                               "field": st.sampled_from(["fifa", 21.0, None, ()]),
+                                               "time_bound": st.sampled_from(["yes", 1, None, 0.5]),
+                                               "table_bound": st.sampled_from(["no", 0, None])}),
     "Tolerances": (nao_plan.Tolerances, {name: bad_positive for name in
                                           ("kick_far", "kick_half_width", "target_radius")}
                    | {"heading": bad_positive | st.floats(min_value=math.pi, max_value=1e9),

@@ -222,6 +222,11 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
                        after=Sequels.of_rows(after, kinds), kick_aim="target")
 
 
+# Rollouts per pair at most: 8 times the shipped table's 32, for the full set 65 536 rollouts in one batch (the 8 192
+# of the shipped table took 4-5 min on this project's 2-core CPU, so about 40 min).
+MAX_ROLLOUTS = 256
+
+
 def calibrated_table(names, rollouts: int, seed: int, source: str, provenance: dict | None = None,
                      progress: bool = True) -> tuple[EffectModel, list[Job], list[dict]]:
     """The `EffectModel` of the primitives `names`, `rollouts` per primitive and predecessor, reproducible from
@@ -232,8 +237,9 @@ def calibrated_table(names, rollouts: int, seed: int, source: str, provenance: d
 
     from nao_plan.envs.nao import kick, rollouts as rollouts_lib, walk
 
-    if not (isinstance(rollouts, int) and rollouts >= 2):
-        raise ValueError(f"rollouts: must be an integer >= 2 (a mean and a covariance need two; got {rollouts!r})")
+    if not (isinstance(rollouts, int) and not isinstance(rollouts, bool) and 2 <= rollouts <= MAX_ROLLOUTS):
+        raise ValueError(f"rollouts: must be an integer in [2, {MAX_ROLLOUTS}] (a mean and a covariance need two; "
+                         f"got {rollouts!r})")
     names = tuple(names)
     unknown = [n for n in names if n not in PRIMITIVES]
     if unknown:
