@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from nao_plan import geometry
+from nao_plan.checks import finite_number
 
 
 NAMES = ("HaBall", "BallDir", "BallTarg")  # index order of the proposition axis
@@ -50,9 +51,7 @@ class Tolerances:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"tolerances.{f.name}: must be a finite number >= 0 (got {v!r})")
+            finite_number(f"tolerances.{f.name}", getattr(self, f.name), allow_minimum=True)
         if not self.kick_near < self.kick_far:
             raise ValueError(f"tolerances.kick_far: must be > kick_near={self.kick_near} (got {self.kick_far})")
         if not 0 < self.heading < math.pi:

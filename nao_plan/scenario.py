@@ -15,6 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from nao_plan.checks import finite_number, is_real, shown
+
 
 @dataclasses.dataclass(frozen=True)
 class Field:
@@ -26,10 +28,7 @@ class Field:
 
     def __post_init__(self):
         for name in ("length", "width", "border"):
-            v = getattr(self, name)
-            if not (_is_real(v) and math.isfinite(v) and (v > 0 or name == "border" and v == 0)):
-                raise ValueError(f"field.{name}: must be a finite number {'>= 0' if name == 'border' else '> 0'} "
-                                 f"(got {_cut(v)})")
+            finite_number(f"field.{name}", getattr(self, name), allow_minimum=name == "border")
 
     @property
     def half_extent(self) -> tuple[float, float]:
@@ -45,25 +44,20 @@ class Field:
         return x, y
 
 
-def _is_real(value) -> bool:
-    """A real number (an int or a float, numpy's too), not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
 def _floats(name: str, value, n: int) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)):  # a string iterates as characters: "123" is not (1, 2, 3)
-        raise ValueError(f"{name}: must be {n} numbers, not a string (got {_cut(value)})")
+        raise ValueError(f"{name}: must be {n} numbers, not a string (got {shown(value)})")
     try:
         items = tuple(value)
     except TypeError:
-        raise ValueError(f"{name}: must be {n} numbers (got {_cut(value)})") from None
+        raise ValueError(f"{name}: must be {n} numbers (got {shown(value)})") from None
     # A bool is not a number here (True would be read as 1), nor a complex one (float would drop its imaginary part).
     if any(isinstance(v, (bool, np.bool_, complex, np.complexfloating, str, bytes)) for v in items):
-        raise ValueError(f"{name}: must be {n} real numbers (got {_cut(value)})")
+        raise ValueError(f"{name}: must be {n} real numbers (got {shown(value)})")
     try:
         out = tuple(float(v) for v in items)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name}: must be {n} numbers (got {_cut(value)})") from None
+        raise ValueError(f"{name}: must be {n} numbers (got {shown(value)})") from None
     if len(out) != n:
         raise ValueError(f"{name}: must be {n} numbers (got {len(out)})")
     big = [v for v in out if math.isfinite(v) and abs(v) > _FLOAT32_MAX]
@@ -71,11 +65,6 @@ def _floats(name: str, value, n: int) -> tuple[float, ...]:
         raise ValueError(f"{name}: must be numbers within float32's range, |v| <= {_FLOAT32_MAX:.3g} (got {big[0]:g})")
     return out
 
-
-def _cut(value, limit: int = 200) -> str:
-    """`value`'s repr, at most `limit` characters (a message is one readable line)."""
-    text = repr(value).replace("\n", " ")
-    return text if len(text) <= limit else text[:limit] + "..."
 
 
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -277,7 +266,7 @@ def random_scenarios(key, n: int, field: Field = Field(), robot_distance=(0.5, 5
         if not (0 <= lo <= hi and math.isfinite(hi)):
             raise ValueError(f"{name}: must be (low, high) m with 0 <= low <= high, finite (got {(lo, hi)})")
     hx, hy = field.length / 2, field.width / 2
-    if not (_is_real(ball_margin) and 0 <= ball_margin < min(hx, hy)):
+    if not (is_real(ball_margin) and 0 <= ball_margin < min(hx, hy)):
         raise ValueError(f"ball_margin: must be in [0, {min(hx, hy):g}) m (got {ball_margin})")
     if n > RANDOM_CHUNK:  # drawn in chunks (keys folded in by chunk), so that the 32 draws need bounded memory
         parts = [random_scenarios(jax.random.fold_in(key, i), min(RANDOM_CHUNK, n - start), field, robot_distance,

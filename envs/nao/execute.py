@@ -27,6 +27,7 @@ import jax
 import mujoco
 import numpy as np
 
+from nao_plan.checks import finite_number
 from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import c_engine, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
@@ -61,9 +62,7 @@ class Monitor:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise ValueError(f"monitor.{f.name}: must be a finite number > 0 (got {v!r})")
+            finite_number(f"monitor.{f.name}", getattr(self, f.name))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from nao_plan.checks import finite_number
 from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import motion
 from nao_plan.envs.nao.execute import EXECUTION_CONFIG, Execution, Monitor, RunEnded, World
@@ -54,9 +55,7 @@ class ReactiveParams:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
-                raise ValueError(f"params.{f.name}: must be a finite number > 0 (got {v!r})")
+            finite_number(f"params.{f.name}", getattr(self, f.name))
         if not self.kick_near < self.behind < self.kick_far:
             raise ValueError(f"params.behind: must lie in the kick zone ({self.kick_near}, {self.kick_far}) m "
                              f"(got {self.behind})")
@@ -126,10 +125,8 @@ def run(scenario: Scenario, params: ReactiveParams = ReactiveParams(), scene: mu
     same."""
     if not isinstance(params, ReactiveParams):
         raise ValueError(f"params: must be a ReactiveParams (got {type(params).__name__})")
-    for name, value in (("max_seconds", max_seconds), ("target_radius", target_radius)):
-        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                and value > 0):
-            raise ValueError(f"{name}: must be a finite number > 0 (got {value!r})")
+    finite_number("max_seconds", max_seconds)
+    finite_number("target_radius", target_radius)
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario: must be a Scenario (got {type(scenario).__name__})")
     tolerances = EXECUTION_CONFIG.tolerances
