@@ -221,19 +221,12 @@ def _differences(results: dict, executions: dict, effects, tolerances, monitor) 
     return out
 
 
-def _row(effects, predecessor: str | None):
-    after = effects.after
-    if after is None:
-        return None
-    return after.standing_row if predecessor is None else effects.index(predecessor)
-
-
 def _walk_speeds(effects) -> str:
     """The straight walk's metres in its second, from standing and after a straight (the table's sequels)."""
     i = effects.index("straight")
     if effects.after is None:
         return f"the straight walk goes {effects.mean[i, 0]:.2f} m in its {effects.duration[i]:.0f} s"
-    standing, walking = (effects.after.mean[_row(effects, p), i, 0] for p in (None, "straight"))
+    standing, walking = (effects.after.mean[effects.row(p), i, 0] for p in (None, "straight"))
     return (f"a straight walk goes {standing:.2f} m in its first second from standing and {walking:.2f} m in a second "
             f"after a straight walk")
 
@@ -245,5 +238,5 @@ def _kick_travel(effects):
     k = effects.index("kick")
     if effects.after is None:
         return float(effects.kick[k, 0]), float(math.sqrt(effects.kick_cov[k, 0, 0]))
-    row = _row(effects, "straight") if "straight" in effects.names else effects.after.standing_row
+    row = effects.row("straight" if "straight" in effects.names else None)
     return float(effects.after.kick[row, k, 0]), float(math.sqrt(effects.after.kick_cov[row, k, 0, 0]))
