@@ -1,11 +1,15 @@
-"""Planner benchmark: latency of one plan, batch throughput, the recursive reference, and what pruning saves.
+"""Planner benchmark: latency of one plan, batch throughput, the compiled recursive peer, the recursive reference,
+and what pruning saves.
 
 Every figure is measured in this run, on this machine, and written with the
 machine's description to experiments/results/benchmark_planner/<device>.md and .json.
 On a CPU it asks JAX for one device per core (`nao_plan.use_cpu_cores`), as
-`nao-plan` does, and measures the largest batch on one device as well.
+`nao-plan` does, and measures the largest batch on one device as well.  The peer (`nao_plan.CompiledIDDFS`: the paper's search in C,
+what a developer would write instead) plans the same scenarios with the simple bound a user writes first and with
+this project's bounds, on one core and on every core, and is checked against the planner's proven answers.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
+                                            [--peer-simple 1000]
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ def main() -> None:
     ap.add_argument("--batches", default="1,1000,10000")
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
     ap.add_argument("--latency-calls", type=int, default=200)
+    ap.add_argument("--peer-simple", type=int, default=1000,
+                    help="scenarios the peer plans with the simple bound (the full set costs it seconds a scenario)")
     ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
                     help="the effect table (default: the planner's)")
@@ -96,6 +102,7 @@ def main() -> None:
         throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": used}
         print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {used} device(s))")
     results["throughput"] = throughput
+    results["peer"] = peer(planner, scenarios, singles, one, throughput, max(batches), args.peer_simple)
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
     reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances,
@@ -149,6 +156,7 @@ def main() -> None:
              f"{results['one_plan_each']['max_ms']:.2f} ms |"]
     lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s ({v['devices']} device(s)) |"
               for b, v in throughput.items()]
+    lines += peer_lines(results["peer"])
     if k:
         ref = results["reference"]
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
@@ -160,6 +168,57 @@ def main() -> None:
               for n, v in pruning.items()]
     (OUT / f"{name}.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT}/{name}.md and .json")
+
+
+def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, simple_limit: int) -> dict:
+    """The compiled peer with each bound: one plan (each of `singles`, and the deep one again and again), a batch
+    on one core and on every core, its nodes, and its agreement with the planner where the planner proves its
+    answer; with the planner's figures of this run beside it, per core."""
+    cores = os.cpu_count() or 1
+    planner_per_core = throughput[str(batch)]["scenarios_per_s"] / throughput[str(batch)]["devices"]
+    out = {}
+    for bound in ("simple", "project"):
+        peer_search = nao_plan.CompiledIDDFS.of_planner(planner, bound)
+        n = batch if bound == "project" else min(batch, simple_limit)
+        part = scenarios.slice(0, n)
+        each = np.array([timed(functools.partial(peer_search.plan, s, planner.config.depth), 1)[0] for s in singles[:n]])
+        deep_times = timed(functools.partial(peer_search.plan, deep, planner.config.depth), len(singles))
+        one_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth), 3)))
+        every_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth, threads=cores), 3)))
+        answers = peer_search.plan(part, planner.config.depth)
+        vec = planner.plan(part)
+        proven = vec.status != vec.TRUNCATED
+        same = (answers.found == vec.found) & (~vec.found | (answers.depth == vec.depth))
+        out[bound] = {
+            "scenarios": n, "one_plan_each_p50_ms": 1e3 * float(np.median(each)),
+            "one_plan_each_p95_ms": 1e3 * float(np.percentile(each, 95)), "one_plan_each_max_ms": 1e3 * float(each.max()),
+            "deep_p50_ms": 1e3 * float(np.median(deep_times)), "deep_p95_ms": 1e3 * float(np.percentile(deep_times, 95)),
+            "one_core_scenarios_per_s": n / one_core, "every_core_scenarios_per_s": n / every_core, "cores": cores,
+            "nodes_mean": float(answers.nodes.mean()), "proven_by_planner": int(proven.sum()),
+            "agrees_where_proven": float(same[proven].mean()),
+            "planner_per_core_over_peer_one_core": planner_per_core / (n / one_core)}
+        p = out[bound]
+        print(f"compiled peer, {bound} bound ({n} scenarios): one plan each p50 {p['one_plan_each_p50_ms']:.3f} ms, "
+              f"p95 {p['one_plan_each_p95_ms']:.3f} ms, max {p['one_plan_each_max_ms']:.2f} ms; deep p50 "
+              f"{p['deep_p50_ms']:.3f} ms; {p['one_core_scenarios_per_s']:.0f}/s on 1 core, "
+              f"{p['every_core_scenarios_per_s']:.0f}/s on {cores}; {p['nodes_mean']:.0f} nodes; agrees on "
+              f"{100 * p['agrees_where_proven']:.1f}% of the planner's {p['proven_by_planner']} proven answers; "
+              f"planner per core / peer per core {p['planner_per_core_over_peer_one_core']:.2f}")
+    return out
+
+
+def peer_lines(peer_results: dict) -> list[str]:
+    lines = ["", "| compiled peer (C, recursive IDDFS) | one plan each, p50 / p95 / max | deep one, p50 / p95 | "
+             "1 core | every core | nodes per scenario | agrees where the planner proves | planner per core / peer "
+             "per core |", "|---|---|---|---|---|---|---|---|"]
+    for bound, p in peer_results.items():
+        lines.append(f"| {bound} bound ({p['scenarios']} scenarios) | {p['one_plan_each_p50_ms']:.3f} / "
+                     f"{p['one_plan_each_p95_ms']:.3f} / {p['one_plan_each_max_ms']:.2f} ms | {p['deep_p50_ms']:.3f} / "
+                     f"{p['deep_p95_ms']:.3f} ms | {p['one_core_scenarios_per_s']:.0f}/s | "
+                     f"{p['every_core_scenarios_per_s']:.0f}/s ({p['cores']} threads) | {p['nodes_mean']:.0f} | "
+                     f"{100 * p['agrees_where_proven']:.1f}% of {p['proven_by_planner']} | "
+                     f"{p['planner_per_core_over_peer_one_core']:.2f}x |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ Planning using GraphPlan".  Each depth layer of the search tree is one
 vectorised array; many scenarios are planned in one call.
 """
 
+from nao_plan.compiled_iddfs import CompiledIDDFS
 from nao_plan.effects import ACTION_SETS, PRIMITIVES, TABLES, EffectModel, Sequels, action_set, analytic_effects, \
     named_table
 from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, Step, default_effects, plan, use_cpu_cores
@@ -17,7 +18,7 @@ from nao_plan.schema import ANY, PAPER, RELAXATIONS, RELAXED, ActionSchema, Sche
 from nao_plan.layered import SearchOptions, SearchResult, make_model, search
 
 __all__ = [
-    "ACTION_SETS", "ANY", "ActionSchema", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",
+    "ACTION_SETS", "ANY", "ActionSchema", "CompiledIDDFS", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",
     "Planner", "PlannerConfig", "RELAXATIONS", "RELAXED", "Reference", "Scenario", "ScenarioBatch", "Schema",
     "SearchOptions", "SearchResult", "Step", "Tolerances", "action_set", "analytic_effects", "default_effects",
     "make_model", "named_table", "plan", "random_scenarios", "search", "Sequels", "TABLES", "use_cpu_cores",
