@@ -9,7 +9,7 @@ what a developer would write instead) plans the same scenarios with the simple b
 this project's bounds, on one core and on every core, and is checked against the planner's proven answers.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
-                                            [--peer-simple 1000]
+                                            [--peer-batch 10000] [--peer-simple 1000]
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ def main() -> None:
     ap.add_argument("--batches", default="1,1000,10000")
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
     ap.add_argument("--latency-calls", type=int, default=200)
+    ap.add_argument("--peer-batch", type=int, default=10000, help="scenarios the peer plans with this project's bounds")
     ap.add_argument("--peer-simple", type=int, default=1000,
                     help="scenarios the peer plans with the simple bound (the full set costs it seconds a scenario)")
     ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
@@ -102,7 +103,8 @@ def main() -> None:
         throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": used}
         print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {used} device(s))")
     results["throughput"] = throughput
-    results["peer"] = peer(planner, scenarios, singles, one, throughput, max(batches), args.peer_simple)
+    results["peer"] = peer(planner, scenarios, singles, one, throughput, max(batches),
+                           {"project": args.peer_batch, "simple": args.peer_simple})
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
     reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances,
@@ -156,11 +158,11 @@ def main() -> None:
              f"{results['one_plan_each']['max_ms']:.2f} ms |"]
     lines += [f"| batch {b} | {v['scenarios_per_s']:.0f} scenarios/s ({v['devices']} device(s)) |"
               for b, v in throughput.items()]
-    lines += peer_lines(results["peer"])
     if k:
         ref = results["reference"]
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
                   f"| batch {best_b} / reference | {ref[f'speedup_vs_batch_{best_b}']:.0f}x |"]
+    lines += peer_lines(results["peer"])
     lines += ["", "| pruning (1000 scenarios, capacity 256, no shared pool) | nodes generated per scenario | planned | "
               "no_plan | truncated |",
               "|---|---|---|---|---|"]
@@ -170,21 +172,24 @@ def main() -> None:
     print(f"wrote {OUT}/{name}.md and .json")
 
 
-def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, simple_limit: int) -> dict:
-    """The compiled peer with each bound: one plan (each of `singles`, and the deep one again and again), a batch
-    on one core and on every core, its nodes, and its agreement with the planner where the planner proves its
-    answer; with the planner's figures of this run beside it, per core."""
+def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, limits: dict) -> dict:
+    """The compiled peer with each bound: one plan (each of `singles`, and the deep one again and again), the first
+    scenarios of the batch (at most `limits[bound]`) on one core and on every core, its nodes, and its agreement
+    with the planner where the planner proves its answer; with the planner's figures of this run beside it."""
     cores = os.cpu_count() or 1
-    planner_per_core = throughput[str(batch)]["scenarios_per_s"] / throughput[str(batch)]["devices"]
+    planner_rate = throughput[str(batch)]["scenarios_per_s"]
+    planner_per_core = planner_rate / throughput[str(batch)]["devices"]  # per device: a core, or a GPU
     out = {}
     for bound in ("simple", "project"):
         peer_search = nao_plan.CompiledIDDFS.of_planner(planner, bound)
-        n = batch if bound == "project" else min(batch, simple_limit)
+        n = min(batch, limits[bound])
         part = scenarios.slice(0, n)
         each = np.array([timed(functools.partial(peer_search.plan, s, planner.config.depth), 1)[0] for s in singles[:n]])
         deep_times = timed(functools.partial(peer_search.plan, deep, planner.config.depth), len(singles))
-        one_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth), 3)))
-        every_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth, threads=cores), 3)))
+        repeat = 3 if n < 10000 else 1  # seconds a run
+        one_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth), repeat)))
+        every_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth,
+                                                          threads=cores), repeat)))
         answers = peer_search.plan(part, planner.config.depth)
         vec = planner.plan(part)
         proven = vec.status != vec.TRUNCATED
@@ -196,28 +201,30 @@ def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, simple
             "one_core_scenarios_per_s": n / one_core, "every_core_scenarios_per_s": n / every_core, "cores": cores,
             "nodes_mean": float(answers.nodes.mean()), "proven_by_planner": int(proven.sum()),
             "agrees_where_proven": float(same[proven].mean()),
-            "planner_per_core_over_peer_one_core": planner_per_core / (n / one_core)}
+            "planner_per_core_over_peer_one_core": planner_per_core / (n / one_core),
+            "planner_over_peer_every_core": planner_rate / (n / every_core)}
         p = out[bound]
         print(f"compiled peer, {bound} bound ({n} scenarios): one plan each p50 {p['one_plan_each_p50_ms']:.3f} ms, "
               f"p95 {p['one_plan_each_p95_ms']:.3f} ms, max {p['one_plan_each_max_ms']:.2f} ms; deep p50 "
               f"{p['deep_p50_ms']:.3f} ms; {p['one_core_scenarios_per_s']:.0f}/s on 1 core, "
               f"{p['every_core_scenarios_per_s']:.0f}/s on {cores}; {p['nodes_mean']:.0f} nodes; agrees on "
               f"{100 * p['agrees_where_proven']:.1f}% of the planner's {p['proven_by_planner']} proven answers; "
-              f"planner per core / peer per core {p['planner_per_core_over_peer_one_core']:.2f}")
+              f"planner per device / peer per core {p['planner_per_core_over_peer_one_core']:.2f}, planner / peer on "
+              f"every core {p['planner_over_peer_every_core']:.2f}")
     return out
 
 
 def peer_lines(peer_results: dict) -> list[str]:
     lines = ["", "| compiled peer (C, recursive IDDFS) | one plan each, p50 / p95 / max | deep one, p50 / p95 | "
-             "1 core | every core | nodes per scenario | agrees where the planner proves | planner per core / peer "
-             "per core |", "|---|---|---|---|---|---|---|---|"]
+             "1 core | every core | nodes per scenario | agrees where the planner proves | planner per device / peer "
+             "per core | planner / peer on every core |", "|---|---|---|---|---|---|---|---|---|"]
     for bound, p in peer_results.items():
         lines.append(f"| {bound} bound ({p['scenarios']} scenarios) | {p['one_plan_each_p50_ms']:.3f} / "
                      f"{p['one_plan_each_p95_ms']:.3f} / {p['one_plan_each_max_ms']:.2f} ms | {p['deep_p50_ms']:.3f} / "
                      f"{p['deep_p95_ms']:.3f} ms | {p['one_core_scenarios_per_s']:.0f}/s | "
                      f"{p['every_core_scenarios_per_s']:.0f}/s ({p['cores']} threads) | {p['nodes_mean']:.0f} | "
                      f"{100 * p['agrees_where_proven']:.1f}% of {p['proven_by_planner']} | "
-                     f"{p['planner_per_core_over_peer_one_core']:.2f}x |")
+                     f"{p['planner_per_core_over_peer_one_core']:.2f}x | {p['planner_over_peer_every_core']:.2f}x |")
     return lines
 
 

@@ -134,24 +134,17 @@ def test_brax_training_wrappers_keep_their_state_and_reset_episodes():
         soccer.NaoSoccer(target=(30.0, 0.0))
 
 
-def _device_put_replicated(x, devices):
-    """What `jax.device_put_replicated` did (JAX's migration guide's drop-in): `x` stacked once per device."""
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    sharding = NamedSharding(Mesh(np.array(devices), ("x",)), PartitionSpec("x"))
-    return jax.tree.map(lambda y: jax.device_put(jnp.stack([y] * len(devices)), sharding), x)
-
-
 @pytest.mark.slow
 def test_ppo_trains_on_the_wrapped_environment(monkeypatch):
     """`brax.training.agents.ppo` on the goal variant for a few thousand environment steps on the CPU: it completes
     and reports finite metrics.  Brax 0.14's PPO still calls `jax.device_put_replicated`, which JAX 0.10 removed
-    (google/brax#671, open): the test puts the migration guide's replacement back where it is missing."""
+    (google/brax#671, open): the test puts the migration guide's replacement (`soccer.device_put_replicated`) back
+    where it is missing."""
     from brax import envs
     from brax.training.agents.ppo import train as ppo
 
     if not hasattr(jax, "device_put_replicated"):
-        monkeypatch.setattr(jax, "device_put_replicated", _device_put_replicated, raising=False)
+        monkeypatch.setattr(jax, "device_put_replicated", soccer.device_put_replicated, raising=False)
 
     metrics = []
     ppo.train(environment=envs.get_environment("nao_soccer_goal"), num_timesteps=2048, episode_length=64,

@@ -189,3 +189,13 @@ class NaoSoccerGoal(NaoSoccer):
 
 envs.register_environment("nao_soccer", NaoSoccer)
 envs.register_environment("nao_soccer_goal", NaoSoccerGoal)
+
+
+def device_put_replicated(x, devices):
+    """What `jax.device_put_replicated` did, JAX's migration guide's drop-in: `x` stacked once per device.  Brax 0.14's
+    PPO still calls it and JAX 0.10 removed it (google/brax#671, open); a PPO run on JAX >= 0.10 sets it back
+    (`jax.device_put_replicated = device_put_replicated`) where it is missing."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    sharding = NamedSharding(Mesh(np.array(devices), ("x",)), PartitionSpec("x"))
+    return jax.tree.map(lambda y: jax.device_put(jnp.stack([y] * len(devices)), sharding), x)
