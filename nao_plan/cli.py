@@ -16,7 +16,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
-from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, use_cpu_cores
+from nao_plan.planner import Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -145,90 +145,58 @@ def cmd_plan(args) -> int:
     return 0
 
 
-SWEEP_MEMORY_SHARE = 0.5  # of the host's memory, for a sweep's scenarios and plans (the search takes its own share)
+# The flags that say what to sweep: a configuration file says it instead, so none of them may come with one.
+SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--chunk", "--depth", "--actions", "--schema", "--capacity",
+               "--pool", "--effects", "--model", "--engine")
+
+
+def _sweep_config(args):
+    """The sweep of the configuration file, or of the flags."""
+    from nao_plan.sweep import SweepConfig
+
+    if args.config is not None:
+        given = [f for f in SWEEP_FLAGS if any(a == f or a.startswith(f + "=") for a in args.argv)]
+        if given:
+            raise ValueError(f"{given[0]}: the configuration file {args.config} says what to sweep; give either it "
+                             "or the flags")
+        return SweepConfig.load(args.config)
+    planner = dict(depth=args.depth, schema=args.schema)
+    planner.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
+                    if getattr(args, k) is not None})
+    return SweepConfig(n=args.n, seed=args.seed, effects=args.effects, model=args.model, engine=args.engine,
+                       rows_per_chunk=args.rows_per_chunk, planner=tuple(sorted(planner.items())))
 
 
 def cmd_sweep(args) -> int:
     import jax
     from tqdm import tqdm
 
-    from nao_plan.plotting import plot_sweep
+    from nao_plan import sweep
 
-    if args.n < 1:
-        raise ValueError(f"--n: must be >= 1 (got {args.n})")
-    # The scenarios and their plans stay in memory (twice: the calls' parts, then joined) until they are written.
-    need = 2 * args.n * (7 * 4 + PlanBatch.bytes_per_plan(args.depth))
-    host = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    if need > SWEEP_MEMORY_SHARE * host:
-        raise ValueError(f"--n: {args.n} scenarios and their plans need about {need / 2 ** 30:.1f} GiB, more than "
-                         f"{SWEEP_MEMORY_SHARE:.0%} of this host's {host / 2 ** 30:.1f} GiB; sweep at most "
-                         f"{int(SWEEP_MEMORY_SHARE * host / need * args.n):,} at a time (other seeds for the rest)")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)  # a folder that cannot be written fails now, not after the sweep
-    planner = _planner(args)
-    scenarios = random_scenarios(jax.random.key(args.seed), args.n)
-    physics = args.model == "physics"
-    if not physics:
-        planner.warm_up(args.n)  # compile both passes outside the timing
-    start = time.perf_counter()
-    with tqdm(total=args.n, unit="scenario", disable=args.quiet) as bar:
-        if physics:  # a call per chunk of scenarios, its layers shown as they are rolled out
-            parts = []
-            for first in range(0, args.n, planner.config.chunk):
-                part = scenarios.slice(first, first + planner.config.chunk)
-                parts.append(planner.plan_batch(part, progress=lambda cost: bar.set_postfix(
-                    layer=cost.depth, rollouts=cost.rollouts, steps=cost.physics_steps)))
-                bar.update(len(part))
-            plans = PlanBatch.concatenate(parts)
-        else:
-            plans = planner.plan_batch(scenarios, progress=bar.update)
-    seconds = time.perf_counter() - start
-    found = plans.found
-    counts = {name: int((plans.status == code).sum()) for code, name in enumerate(plans.STATUS_NAMES)}
-    durations = plans.duration[found]
-    summary = {
-        "scenarios": args.n, "seed": args.seed, "model": args.model, "actions": planner.config.actions,
-        "schema": args.schema, "depth": args.depth, "capacity": planner.config.capacity, "pool": planner.config.pool,
-        "status": counts,
-        "solved_rate": float(found.mean()),
-        "depth_histogram": np.bincount(plans.depth[found], minlength=args.depth + 1).tolist(),
-        "duration_s": ({"mean": float(durations.mean()), "p50": float(np.median(durations)),
-                        "p95": float(np.percentile(durations, 95)), "max": float(durations.max())}
-                       if found.any() else None),
-        "planning_time_s": seconds, "scenarios_per_s": args.n / seconds,
-        "devices": ([f"{type(planner.engine).__name__} on {jax.devices()[0].platform}"] if physics
-                    else [str(d) for d in planner.devices]),
-        "falls": int(plans.falls.sum()),
-        "nodes_expanded_mean": float(plans.nodes_expanded.mean()),
-        "effects": dict(planner.effects.provenance),
-    }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    rows = ["| quantity | value |", "|---|---|"]
-    rows += [f"| scenarios | {args.n} (seed {args.seed}) |", f"| model / actions / schema / depth / capacity | "
-             f"{args.model} / {planner.config.actions} / {args.schema} / {args.depth} / {planner.config.capacity} |"]
-    rows += [f"| {k} | {v} ({v / args.n:.1%}) |" for k, v in counts.items()]
-    rows.append(f"| a plan found (planned, or truncated with a plan) | {int(found.sum())} ({found.mean():.1%}) |")
-    if summary["duration_s"]:
-        d = summary["duration_s"]
-        rows.append(f"| plan duration mean / p50 / p95 | {d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s |")
-    rows.append(f"| depth histogram (0..{args.depth}) | {summary['depth_histogram']} |")
-    rows.append(f"| planning time | {seconds:.2f} s ({summary['scenarios_per_s']:.3g} scenarios/s on "
-                f"{', '.join(summary['devices'])}) |")
-    if physics:
-        rows.append(f"| rollouts whose robot fell | {summary['falls']} |")
-    (out / "summary.md").write_text("\n".join(rows) + "\n")
-    with open(out / "plans.csv", "w") as f:
-        # depth and duration: the plan's; empty where there is none (a search's layers are not a plan's length).
-        f.write("robot_x,robot_y,robot_theta,ball_x,ball_y,target_x,target_y,status,depth,duration,actions\n")
-        for i in range(len(plans)):
-            p = plans[i]
-            length = f"{p.depth},{p.duration:.3f}" if p.found else ","
-            f.write(",".join(f"{v:.4f}" for v in (*scenarios.robot[i], *scenarios.ball[i], *scenarios.target[i]))
-                    + f",{p.status},{length},{' '.join(p.actions)}\n")
-    plot_sweep(out / "sweep.png", plans, f"{args.n} scenarios, {args.model} model, actions {planner.config.actions}, "
-               f"schema {args.schema}")
-    print("\n".join(rows))
-    print(f"wrote {out}/summary.md, summary.json, plans.csv, sweep.png")
+    config = _sweep_config(args)
+    sweep.check_memory(config)  # before anything is made
+    if args.processes > 1:
+        if args.coordinator is None or not 0 <= args.process_id < args.processes:
+            raise ValueError(f"--coordinator, --process-id: several processes need the coordinator's host:port and "
+                             f"this process's index in [0, {args.processes - 1}] (got {args.coordinator!r}, "
+                             f"{args.process_id})")
+        jax.distributed.initialize(args.coordinator, num_processes=args.processes, process_id=args.process_id)
+    index, count = jax.process_index(), jax.process_count()
+    chunks = -(-config.n // config.rows_per_chunk)
+    mine = sum(min(config.rows_per_chunk, config.n - i * config.rows_per_chunk)
+               for i in range(chunks) if i % count == index) * len(config.variants())
+    with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar:
+        ran = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count)
+    if count > 1:  # the summary reads every process's chunks
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices("nao_plan sweep: every chunk written")
+    if index == 0:
+        sweep.report(args.out, config, ran)
+        out = Path(args.out)
+        print((out / "summary.md").read_text(), end="")
+        print(f"wrote {out}/summary.md, summary.json, sweep.png and chunks/ (Parquet, a file per "
+              f"{config.rows_per_chunk} scenarios and variant)")
     return 0
 
 
@@ -473,14 +441,23 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the plan as JSON")
     _common(p)
     p.set_defaults(run=cmd_plan)
-    s = sub.add_parser("sweep", help="plan N random scenarios and summarise")
+    s = sub.add_parser("sweep", help="plan N random scenarios, or the sweep of a configuration file (a grid of "
+                       "variations), chunk by chunk into Parquet files; a killed sweep resumes; summarise")
+    s.add_argument("config", nargs="?", help="a TOML file that says what to sweep (see nao_plan.sweep; then none of "
+                   "the flags that say it); without one, the flags")
     s.add_argument("--n", type=int, default=10_000, help="random scenarios, >= 1 (default 10000; "
                    "nao_plan.random_scenarios: the ball on the field, the robot 0.5-5 m from it, the target 1-7 m)")
     s.add_argument("--seed", type=_seed, default=0, help="the scenarios' random key, in [0, 2**32 - 1] (default 0)")
-    s.add_argument("--out", default="nao-plan-out/sweep", help="where summary.md/json, plans.csv and sweep.png go "
-                   "(default nao-plan-out/sweep)")
+    s.add_argument("--out", default="nao-plan-out/sweep", help="where sweep.json, chunks/, summary.md/json and "
+                   "sweep.png go; a folder of the same sweep is resumed (default nao-plan-out/sweep)")
+    s.add_argument("--rows-per-chunk", type=int, default=65_536, help="scenarios per chunk file, in [1, 2**22] "
+                   "(default 65536)")
     s.add_argument("--chunk", type=int, help=f"scenarios per device and compiled call, in [1, 2**20] (default "
                    f"{PlannerConfig.chunk})")
+    s.add_argument("--processes", type=int, default=1, help="processes of a jax.distributed run, each planning "
+                   "every P-th chunk on its own devices (default 1)")
+    s.add_argument("--process-id", type=int, default=0, help="this process's index in [0, P - 1] (default 0)")
+    s.add_argument("--coordinator", help="host:port of process 0, for jax.distributed.initialize")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     _common(s)
     s.set_defaults(run=cmd_sweep)
@@ -561,7 +538,9 @@ def _use_cpu_cores() -> None:
 
 
 def main(argv=None) -> int:
-    args = parser().parse_args(_join_points(list(sys.argv[1:] if argv is None else argv)))
+    argv = _join_points(list(sys.argv[1:] if argv is None else argv))
+    args = parser().parse_args(argv)
+    args.argv = argv  # what was given, for commands that refuse flags beside a file
     _use_cpu_cores()
     try:
         return args.run(args)

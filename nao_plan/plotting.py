@@ -86,20 +86,23 @@ def plot_tree(path, scenario: Scenario, result, action_names, title: str = "") -
     plt.close(fig)
 
 
-def plot_sweep(path, plans, title: str) -> None:
-    """Depth and duration histograms of a sweep's plans."""
+def plot_sweep(path, variants: dict, title: str) -> None:
+    """A sweep's success and plan length against the robot's distance from the ball and its heading's angle from
+    the kick direction, a line per variant (`variants`: name -> `nao_plan.sweep.summarise`'s figures)."""
     plt = _pyplot()
-    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
-    found = plans.found
-    depth_max = plans.actions.shape[1]
-    left.bar(np.arange(depth_max + 1), np.bincount(plans.depth[found], minlength=depth_max + 1), color="tab:blue")
-    left.set_xlabel("actions in the plan")
-    left.set_ylabel("scenarios")
-    left.set_title(f"a plan found in {found.mean():.1%} of {len(plans)} (planned, or truncated with one)")
-    if found.any():
-        right.hist(plans.duration[found], bins=20, color="tab:green")
-    right.set_xlabel("plan duration (s)")
-    right.set_title("durations of the plans")
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex="col")
+    for name, v in variants.items():
+        for col, key in enumerate(("by_distance", "by_angle")):
+            edges = np.asarray(v[key]["edges"])
+            centres = (edges[:-1] + edges[1:]) / 2
+            for row, figure in enumerate(("solved_rate", "mean_actions")):
+                values = np.array([np.nan if x is None else x for x in v[key][figure]], float)
+                axes[row, col].plot(centres, values, "o-", label=name)
+    axes[0, 0].set_ylabel("a plan found (share)")
+    axes[1, 0].set_ylabel("actions in the plan (mean)")
+    axes[1, 0].set_xlabel("robot's distance from the ball (m)")
+    axes[1, 1].set_xlabel("heading's angle from the kick direction (rad)")
+    axes[0, 0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

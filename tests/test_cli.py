@@ -52,14 +52,19 @@ def test_bad_input_is_one_line_and_exit_2(capsys):
 
 
 def test_sweep_writes_a_summary(tmp_path, capsys):
+    import pyarrow.parquet as pq
+
     out = tmp_path / "sweep"
     assert cli.main(["sweep", "--n", "40", "--seed", "1", "--out", str(out), "--depth", "6", "--pool", "8",
                      "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["scenarios"] == 40 and sum(summary["status"].values()) == 40 and summary["pool"] == 8
-    assert sum(summary["depth_histogram"]) == summary["status"]["planned"] + sum(
-        1 for line in (out / "plans.csv").read_text().splitlines()[1:] if ",truncated," in line and line.split(",")[-1])
-    assert (out / "sweep.png").stat().st_size > 0 and "| planned |" in (out / "summary.md").read_text()
+    base = summary["variants"]["base"]
+    assert base["scenarios"] == 40 and sum(base["status"].values()) == 40
+    assert summary["config"]["planner"]["pool"] == 8 and summary["config"]["scenarios"]["seed"] == 1
+    rows = pq.read_table(out / "chunks" / "base" / "chunk_000000.parquet").to_pylist()
+    assert sum(base["depth_histogram"]) == sum(r["found"] for r in rows) == base["status"]["planned"] + sum(
+        1 for r in rows if r["status"] == "truncated" and r["found"])
+    assert (out / "sweep.png").stat().st_size > 0 and "| base |" in (out / "summary.md").read_text()
 
 
 def test_paper_plans_executes_and_reports(tmp_path, capsys):
@@ -214,7 +219,8 @@ def test_baseline_runs_the_planner_and_the_reactive_behaviour_on_the_same_scenar
 
 def test_a_sweep_that_would_not_fit_in_memory_is_refused_first(tmp_path, capsys):
     assert cli.main(["sweep", "--n", "100000000000", "--out", str(tmp_path / "s")]) == 2
-    assert "--n: 100000000000 scenarios and their plans need about" in capsys.readouterr().err
+    assert "scenarios.n (--n): 100000000000 scenarios and a chunk of 65536 plans need about" in \
+        capsys.readouterr().err
     assert not (tmp_path / "s").exists()  # refused before anything was made
 
 
@@ -231,7 +237,9 @@ def test_the_help_of_commands_that_execute_gives_executions_defaults(command, ca
 
 def test_issue_13_cases_stay_fixed(tmp_path, capsys):
     """The hostile-input issue's cases: --chunk 0 refused; a plan not found has no success probability in JSON and
-    no depth in the sweep's CSV; explore searches one scenario."""
+    no depth in the sweep's rows; explore searches one scenario."""
+    import pyarrow.parquet as pq
+
     import nao_plan
 
     assert cli.main(["sweep", "--n", "4", "--chunk", "0", "--out", str(tmp_path / "c")]) == 2
@@ -243,8 +251,8 @@ def test_issue_13_cases_stay_fixed(tmp_path, capsys):
     assert out["status"] == "no_plan" and out["success_probability"] is None and out["duration"] is None
     assert cli.main(["sweep", "--n", "8", "--depth", "1", "--effects", "analytic", "--out", str(tmp_path / "s"),
                      "--quiet"]) == 0
-    rows = [line.split(",") for line in (tmp_path / "s" / "plans.csv").read_text().splitlines()[1:]]
-    assert rows and all(r[8] == r[9] == "" for r in rows if r[7] == "no_plan")
+    rows = pq.read_table(tmp_path / "s" / "chunks" / "base" / "chunk_000000.parquet").to_pylist()
+    assert rows and all(r["depth"] is None and r["duration"] is None for r in rows if r["status"] == "no_plan")
     planner = nao_plan.Planner("analytic")
     with pytest.raises(ValueError, match="scenario: explore searches one scenario"):
         planner.explore(nao_plan.random_scenarios(jax.random.key(0), 2))

@@ -1,0 +1,495 @@
+"""Sweeps as data: a configuration (a TOML file or the command line's flags), its grid of variations, the plans of
+every variant written chunk by chunk as Parquet files as they finish, so that a killed sweep resumes where it
+stopped with the results of an uninterrupted one, the chunks spread over the processes of a `jax.distributed` run
+(each process plans every P-th chunk on its local devices and writes its own files), and a summary with plots.
+
+A configuration file (every key optional; the values shown are the defaults)::
+
+    effects = "nao"          # 'nao', 'analytic' or an effect table's JSON file
+    model = "table"          # 'table' or 'physics' (every layer rolled out in physics: nao_plan.envs)
+    engine = "c"             # the physics model's rollouts: 'c' or 'mjx'
+    rows_per_chunk = 65536   # scenarios per chunk file
+
+    [scenarios]              # nao_plan.random_scenarios
+    n = 10000
+    seed = 0
+    robot_distance = [0.5, 5.0]
+    target_distance = [1.0, 7.0]
+
+    [planner]                # PlannerConfig fields over the model's defaults, e.g.
+    actions = "paper"
+    depth = 10
+    [planner.tolerances]     # Tolerances fields, e.g.
+    heading = 0.3
+
+    [grid]                   # each key a list: the sweep runs every combination
+    actions = ["paper", "paper_left"]
+    "tolerances.heading" = [0.2, 0.3]
+
+Files under the output folder: `sweep.json` (the configuration; a sweep of another configuration refuses the
+folder), `chunks/<variant>/chunk_<i>.parquet` (one row per scenario: its index, robot, ball, target, the status,
+found, depth and duration where a plan was found, the actions, nodes expanded, falls), `summary.md` and
+`summary.json` (per variant: outcomes, depths, durations, success and plan length by distance and angle, the
+time per phase, the machine, devices, versions and seed), `sweep.png` (success and plan length against the
+robot's distance from the ball and its heading's angle from the kick direction).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import platform
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
+from nao_plan.planner import PlanBatch, Planner, PlannerConfig
+from nao_plan.propositions import Tolerances
+from nao_plan.scenario import random_scenarios
+
+FORMAT = 1  # of sweep.json and the chunk files
+MODELS = ("table", "physics")
+ENGINES = ("c", "mjx")
+MEMORY_SHARE = 0.5  # of the host's memory, for the scenarios and a chunk's plans (the search takes its own share)
+BINS = 8  # distance and angle bins of the summary
+SCENARIO_KEYS = ("n", "seed", "robot_distance", "target_distance")
+TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "scenarios", "planner", "grid")
+PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
+TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
+GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k != "tolerances") + tuple(
+    f"tolerances.{k}" for k in TOLERANCE_KEYS)
+
+
+def _fail(name: str, allowed: str, got) -> None:
+    raise ValueError(f"{name}: must be {allowed} (got {got!r})")
+
+
+def _pair(name: str, value) -> tuple[float, float]:
+    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0 for v in value)
+            and value[0] <= value[1]):
+        _fail(name, "[low, high] metres with 0 <= low <= high", value)
+    return float(value[0]), float(value[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """One combination of the grid: its name (a folder name) and the settings it changes."""
+
+    name: str
+    effects: str
+    planner: tuple[tuple[str, object], ...]  # PlannerConfig fields over the model's defaults; tolerances a dict
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """What a sweep plans (see the module's docstring for each key)."""
+
+    n: int = 10_000
+    seed: int = 0
+    robot_distance: tuple[float, float] = (0.5, 5.0)
+    target_distance: tuple[float, float] = (1.0, 7.0)
+    effects: str = DEFAULT_TABLE
+    model: str = "table"
+    engine: str = "c"
+    rows_per_chunk: int = 65_536  # scenarios per chunk file
+    planner: tuple[tuple[str, object], ...] = ()  # PlannerConfig fields over the model's defaults
+    grid: tuple[tuple[str, tuple], ...] = ()  # (key of GRID_KEYS, its values)
+
+    def __post_init__(self):
+        for name, lo, hi in (("scenarios.n", 1, 2 ** 40), ("scenarios.seed", 0, 2 ** 32 - 1), ("rows_per_chunk", 1, 1 << 22)):
+            v = getattr(self, name.split(".")[-1])
+            if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
+                _fail(name, f"an integer in [{lo}, {hi}]", v)
+        object.__setattr__(self, "robot_distance", _pair("scenarios.robot_distance", self.robot_distance))
+        object.__setattr__(self, "target_distance", _pair("scenarios.target_distance", self.target_distance))
+        if self.model not in MODELS:
+            _fail("model", f"one of {MODELS}", self.model)
+        if self.engine not in ENGINES:
+            _fail("engine", f"one of {ENGINES}", self.engine)
+        if not isinstance(self.effects, str) or not (self.effects in TABLES or Path(self.effects).is_file()):
+            _fail("effects", f"one of {TABLES} or an effect table's JSON file", self.effects)
+        for key, values in self.grid:
+            if key not in GRID_KEYS:
+                _fail(f"grid.{key}", f"a key of {GRID_KEYS}", key)
+            if not (isinstance(values, tuple) and values and len(set(map(repr, values))) == len(values)):
+                _fail(f"grid.{key}", "a list of distinct values", values)
+        for variant in self.variants():  # every combination must make a planner configuration
+            self.planner_config(variant)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SweepConfig":
+        """The configuration of a parsed TOML file (unknown keys refused, by name)."""
+        unknown = [k for k in data if k not in TOP_KEYS]
+        if unknown:
+            _fail(unknown[0], f"a key of {TOP_KEYS}", unknown[0])
+        scenarios, planner, grid = (data.get(k, {}) for k in ("scenarios", "planner", "grid"))
+        for name, table, keys in (("scenarios", scenarios, SCENARIO_KEYS), ("planner", planner, PLANNER_KEYS),
+                                  ("grid", grid, GRID_KEYS)):
+            if not isinstance(table, dict):
+                _fail(name, "a table", table)
+            for k in table:
+                if k not in keys:
+                    _fail(f"{name}.{k}", f"a key of {keys}", k)
+        if not isinstance(planner.get("tolerances", {}), dict):
+            _fail("planner.tolerances", "a table of Tolerances fields", planner["tolerances"])
+        for k in planner.get("tolerances", {}):
+            if k not in TOLERANCE_KEYS:
+                _fail(f"planner.tolerances.{k}", f"a key of {TOLERANCE_KEYS}", k)
+        for k, v in grid.items():
+            if not isinstance(v, list):
+                _fail(f"grid.{k}", "a list of values", v)
+        top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk") if k in data}
+        return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
+                   planner=tuple(sorted((k, _frozen(v)) for k, v in planner.items())),
+                   grid=tuple((k, tuple(_frozen(x) for x in v)) for k, v in grid.items()))
+
+    @classmethod
+    def load(cls, path) -> "SweepConfig":
+        try:
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"config: {path} is not TOML ({err})") from None
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict:
+        """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
+        return {"effects": self.effects, "model": self.model, "engine": self.engine, "rows_per_chunk": self.rows_per_chunk,
+                "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
+                              "target_distance": list(self.target_distance)},
+                "planner": {k: _plain(v) for k, v in self.planner},
+                "grid": {k: [_plain(x) for x in v] for k, v in self.grid}}
+
+    def variants(self) -> list[Variant]:
+        """Every combination of the grid, in the grid's order (one, 'base', without a grid)."""
+        if not self.grid:
+            return [Variant("base", self.effects, self.planner)]
+        keys = [k for k, _ in self.grid]
+        out = []
+        for values in itertools.product(*(v for _, v in self.grid)):
+            planner = dict(self.planner)
+            tolerances = dict(planner.get("tolerances", ()))
+            effects = self.effects
+            for key, value in zip(keys, values):
+                if key == "effects":
+                    effects = value
+                elif key.startswith("tolerances."):
+                    tolerances[key.split(".", 1)[1]] = value
+                else:
+                    planner[key] = value
+            if tolerances:
+                planner["tolerances"] = tuple(sorted(tolerances.items()))
+            name = "__".join(f"{k}-{_label(v)}" for k, v in zip(keys, values))
+            out.append(Variant(name, effects, tuple(sorted(planner.items()))))
+        return out
+
+    def planner_config(self, variant: Variant) -> PlannerConfig:
+        """The variant's planner configuration: its fields over the model's defaults (raises on a bad value)."""
+        fields = dict(variant.planner)
+        if "tolerances" in fields:
+            fields["tolerances"] = Tolerances(**dict(fields["tolerances"]))
+        for k in ("actions", "dedup_cell"):  # TOML gives lists where the configuration holds tuples
+            if isinstance(fields.get(k), list):
+                fields[k] = tuple(fields[k])
+        base = PlannerConfig()
+        if self.model == "physics":
+            from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG
+
+            base = PHYSICS_CONFIG
+        return dataclasses.replace(base, **fields)
+
+    def key(self) -> str:
+        """A hash of the configuration: a chunk belongs to the sweep of its key."""
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _frozen(value):
+    """TOML values made hashable: lists as tuples, tables as sorted pairs."""
+    if isinstance(value, list):
+        return tuple(_frozen(v) for v in value)
+    if isinstance(value, dict):
+        return tuple(sorted((k, _frozen(v)) for k, v in value.items()))
+    return value
+
+
+def _plain(value):
+    """`_frozen`'s inverse for JSON: pairs of a table back as a dict, tuples as lists."""
+    if isinstance(value, tuple) and value and all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[0], str)
+                                                  for v in value):
+        return {k: _plain(v) for k, v in value}
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _label(value) -> str:
+    text = "-".join(map(str, value)) if isinstance(value, tuple) else str(value)
+    return "".join(c if c.isalnum() or c in "._" else "_" for c in text)
+
+
+def _effects(name: str) -> EffectModel:
+    return named_table(name) if name in TABLES else EffectModel.load(name)
+
+
+def make_planner(config: SweepConfig, variant: Variant):
+    """The variant's planner: the table `Planner`, or the physics one (`nao_plan.envs`)."""
+    planner_config = config.planner_config(variant)
+    if config.model == "physics":
+        from nao_plan.envs.nao.physics_planner import PhysicsPlanner
+
+        return PhysicsPlanner(planner_config, engine=config.engine, effects=_effects(variant.effects))
+    return Planner(_effects(variant.effects), planner_config)
+
+
+def check_memory(config: SweepConfig) -> None:
+    """Refuses, before anything is made, a sweep whose scenarios and one chunk's plans would not fit."""
+    depth = max(config.planner_config(v).depth for v in config.variants())
+    chunk = min(config.rows_per_chunk, config.n)
+    need = config.n * 7 * 8 + 2 * chunk * (7 * 8 + PlanBatch.bytes_per_plan(depth))
+    host = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if need > MEMORY_SHARE * host:
+        raise ValueError(f"scenarios.n (--n): {config.n} scenarios and a chunk of {chunk} plans need about "
+                         f"{need / 2 ** 30:.1f} GiB, more than {MEMORY_SHARE:.0%} of this host's "
+                         f"{host / 2 ** 30:.1f} GiB; sweep fewer at a time (other seeds for the rest)")
+
+
+def chunk_table(scenarios, plans: PlanBatch, first: int, key: str):
+    """One chunk's rows as an Arrow table (the sweep's key in its metadata)."""
+    import pyarrow as pa
+
+    found = plans.found
+    names = np.asarray(plans.STATUS_NAMES)
+    columns = {"index": np.arange(first, first + len(plans), dtype=np.int64)}
+    for name, values in (("robot", scenarios.robot), ("ball", scenarios.ball), ("target", scenarios.target)):
+        for axis, column in zip(("x", "y", "theta"), np.asarray(values, np.float64).T):
+            columns[f"{name}_{axis}"] = column
+    columns["status"] = names[plans.status]
+    columns["found"] = found
+    # depth and duration: the plan's; null where there is none (a search's layers are not a plan's length).
+    columns["depth"] = pa.array(plans.depth.astype(np.int8), mask=~found)
+    columns["duration"] = pa.array(plans.duration.astype(np.float32), mask=~found)
+    # The plan's actions as a list of names per row (Arrow's offsets and values: no Python loop over the rows).
+    within = found[:, None] & (np.arange(plans.actions.shape[1]) < plans.depth[:, None]) & (plans.actions >= 0)
+    offsets = np.concatenate([[0], np.cumsum(within.sum(1))]).astype(np.int32)
+    names = pa.array(np.asarray(plans.action_names)[plans.actions[within]]).dictionary_encode()
+    columns["actions"] = pa.ListArray.from_arrays(pa.array(offsets), names)
+    columns["nodes_expanded"] = plans.nodes_expanded.astype(np.int32)
+    columns["falls"] = plans.falls.astype(np.int32)
+    return pa.table(columns).replace_schema_metadata({"nao_plan.sweep": key, "format": str(FORMAT)})
+
+
+def _write_atomic(path: Path, write) -> None:
+    """`write(temporary path)`, then renamed: a killed sweep never leaves half a file."""
+    part = path.with_name(f".{path.name}.{os.getpid()}.part")
+    write(part)
+    os.replace(part, path)
+
+
+def _chunk_path(out: Path, variant: Variant, index: int) -> Path:
+    return out / "chunks" / variant.name / f"chunk_{index:06d}.parquet"
+
+
+def prepare(config: SweepConfig, out: Path) -> None:
+    """Checks the folder (a sweep of another configuration there is refused) and records the configuration."""
+    record = out / "sweep.json"
+    mine = {"format": FORMAT, "key": config.key(), "config": config.to_dict()}
+    if record.exists():
+        try:
+            theirs = json.loads(record.read_text())
+        except (OSError, ValueError):
+            theirs = None
+        if theirs != mine:
+            raise ValueError(f"out: {out} holds another sweep (its sweep.json differs from this configuration); "
+                             "give another folder, or this one's configuration to resume it")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(record, lambda p: p.write_text(json.dumps(mine, indent=1) + "\n"))
+
+
+def run(config: SweepConfig, out, progress=None, process_index: int = 0, process_count: int = 1) -> dict:
+    """Plans every variant's chunks that this process owns (chunk i where i % process_count == process_index) and
+    are not written yet, writing each as it finishes; returns the phases' seconds and the planning time.
+    `progress(scenarios)` is told of each chunk done, skipped chunks included."""
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    check_memory(config)
+    prepare(config, out)
+    phases = {"scenarios": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0}
+    start = time.perf_counter()
+    import jax
+
+    scenarios = random_scenarios(jax.random.key(config.seed), config.n, robot_distance=config.robot_distance,
+                                 target_distance=config.target_distance)
+    phases["scenarios"] = time.perf_counter() - start
+    chunks = range(-(-config.n // config.rows_per_chunk))
+    planned = {}
+    for variant in config.variants():
+        mine = [i for i in chunks if i % process_count == process_index]
+        todo = [i for i in mine if not _chunk_path(out, variant, i).exists()]
+        for i in set(mine) - set(todo):
+            if progress:
+                progress(min(config.rows_per_chunk, config.n - i * config.rows_per_chunk))
+        planned[variant.name] = {"chunks": len(todo), "scenarios": 0, "seconds": 0.0}
+        if not todo:
+            continue
+        clock = time.perf_counter()
+        planner = make_planner(config, variant)
+        if config.model == "table":  # compile both passes for each size of chunk, outside the timing
+            for size in sorted({min(config.rows_per_chunk, config.n - i * config.rows_per_chunk) for i in todo}):
+                planner.warm_up(size)
+        phases["compile"] += time.perf_counter() - clock
+        folder = out / "chunks" / variant.name
+        folder.mkdir(parents=True, exist_ok=True)
+        for i in todo:
+            part = scenarios.slice(i * config.rows_per_chunk, min((i + 1) * config.rows_per_chunk, config.n))
+            clock = time.perf_counter()
+            plans = planner.plan_batch(part)
+            seconds = time.perf_counter() - clock
+            phases["plan"] += seconds
+            planned[variant.name]["scenarios"] += len(part)
+            planned[variant.name]["seconds"] += seconds
+            clock = time.perf_counter()
+            table = chunk_table(part, plans, i * config.rows_per_chunk, config.key())
+            _write_atomic(_chunk_path(out, variant, i), lambda p: pq.write_table(table, p))
+            phases["write"] += time.perf_counter() - clock
+            if progress:
+                progress(len(part))
+    return {"phases": phases, "planned": planned}
+
+
+def read_variant(out, config: SweepConfig, variant: Variant):
+    """Every chunk of a variant as one Arrow table, in scenario order (raises if one is missing or of another
+    sweep)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for i in range(-(-config.n // config.rows_per_chunk)):
+        path = _chunk_path(Path(out), variant, i)
+        if not path.exists():
+            raise ValueError(f"out: chunk {i} of {variant.name} is missing ({path}); run the sweep again to finish it")
+        table = pq.read_table(path)
+        if (table.schema.metadata or {}).get(b"nao_plan.sweep") != config.key().encode():
+            raise ValueError(f"out: {path} belongs to another sweep")
+        tables.append(table)
+    return pa.concat_tables(tables)
+
+
+def geometry_of(table) -> tuple[np.ndarray, np.ndarray]:
+    """Each scenario's robot-to-ball distance (m) and the angle (rad, [0, pi]) between the robot's heading and the
+    direction from the ball to the target."""
+    col = lambda name: table.column(name).to_numpy()
+    distance = np.hypot(col("ball_x") - col("robot_x"), col("ball_y") - col("robot_y"))
+    kick = np.arctan2(col("target_y") - col("ball_y"), col("target_x") - col("ball_x"))
+    angle = np.abs((col("robot_theta") - kick + np.pi) % (2 * np.pi) - np.pi)
+    return distance, angle
+
+
+def _binned(values, found, depth, edges) -> dict:
+    which = np.clip(np.digitize(values, edges) - 1, 0, len(edges) - 2)
+    rate, length = [], []
+    for b in range(len(edges) - 1):
+        here = which == b
+        rate.append(float(found[here].mean()) if here.any() else None)
+        solved = here & found
+        length.append(float(depth[solved].mean()) if solved.any() else None)
+    return {"edges": [float(e) for e in edges], "solved_rate": rate, "mean_actions": length}
+
+
+def summarise(table, config: SweepConfig, depth_limit: int) -> dict:
+    """A variant's figures from its rows (`depth_limit`: its planner's depth)."""
+    status = np.asarray(table.column("status").to_pylist())
+    found = table.column("found").to_numpy(zero_copy_only=False)
+    depth = table.column("depth").to_numpy(zero_copy_only=False)
+    depth = np.where(found, np.nan_to_num(depth.astype(float)), 0).astype(int)
+    duration = table.column("duration").to_numpy(zero_copy_only=False).astype(float)[found]
+    distance, angle = geometry_of(table)
+    high = max(config.robot_distance[1], float(distance.max()))
+    return {
+        "scenarios": len(status), "status": {name: int((status == name).sum()) for name in PlanBatch.STATUS_NAMES},
+        "solved_rate": float(found.mean()),
+        "depth_histogram": np.bincount(depth[found], minlength=depth_limit + 1).tolist(),
+        "duration_s": ({"mean": float(duration.mean()), "p50": float(np.median(duration)),
+                        "p95": float(np.percentile(duration, 95)), "max": float(duration.max())}
+                       if found.any() else None),
+        "nodes_expanded_mean": float(table.column("nodes_expanded").to_numpy().mean()),
+        "falls": int(table.column("falls").to_numpy().sum()),
+        "by_distance": _binned(distance, found, depth, np.linspace(config.robot_distance[0], high, BINS + 1)),
+        "by_angle": _binned(angle, found, depth, np.linspace(0.0, np.pi, BINS + 1)),
+    }
+
+
+def machine() -> dict:
+    import jax
+    import jaxlib
+    import mujoco
+
+    from importlib.metadata import version
+
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "python": platform.python_version(),
+            "versions": {"nao_plan": version("nao-plan"), "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+                         "numpy": np.__version__, "mujoco": mujoco.__version__},
+            "devices": [str(d) for d in jax.devices()], "processes": jax.process_count(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def report(out, config: SweepConfig, ran: dict) -> dict:
+    """summary.json, summary.md and sweep.png from every variant's chunks; `ran`: what `run` returned (this
+    process's phases and planning)."""
+    from nao_plan.plotting import plot_sweep
+
+    out = Path(out)
+    clock = time.perf_counter()
+    variants = {}
+    for variant in config.variants():
+        variants[variant.name] = summarise(read_variant(out, config, variant), config,
+                                           config.planner_config(variant).depth)
+        done = ran["planned"].get(variant.name, {})
+        if done.get("scenarios"):
+            variants[variant.name]["planning"] = {**done, "scenarios_per_s": done["scenarios"] / done["seconds"]}
+    phases = dict(ran["phases"], summary=time.perf_counter() - clock)
+    summary = {"config": config.to_dict(), "key": config.key(), "machine": machine(), "phases_s": phases,
+               "variants": variants}
+    plot_sweep(out / "sweep.png", variants, f"{config.n} scenarios (seed {config.seed}), {config.model} model")
+    summary["phases_s"]["summary"] = time.perf_counter() - clock
+    _write_atomic(out / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=1) + "\n"))
+    md = summary_markdown(summary)
+    _write_atomic(out / "summary.md", lambda p: p.write_text(md))
+    return summary
+
+
+def summary_markdown(summary: dict) -> str:
+    config, m = summary["config"], summary["machine"]
+    s = config["scenarios"]
+    lines = [f"{s['n']} random scenarios (seed {s['seed']}; the robot {s['robot_distance'][0]}-"
+             f"{s['robot_distance'][1]} m from the ball, the target {s['target_distance'][0]}-"
+             f"{s['target_distance'][1]} m from it), {config['model']} model, effects {config['effects']}, planner "
+             f"settings {config['planner'] or 'the defaults'}; {m['date']}, {m['processor']}, {m['cpus']} CPUs, "
+             f"{m['processes']} process(es), devices {', '.join(m['devices'])}; " + ", ".join(
+                 f"{k} {v}" for k, v in m["versions"].items()) + ".", "",
+             "| variant | planned | no_plan | truncated | a plan found | actions, mean | plan duration mean / p50 / p95 "
+             "| planning (this run) |", "|---|---|---|---|---|---|---|---|"]
+    for name, v in summary["variants"].items():
+        n = v["scenarios"]
+        hist = np.array(v["depth_histogram"])
+        mean_actions = float((hist * np.arange(len(hist))).sum() / hist.sum()) if hist.sum() else float("nan")
+        d = v["duration_s"]
+        durations = f"{d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s" if d else "-"
+        p = v.get("planning")
+        rate = f"{p['scenarios']} in {p['seconds']:.2f} s ({p['scenarios_per_s']:.3g}/s)" if p else "resumed: none"
+        lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
+                                                  for k in PlanBatch.STATUS_NAMES)
+                     + f" | {v['solved_rate']:.1%} | {mean_actions:.2f} | {durations} | {rate} |")
+    lines += ["", "Time per phase (this process): " + ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
+              + "."]
+    return "\n".join(lines) + "\n"

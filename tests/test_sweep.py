@@ -1,0 +1,179 @@
+"""Sweeps as data (`nao_plan.sweep`, `nao-plan sweep CONFIG`): the configuration file and its grid, the chunk
+files against planning the same scenarios directly, an interrupted sweep resumed to the uninterrupted one's
+results, and a sweep of two `jax.distributed` processes equal to one process's."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+import nao_plan
+from nao_plan import cli, sweep
+from nao_plan.sweep import SweepConfig
+
+CONFIG = """
+effects = "analytic"
+rows_per_chunk = 16
+
+[scenarios]
+n = 40
+seed = 7
+robot_distance = [0.2, 1.5]
+
+[planner]
+depth = 6
+pool = 8
+[planner.tolerances]
+heading = 0.3
+
+[grid]
+actions = ["paper", "paper_left"]
+"""
+
+
+def _config(tmp_path, text=CONFIG):
+    path = tmp_path / "sweep.toml"
+    path.write_text(text)
+    return path
+
+
+def _rows(out, variant):
+    """A variant's rows, every chunk in order, as plain Python (the comparisons' form)."""
+    files = sorted((out / "chunks" / variant).glob("chunk_*.parquet"))
+    return [row for f in files for row in pq.read_table(f).to_pylist()]
+
+
+def test_the_configuration_file_and_its_grid(tmp_path):
+    config = SweepConfig.load(_config(tmp_path))
+    assert [v.name for v in config.variants()] == ["actions-paper", "actions-paper_left"]
+    planners = [config.planner_config(v) for v in config.variants()]
+    assert [p.actions for p in planners] == ["paper", "paper_left"] and {p.depth for p in planners} == {6}
+    assert SweepConfig.from_dict(config.to_dict()) == config and SweepConfig.from_dict(config.to_dict()).key() == \
+        config.key()
+    grid = SweepConfig.from_dict({"grid": {"tolerances.heading": [0.2, 0.4], "depth": [4, 6]}})
+    assert len(grid.variants()) == 4
+    assert {grid.planner_config(v).tolerances.heading for v in grid.variants()} == {0.2, 0.4}
+    for data, message in [({"scenario": {}}, r"scenario: must be a key of"),
+                          ({"scenarios": {"count": 3}}, r"scenarios.count: must be a key of"),
+                          ({"scenarios": {"n": 0}}, r"scenarios.n: must be an integer in \[1,"),
+                          ({"scenarios": {"robot_distance": [3, 1]}}, r"scenarios.robot_distance: must be \[low, high\]"),
+                          ({"planner": {"depht": 3}}, r"planner.depht: must be a key of"),
+                          ({"planner": {"tolerances": {"heading_": 1}}}, r"planner.tolerances.heading_: must be a key"),
+                          ({"grid": {"radius": [1, 2]}}, r"grid.radius: must be a key of"),
+                          ({"grid": {"depth": 5}}, r"grid.depth: must be a list of values"),
+                          ({"grid": {"depth": [5, 99]}}, r"depth: must be an integer in \[1, 24\]"),
+                          ({"model": "graph"}, r"model: must be one of"),
+                          ({"effects": "nowhere.json"}, r"effects: must be one of")]:
+        with pytest.raises(ValueError, match=message):
+            SweepConfig.from_dict(data)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("n = [")
+    with pytest.raises(ValueError, match="config: .* is not TOML"):
+        SweepConfig.load(bad)
+
+
+def test_a_sweep_of_a_grid_writes_each_variants_plans_as_planning_them_directly(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(_config(tmp_path)), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "| actions-paper |" in printed and "| actions-paper_left |" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    config = SweepConfig.load(tmp_path / "sweep.toml")
+    scenarios = nao_plan.random_scenarios(jax.random.key(7), 40, robot_distance=(0.2, 1.5))
+    for variant in config.variants():
+        rows = _rows(out, variant.name)
+        assert len(list((out / "chunks" / variant.name).glob("*.parquet"))) == 3 and [r["index"] for r in rows] == \
+            list(range(40))
+        # Chunk by chunk: among plans of equal time the search keeps the first in its pool's order, which depends
+        # on the batch a scenario is planned in.
+        planner = sweep.make_planner(config, variant)
+        plans = [p for first in range(0, 40, 16) for p in (lambda b: [b[j] for j in range(len(b))])(
+            planner.plan_batch(scenarios.slice(first, first + 16)))]
+        for i, row in enumerate(rows):
+            plan = plans[i]
+            assert (row["robot_x"], row["ball_y"], row["target_x"]) == (
+                scenarios.robot[i, 0], scenarios.ball[i, 1], scenarios.target[i, 0])
+            assert row["status"] == plan.status and row["found"] == plan.found
+            assert row["actions"] == list(plan.actions)
+            # depth and duration only for a plan (a search's layers are not a plan's length)
+            assert (row["depth"], row["duration"]) == ((plan.depth, pytest.approx(plan.duration)) if plan.found
+                                                       else (None, None))
+        figures = summary["variants"][variant.name]
+        assert sum(figures["status"].values()) == 40 and len(figures["depth_histogram"]) == 7
+        assert figures["solved_rate"] == np.mean([r["found"] for r in rows]) and 0 < figures["solved_rate"] < 1
+    assert summary["machine"]["versions"]["jax"] == jax.__version__ and set(summary["phases_s"]) == {
+        "scenarios", "compile", "plan", "write", "summary"}
+    assert (out / "sweep.png").stat().st_size > 0
+    # Flags beside the file, another sweep in the same folder: refused, each in a line.
+    assert cli.main(["sweep", str(tmp_path / "sweep.toml"), "--n", "5", "--out", str(out)]) == 2
+    assert "--n: the configuration file" in capsys.readouterr().err
+    assert cli.main(["sweep", "--n", "5", "--out", str(out)]) == 2
+    assert "holds another sweep" in capsys.readouterr().err
+
+
+def test_an_interrupted_sweep_resumes_to_the_uninterrupted_ones_results(tmp_path):
+    """Stopped after two of its six chunks (and with a half-written file left, as a kill mid-write leaves one),
+    the sweep plans only the four others when run again, and its rows and summary are the uninterrupted run's."""
+    config = SweepConfig(n=48, seed=3, effects="analytic", rows_per_chunk=8, planner=(("depth", 4), ("pool", 8)))
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    sweep.report(whole, config, sweep.run(config, whole))
+
+    class Stop(Exception):
+        pass
+
+    done = []
+
+    def stop_after_two(scenarios):
+        done.append(scenarios)
+        if len(done) == 2:
+            raise Stop
+
+    with pytest.raises(Stop):
+        sweep.run(config, cut, progress=stop_after_two)
+    assert len(list((cut / "chunks" / "base").glob("*.parquet"))) == 2
+    (cut / "chunks" / "base" / ".chunk_000002.parquet.99.part").write_bytes(b"PAR1 half a file")
+    resumed = sweep.run(config, cut)
+    assert resumed["planned"]["base"]["chunks"] == 4
+    sweep.report(cut, config, resumed)
+    assert _rows(cut, "base") == _rows(whole, "base")
+    a, b = (json.loads((d / "summary.json").read_text())["variants"]["base"] for d in (whole, cut))
+    for figures in (a, b):
+        figures.pop("planning")
+    assert a == b
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        return s.getsockname()[1]
+
+
+def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
+    """`--processes 2` on this host through `jax.distributed` (CPU, Gloo): each process plans every other chunk on
+    its own devices and writes its own files; process 0 summarises after all are written.  Rows and figures equal
+    one process's."""
+    config = _config(tmp_path)
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert cli.main(["sweep", str(config), "--out", str(one), "--quiet"]) == 0
+    address = f"localhost:{_free_port()}"
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    procs = [subprocess.Popen([sys.executable, "-m", "nao_plan.cli", "sweep", str(config), "--out", str(two), "--quiet",
+                               "--processes", "2", "--process-id", str(i), "--coordinator", address],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
+    outputs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
+    # Process 0 alone summarises (Gloo, JAX's CPU collectives, prints its connections on both).
+    assert "| actions-paper |" in outputs[0][0] and "| actions-paper |" not in outputs[1][0]
+    for variant in ("actions-paper", "actions-paper_left"):
+        assert _rows(two, variant) == _rows(one, variant)
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (one, two))
+    assert b["machine"]["processes"] == 2
+    for name in a["variants"]:
+        a["variants"][name].pop("planning", None), b["variants"][name].pop("planning", None)
+    assert a["variants"] == b["variants"]
