@@ -47,6 +47,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
@@ -325,8 +326,6 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
     prepare(config, out)
     phases = {"scenarios": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0}
     start = time.perf_counter()
-    import jax
-
     scenarios = random_scenarios(jax.random.key(config.seed), config.n, robot_distance=config.robot_distance,
                                  target_distance=config.target_distance)
     phases["scenarios"] = time.perf_counter() - start
@@ -363,7 +362,11 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             phases["write"] += time.perf_counter() - clock
             if progress:
                 progress(len(part))
-    return {"phases": phases, "planned": planned}
+    record = {"process": process_index, "processes": process_count, "phases": phases, "planned": planned,
+              "devices": [str(d) for d in jax.local_devices()]}
+    # Each process's own record: the summary gives every process's phases and planning.
+    _write_atomic(out / f"process_{process_index}.json", lambda p: p.write_text(json.dumps(record, indent=1) + "\n"))
+    return record
 
 
 def read_variant(out, config: SweepConfig, variant: Variant):
@@ -429,7 +432,6 @@ def summarise(table, config: SweepConfig, depth_limit: int) -> dict:
 
 
 def machine() -> dict:
-    import jax
     import jaxlib
     import mujoco
 
@@ -444,8 +446,8 @@ def machine() -> dict:
 
 
 def report(out, config: SweepConfig, ran: dict) -> dict:
-    """summary.json, summary.md and sweep.png from every variant's chunks; `ran`: what `run` returned (this
-    process's phases and planning)."""
+    """summary.json, summary.md and sweep.png from every variant's chunks; `ran`: what `run` returned in this
+    process (its phases and planning; every process's record is read from its file)."""
     from nao_plan.plotting import plot_sweep
 
     out = Path(out)
@@ -458,8 +460,9 @@ def report(out, config: SweepConfig, ran: dict) -> dict:
         if done.get("scenarios"):
             variants[variant.name]["planning"] = {**done, "scenarios_per_s": done["scenarios"] / done["seconds"]}
     phases = dict(ran["phases"], summary=time.perf_counter() - clock)
+    processes = [json.loads((out / f"process_{i}.json").read_text()) for i in range(ran["processes"])]
     summary = {"config": config.to_dict(), "key": config.key(), "machine": machine(), "phases_s": phases,
-               "variants": variants}
+               "processes": processes, "variants": variants}
     plot_sweep(out / "sweep.png", variants, f"{config.n} scenarios (seed {config.seed}), {config.model} model")
     summary["phases_s"]["summary"] = time.perf_counter() - clock
     _write_atomic(out / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=1) + "\n"))
@@ -492,4 +495,8 @@ def summary_markdown(summary: dict) -> str:
                      + f" | {v['solved_rate']:.1%} | {mean_actions:.2f} | {durations} | {rate} |")
     lines += ["", "Time per phase (this process): " + ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
               + "."]
+    if len(summary["processes"]) > 1:
+        lines.append("Planning per process: " + "; ".join(
+            f"{p['process']}: {sum(v['scenarios'] for v in p['planned'].values())} scenarios in "
+            f"{p['phases']['plan']:.2f} s on {', '.join(p['devices'])}" for p in summary["processes"]) + ".")
     return "\n".join(lines) + "\n"
