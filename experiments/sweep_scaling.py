@@ -1,6 +1,8 @@
 """A sweep's throughput on several `jax.distributed` processes against one: the same sweep run by one process with
-one JAX device, then by P processes of one device each on this host, each planning every P-th chunk; the planning
-throughput is the scenarios over the slowest process's planning seconds (both runs compiled first, outside it).
+one JAX device on one core, then by P processes of one device and one core each on this host (pinned: XLA's CPU
+backend otherwise spreads one device's operations over every core, and P processes share them), each planning
+every P-th chunk; the planning throughput is the scenarios over the slowest process's planning seconds (both runs
+compiled first, outside it).
 
 Written with the machine's description to experiments/results/sweep_scaling/<device>.md and .json.
 
@@ -22,8 +24,9 @@ import time
 from pathlib import Path
 
 OUT = Path(__file__).parent / "results" / "sweep_scaling"
-# One JAX device per process, then the command line of `nao-plan sweep`.
-LAUNCH = "import sys, nao_plan; nao_plan.use_cpu_cores(1); from nao_plan import cli; sys.exit(cli.main(sys.argv[1:]))"
+# One core (SWEEP_CORE) and one JAX device per process, then the command line of `nao-plan sweep`.
+LAUNCH = ("import os, sys; os.sched_setaffinity(0, {int(os.environ['SWEEP_CORE'])}); import nao_plan; "
+          "nao_plan.use_cpu_cores(1); from nao_plan import cli; sys.exit(cli.main(sys.argv[1:]))")
 
 
 def _free_port() -> int:
@@ -39,7 +42,7 @@ def _sweep(folder: Path, args, processes: int) -> list[dict]:
     address = f"localhost:{_free_port()}"
     procs = [subprocess.Popen([sys.executable, "-c", LAUNCH, *flags] + (
         ["--processes", str(processes), "--process-id", str(i), "--coordinator", address] if processes > 1 else []),
-        env=dict(os.environ, JAX_PLATFORMS="cpu"), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        env=dict(os.environ, JAX_PLATFORMS="cpu", SWEEP_CORE=str(i % os.cpu_count())), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         for i in range(processes)]
     for p in procs:
         _, err = p.communicate()
@@ -79,7 +82,7 @@ def main() -> None:
     m = result["machine"]
     (OUT / f"{name}.md").write_text(
         f"Measured {m['date']} on {m['processor']}, {m['cpus']} CPUs: `nao-plan sweep --n {args.n} --rows-per-chunk "
-        f"{args.rows_per_chunk} --effects {args.effects}`, one JAX CPU device per process.\n\n"
+        f"{args.rows_per_chunk} --effects {args.effects}`, one JAX CPU device and one core per process.\n\n"
         "| processes | scenarios/s (planning, the slowest process) |\n|---|---|\n"
         + "".join(f"| {p} | {r['scenarios_per_s']:.0f} |\n" for p, r in rates.items())
         + f"\n{args.processes} processes / 1: {ratio:.2f}x\n")

@@ -87,8 +87,8 @@ def plot_tree(path, scenario: Scenario, result, action_names, title: str = "") -
 
 
 def plot_sweep(path, variants: dict, title: str) -> None:
-    """A sweep's success and plan length against the robot's distance from the ball and its heading's angle from
-    the kick direction, a line per variant (`variants`: name -> `nao_plan.sweep.summarise`'s figures)."""
+    """A sweep's success and plan length against the robot's distance from the ball and its angle around the ball
+    (0 behind it on the kick line), a line per variant (`variants`: name -> `nao_plan.sweep.summarise`'s figures)."""
     plt = _pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex="col")
     for name, v in variants.items():
@@ -101,7 +101,7 @@ def plot_sweep(path, variants: dict, title: str) -> None:
     axes[0, 0].set_ylabel("a plan found (share)")
     axes[1, 0].set_ylabel("actions in the plan (mean)")
     axes[1, 0].set_xlabel("robot's distance from the ball (m)")
-    axes[1, 1].set_xlabel("heading's angle from the kick direction (rad)")
+    axes[1, 1].set_xlabel("robot's angle around the ball, 0 behind it on the kick line (rad)")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(title)
     fig.tight_layout()

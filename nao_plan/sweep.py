@@ -28,10 +28,11 @@ A configuration file (every key optional; the values shown are the defaults)::
 
 Files under the output folder: `sweep.json` (the configuration; a sweep of another configuration refuses the
 folder), `chunks/<variant>/chunk_<i>.parquet` (one row per scenario: its index, robot, ball, target, the status,
-found, depth and duration where a plan was found, the actions, nodes expanded, falls), `summary.md` and
-`summary.json` (per variant: outcomes, depths, durations, success and plan length by distance and angle, the
-time per phase, the machine, devices, versions and seed), `sweep.png` (success and plan length against the
-robot's distance from the ball and its heading's angle from the kick direction).
+found, depth and duration where a plan was found, the actions, nodes expanded, falls), `process_<i>.json` (each
+process's phases, planning and devices), `summary.md` and `summary.json` (per variant: outcomes, depths, durations,
+success and plan length by the robot's distance from the ball and by its angle around the ball; the time per
+phase of every process, the machine, devices, versions and seed), `sweep.png` (success and plan length against
+that distance and that angle, 0 where the robot stands behind the ball on the kick line).
 """
 
 from __future__ import annotations
@@ -388,13 +389,13 @@ def read_variant(out, config: SweepConfig, variant: Variant):
 
 
 def geometry_of(table) -> tuple[np.ndarray, np.ndarray]:
-    """Each scenario's robot-to-ball distance (m) and the angle (rad, [0, pi]) between the robot's heading and the
-    direction from the ball to the target."""
+    """Each scenario's robot-to-ball distance (m) and the robot's angle around the ball (rad, [0, pi]) from the
+    point behind it on the kick line: 0 behind the ball, pi between the ball and the target."""
     col = lambda name: table.column(name).to_numpy()
-    distance = np.hypot(col("ball_x") - col("robot_x"), col("ball_y") - col("robot_y"))
-    kick = np.arctan2(col("target_y") - col("ball_y"), col("target_x") - col("ball_x"))
-    angle = np.abs((col("robot_theta") - kick + np.pi) % (2 * np.pi) - np.pi)
-    return distance, angle
+    dx, dy = col("robot_x") - col("ball_x"), col("robot_y") - col("ball_y")
+    behind = np.arctan2(col("ball_y") - col("target_y"), col("ball_x") - col("target_x"))
+    angle = np.abs((np.arctan2(dy, dx) - behind + np.pi) % (2 * np.pi) - np.pi)
+    return np.hypot(dx, dy), angle
 
 
 def _binned(values, found, depth, edges) -> dict:
