@@ -173,14 +173,17 @@ def cmd_sweep(args) -> int:
 
     from nao_plan import sweep
 
-    config = _sweep_config(args)
-    sweep.check_memory(config)  # before anything is made
-    if args.processes > 1:
+    if args.processes < 1 or (args.processes == 1 and (args.process_id != 0 or args.coordinator is not None)):
+        raise ValueError(f"--processes: must be >= 1, and above 1 where --process-id or --coordinator is given (got "
+                         f"{args.processes})")
+    if args.processes > 1:  # first: JAX must not compute before it (the physics model's modules do on import)
         if args.coordinator is None or not 0 <= args.process_id < args.processes:
             raise ValueError(f"--coordinator, --process-id: several processes need the coordinator's host:port and "
                              f"this process's index in [0, {args.processes - 1}] (got {args.coordinator!r}, "
                              f"{args.process_id})")
         jax.distributed.initialize(args.coordinator, num_processes=args.processes, process_id=args.process_id)
+    config = _sweep_config(args)
+    sweep.check_memory(config)  # before anything is made
     index, count = jax.process_index(), jax.process_count()
     chunks = -(-config.n // config.rows_per_chunk)
     mine = sum(min(config.rows_per_chunk, config.n - i * config.rows_per_chunk)

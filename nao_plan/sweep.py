@@ -486,14 +486,14 @@ def summary_markdown(summary: dict) -> str:
     for name, v in summary["variants"].items():
         n = v["scenarios"]
         hist = np.array(v["depth_histogram"])
-        mean_actions = float((hist * np.arange(len(hist))).sum() / hist.sum()) if hist.sum() else float("nan")
+        mean_actions = f"{(hist * np.arange(len(hist))).sum() / hist.sum():.2f}" if hist.sum() else "-"
         d = v["duration_s"]
         durations = f"{d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s" if d else "-"
         p = v.get("planning")
         rate = f"{p['scenarios']} in {p['seconds']:.2f} s ({p['scenarios_per_s']:.3g}/s)" if p else "resumed: none"
         lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
                                                   for k in PlanBatch.STATUS_NAMES)
-                     + f" | {v['solved_rate']:.1%} | {mean_actions:.2f} | {durations} | {rate} |")
+                     + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
     lines += ["", "Time per phase (this process): " + ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
               + "."]
     if len(summary["processes"]) > 1:

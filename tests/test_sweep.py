@@ -115,6 +115,10 @@ def test_a_sweep_of_a_grid_writes_each_variants_plans_as_planning_them_directly(
     assert "--n: the configuration file" in capsys.readouterr().err
     assert cli.main(["sweep", "--n", "5", "--out", str(out)]) == 2
     assert "holds another sweep" in capsys.readouterr().err
+    for flags in (["--processes", "0"], ["--process-id", "1"], ["--processes", "2", "--process-id", "2",
+                                                                 "--coordinator", "localhost:1"]):
+        assert cli.main(["sweep", "--n", "5", "--out", str(tmp_path / "p"), *flags]) == 2
+        assert "--process" in capsys.readouterr().err and not (tmp_path / "p").exists()
 
 
 def test_an_interrupted_sweep_resumes_to_the_uninterrupted_ones_results(tmp_path):
