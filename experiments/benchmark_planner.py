@@ -4,8 +4,8 @@ and what pruning saves.
 Every figure is measured in this run, on this machine, and written with the
 machine's description to experiments/results/benchmark_planner/<device>.md and .json.
 On a CPU it asks JAX for one device per core (`nao_plan.use_cpu_cores`), as
-`nao-plan` does, and measures the largest batch on one device as well.  The peer (`nao_plan.CompiledIDDFS`: the paper's search in C,
-what a developer would write instead) plans the same scenarios with the simple bound a user writes first and with
+`nao-plan` does, and measures the largest batch on one device as well.  The peer (`nao_plan.CompiledIDDFS`: the
+paper's search in C, what a developer would write instead) plans the same scenarios with the simple bound a user writes first and with
 this project's bounds, on one core and on every core, and is checked against the planner's proven answers.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
@@ -184,20 +184,20 @@ def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, limits
         peer_search = nao_plan.CompiledIDDFS.of_planner(planner, bound)
         n = min(batch, limits[bound])
         part = scenarios.slice(0, n)
-        each = np.array([timed(functools.partial(peer_search.plan, s, planner.config.depth), 1)[0] for s in singles[:n]])
-        deep_times = timed(functools.partial(peer_search.plan, deep, planner.config.depth), len(singles))
-        repeat = 3 if n < 10000 else 1  # seconds a run
-        one_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth), repeat)))
-        every_core = float(np.min(timed(functools.partial(peer_search.plan, part, planner.config.depth,
-                                                          threads=cores), repeat)))
-        answers = peer_search.plan(part, planner.config.depth)
+        depth = planner.config.depth
+        each = np.array([timed(functools.partial(peer_search.plan, s, depth), 1)[0] for s in singles[:n]])
+        deep_times = timed(functools.partial(peer_search.plan, deep, depth), len(singles))
+        one_core = float(np.min(timed(functools.partial(peer_search.plan, part, depth), 3)))
+        every_core = float(np.min(timed(functools.partial(peer_search.plan, part, depth, threads=cores), 3)))
+        answers = peer_search.plan(part, depth)
         vec = planner.plan(part)
         proven = vec.status != vec.TRUNCATED
         same = (answers.found == vec.found) & (~vec.found | (answers.depth == vec.depth))
         out[bound] = {
             "scenarios": n, "one_plan_each_p50_ms": 1e3 * float(np.median(each)),
-            "one_plan_each_p95_ms": 1e3 * float(np.percentile(each, 95)), "one_plan_each_max_ms": 1e3 * float(each.max()),
-            "deep_p50_ms": 1e3 * float(np.median(deep_times)), "deep_p95_ms": 1e3 * float(np.percentile(deep_times, 95)),
+            "one_plan_each_p95_ms": 1e3 * float(np.percentile(each, 95)),
+            "one_plan_each_max_ms": 1e3 * float(each.max()), "deep_p50_ms": 1e3 * float(np.median(deep_times)),
+            "deep_p95_ms": 1e3 * float(np.percentile(deep_times, 95)),
             "one_core_scenarios_per_s": n / one_core, "every_core_scenarios_per_s": n / every_core, "cores": cores,
             "nodes_mean": float(answers.nodes.mean()), "proven_by_planner": int(proven.sum()),
             "agrees_where_proven": float(same[proven].mean()),

@@ -55,7 +55,8 @@ def main() -> None:
         "eval_reward": float(last.get("eval/episode_reward", float("nan"))),
         "all_finite": bool(all(np.isfinite(v) for v in scalars.values()))}
     print(f"{last_steps} environment steps in {wall:.1f} s: {result['end_to_end_steps_per_s']:.0f} steps/s end to end, "
-          f"{result['training_sps']:.0f} steps/s training (Brax's training/sps); eval reward {result['eval_reward']:.3f}; "
+          f"{result['training_sps']:.0f} steps/s training (Brax's training/sps); eval reward "
+          f"{result['eval_reward']:.3f}; "
           f"every metric finite: {result['all_finite']}")
     OUT.mkdir(parents=True, exist_ok=True)
     name = jax.devices()[0].device_kind.replace(" ", "_").lower()

@@ -42,7 +42,8 @@ def _sweep(folder: Path, args, processes: int) -> list[dict]:
     address = f"localhost:{_free_port()}"
     procs = [subprocess.Popen([sys.executable, "-c", LAUNCH, *flags] + (
         ["--processes", str(processes), "--process-id", str(i), "--coordinator", address] if processes > 1 else []),
-        env=dict(os.environ, JAX_PLATFORMS="cpu", SWEEP_CORE=str(i % os.cpu_count())), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        env=dict(os.environ, JAX_PLATFORMS="cpu", SWEEP_CORE=str(i % os.cpu_count())), stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True)
         for i in range(processes)]
     for p in procs:
         _, err = p.communicate()

@@ -185,9 +185,7 @@ def cmd_sweep(args) -> int:
     config = _sweep_config(args)
     sweep.check_memory(config)  # before anything is made
     index, count = jax.process_index(), jax.process_count()
-    chunks = -(-config.n // config.rows_per_chunk)
-    mine = sum(min(config.rows_per_chunk, config.n - i * config.rows_per_chunk)
-               for i in range(chunks) if i % count == index) * len(config.variants())
+    mine = sum(sweep.chunk_rows(config, i) for i in sweep.owned_chunks(config, index, count)) * len(config.variants())
     with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar:
         ran = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count)
     if count > 1:  # the summary reads every process's chunks

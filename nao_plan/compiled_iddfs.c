@@ -66,7 +66,7 @@ typedef struct {
 typedef struct {
     const Model *m;
     const Scene *sc;
-    double ux, uy;                            /* unit vector from the ball to the target (the ball moves only when kicked) */
+    double ux, uy; /* unit vector from the ball to the target (the ball moves only when kicked) */
     int32_t path[MAX_DEPTH], best_path[MAX_DEPTH];
     int32_t found, best_depth;
     double best_time_key, best_miss_key, best_elapsed, best_miss;
@@ -346,7 +346,8 @@ int plan_range(const Model *m, int32_t first, int32_t last, const double *robot,
         depth[b] = S.found ? S.best_depth : max_depth;
         duration[b] = S.found ? S.best_elapsed : INFINITY;
         miss[b] = S.found ? S.best_miss : INFINITY;
-        for (int i = 0; i < max_depth; i++) actions[(size_t)b * max_depth + i] = S.found && i < S.best_depth ? S.best_path[i] : -1;
+        for (int i = 0; i < max_depth; i++)
+            actions[(size_t)b * max_depth + i] = S.found && i < S.best_depth ? S.best_path[i] : -1;
         nodes[b] = S.nodes;
     }
     return 0;

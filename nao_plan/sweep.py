@@ -106,7 +106,8 @@ class SweepConfig:
     grid: tuple[tuple[str, tuple], ...] = ()  # (key of GRID_KEYS, its values)
 
     def __post_init__(self):
-        for name, lo, hi in (("scenarios.n", 1, 2 ** 40), ("scenarios.seed", 0, 2 ** 32 - 1), ("rows_per_chunk", 1, 1 << 22)):
+        for name, lo, hi in (("scenarios.n", 1, 2 ** 40), ("scenarios.seed", 0, 2 ** 32 - 1),
+                             ("rows_per_chunk", 1, 1 << 22)):
             v = getattr(self, name.split(".")[-1])
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 _fail(name, f"an integer in [{lo}, {hi}]", v)
@@ -164,7 +165,8 @@ class SweepConfig:
 
     def to_dict(self) -> dict:
         """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
-        return {"effects": self.effects, "model": self.model, "engine": self.engine, "rows_per_chunk": self.rows_per_chunk,
+        return {"effects": self.effects, "model": self.model, "engine": self.engine,
+                "rows_per_chunk": self.rows_per_chunk,
                 "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
                               "target_distance": list(self.target_distance)},
                 "planner": {k: _plain(v) for k, v in self.planner},
@@ -295,6 +297,15 @@ def _write_atomic(path: Path, write) -> None:
     os.replace(part, path)
 
 
+def owned_chunks(config: SweepConfig, process_index: int = 0, process_count: int = 1) -> list[int]:
+    """The chunks a process plans: every `process_count`-th from `process_index`."""
+    return list(range(process_index, -(-config.n // config.rows_per_chunk), process_count))
+
+
+def chunk_rows(config: SweepConfig, index: int) -> int:
+    return min(config.rows_per_chunk, config.n - index * config.rows_per_chunk)
+
+
 def _chunk_path(out: Path, variant: Variant, index: int) -> Path:
     return out / "chunks" / variant.name / f"chunk_{index:06d}.parquet"
 
@@ -330,27 +341,27 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
     scenarios = random_scenarios(jax.random.key(config.seed), config.n, robot_distance=config.robot_distance,
                                  target_distance=config.target_distance)
     phases["scenarios"] = time.perf_counter() - start
-    chunks = range(-(-config.n // config.rows_per_chunk))
+    mine = owned_chunks(config, process_index, process_count)
     planned = {}
     for variant in config.variants():
-        mine = [i for i in chunks if i % process_count == process_index]
         todo = [i for i in mine if not _chunk_path(out, variant, i).exists()]
         for i in set(mine) - set(todo):
             if progress:
-                progress(min(config.rows_per_chunk, config.n - i * config.rows_per_chunk))
+                progress(chunk_rows(config, i))
         planned[variant.name] = {"chunks": len(todo), "scenarios": 0, "seconds": 0.0}
         if not todo:
             continue
         clock = time.perf_counter()
         planner = make_planner(config, variant)
         if config.model == "table":  # compile both passes for each size of chunk, outside the timing
-            for size in sorted({min(config.rows_per_chunk, config.n - i * config.rows_per_chunk) for i in todo}):
+            for size in sorted({chunk_rows(config, i) for i in todo}):
                 planner.warm_up(size)
         phases["compile"] += time.perf_counter() - clock
         folder = out / "chunks" / variant.name
         folder.mkdir(parents=True, exist_ok=True)
         for i in todo:
-            part = scenarios.slice(i * config.rows_per_chunk, min((i + 1) * config.rows_per_chunk, config.n))
+            first = i * config.rows_per_chunk
+            part = scenarios.slice(first, first + chunk_rows(config, i))
             clock = time.perf_counter()
             plans = planner.plan_batch(part)
             seconds = time.perf_counter() - clock
@@ -358,7 +369,7 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             planned[variant.name]["scenarios"] += len(part)
             planned[variant.name]["seconds"] += seconds
             clock = time.perf_counter()
-            table = chunk_table(part, plans, i * config.rows_per_chunk, config.key())
+            table = chunk_table(part, plans, first, config.key())
             _write_atomic(_chunk_path(out, variant, i), lambda p: pq.write_table(table, p))
             phases["write"] += time.perf_counter() - clock
             if progress:
@@ -377,7 +388,7 @@ def read_variant(out, config: SweepConfig, variant: Variant):
     import pyarrow.parquet as pq
 
     tables = []
-    for i in range(-(-config.n // config.rows_per_chunk)):
+    for i in owned_chunks(config):
         path = _chunk_path(Path(out), variant, i)
         if not path.exists():
             raise ValueError(f"out: chunk {i} of {variant.name} is missing ({path}); run the sweep again to finish it")
@@ -481,7 +492,8 @@ def summary_markdown(summary: dict) -> str:
              f"settings {config['planner'] or 'the defaults'}; {m['date']}, {m['processor']}, {m['cpus']} CPUs, "
              f"{m['processes']} process(es), devices {', '.join(m['devices'])}; " + ", ".join(
                  f"{k} {v}" for k, v in m["versions"].items()) + ".", "",
-             "| variant | planned | no_plan | truncated | a plan found | actions, mean | plan duration mean / p50 / p95 "
+             "| variant | planned | no_plan | truncated | a plan found | actions, mean "
+             "| plan duration mean / p50 / p95 "
              "| planning (this run) |", "|---|---|---|---|---|---|---|---|"]
     for name, v in summary["variants"].items():
         n = v["scenarios"]
@@ -494,8 +506,8 @@ def summary_markdown(summary: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
                                                   for k in PlanBatch.STATUS_NAMES)
                      + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
-    lines += ["", "Time per phase (this process): " + ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
-              + "."]
+    phases = ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
+    lines += ["", f"Time per phase (this process): {phases}."]
     if len(summary["processes"]) > 1:
         lines.append("Planning per process: " + "; ".join(
             f"{p['process']}: {sum(v['scenarios'] for v in p['planned'].values())} scenarios in "
