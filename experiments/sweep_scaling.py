@@ -35,8 +35,8 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _sweep(folder: Path, args, processes: int) -> list[dict]:
-    """The sweep in `processes` processes; each process's record (`nao_plan.sweep.run`)."""
+def _sweep(folder: Path, args, processes: int) -> list[float]:
+    """The sweep in `processes` processes; each process's planning seconds (from the summary)."""
     flags = ["sweep", "--n", str(args.n), "--seed", "0", "--rows-per-chunk", str(args.rows_per_chunk), "--effects",
              args.effects, "--out", str(folder), "--quiet"]
     address = f"localhost:{_free_port()}"
@@ -49,7 +49,8 @@ def _sweep(folder: Path, args, processes: int) -> list[dict]:
         _, err = p.communicate()
         if p.returncode:
             raise SystemExit(f"a sweep process failed:\n{err[-3000:]}")
-    return [json.loads((folder / f"process_{i}.json").read_text()) for i in range(processes)]
+    planning = json.loads((folder / "summary.json").read_text())["variants"]["base"]["planning"]
+    return [planning[str(i)]["seconds"] for i in range(processes)]
 
 
 def main() -> None:
@@ -63,10 +64,9 @@ def main() -> None:
     try:
         rates = {}
         for processes in (1, args.processes):
-            records = _sweep(work / f"p{processes}", args, processes)
-            seconds = max(r["phases"]["plan"] for r in records)
-            rates[processes] = {"scenarios_per_s": args.n / seconds, "plan_seconds": [r["phases"]["plan"]
-                                                                                      for r in records]}
+            plan_seconds = _sweep(work / f"p{processes}", args, processes)
+            seconds = max(plan_seconds)
+            rates[processes] = {"scenarios_per_s": args.n / seconds, "plan_seconds": plan_seconds}
             print(f"{processes} process(es): {args.n / seconds:.0f} scenarios/s (planning seconds per process "
                   f"{', '.join(f'{s:.2f}' for s in rates[processes]['plan_seconds'])})")
     finally:

@@ -181,19 +181,20 @@ def cmd_sweep(args) -> int:
             raise ValueError(f"--coordinator, --process-id: several processes need the coordinator's host:port and "
                              f"this process's index in [0, {args.processes - 1}] (got {args.coordinator!r}, "
                              f"{args.process_id})")
-        jax.distributed.initialize(args.coordinator, num_processes=args.processes, process_id=args.process_id)
+        # A process whose chunks are done waits at exit for the others (JAX's shutdown barrier), for a day at most.
+        jax.distributed.initialize(args.coordinator, num_processes=args.processes, process_id=args.process_id,
+                                   shutdown_timeout_seconds=24 * 3600)
     config = _sweep_config(args)
     sweep.check_memory(config)  # before anything is made
     index, count = jax.process_index(), jax.process_count()
     mine = sum(sweep.chunk_rows(config, i) for i in sweep.owned_chunks(config, index, count)) * len(config.variants())
     with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar:
-        ran = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count)
-    if count > 1:  # the summary reads every process's chunks
-        from jax.experimental import multihost_utils
-
-        multihost_utils.sync_global_devices("nao_plan sweep: every chunk written")
+        phases = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count)
     if index == 0:
-        sweep.report(args.out, config, ran)
+        # The summary reads every process's chunks: a wait on the files, not a collective (Gloo's gives up after
+        # 30 s, and processes finish their shares minutes apart).
+        sweep.wait_for_chunks(args.out, config)
+        sweep.report(args.out, config, phases)
         out = Path(args.out)
         print((out / "summary.md").read_text(), end="")
         print(f"wrote {out}/summary.md, summary.json, sweep.png and chunks/ (Parquet, a file per "

@@ -28,11 +28,12 @@ A configuration file (every key optional; the values shown are the defaults)::
 
 Files under the output folder: `sweep.json` (the configuration; a sweep of another configuration refuses the
 folder), `chunks/<variant>/chunk_<i>.parquet` (one row per scenario: its index, robot, ball, target, the status,
-found, depth and duration where a plan was found, the actions, nodes expanded, falls), `process_<i>.json` (each
-process's phases, planning and devices), `summary.md` and `summary.json` (per variant: outcomes, depths, durations,
-success and plan length by the robot's distance from the ball and by its angle around the ball; the time per
-phase of every process, the machine, devices, versions and seed), `sweep.png` (success and plan length against
-that distance and that angle, 0 where the robot stands behind the ball on the kick line).
+found, depth and duration where a plan was found, the actions, nodes expanded, falls; in its metadata the process
+that planned it, on which devices, in how many seconds), `summary.md` and `summary.json` (per variant: outcomes,
+depths, durations, success and plan length by the robot's distance from the ball and by its angle around the ball,
+the planning per process; the summarising process's time per phase, the machine, devices, versions and seed),
+`sweep.png` (success and plan length against that distance and that angle, 0 where the robot stands behind the ball
+on the kick line).
 """
 
 from __future__ import annotations
@@ -265,8 +266,8 @@ def check_memory(config: SweepConfig) -> None:
                          f"{host / 2 ** 30:.1f} GiB; sweep fewer at a time (other seeds for the rest)")
 
 
-def chunk_table(scenarios, plans: PlanBatch, first: int, key: str):
-    """One chunk's rows as an Arrow table (the sweep's key in its metadata)."""
+def chunk_table(scenarios, plans: PlanBatch, first: int, key: str, planned: dict):
+    """One chunk's rows as an Arrow table; its metadata: the sweep's key and `planned` (process, devices, seconds)."""
     import pyarrow as pa
 
     found = plans.found
@@ -287,7 +288,8 @@ def chunk_table(scenarios, plans: PlanBatch, first: int, key: str):
     columns["actions"] = pa.ListArray.from_arrays(pa.array(offsets), names)
     columns["nodes_expanded"] = plans.nodes_expanded.astype(np.int32)
     columns["falls"] = plans.falls.astype(np.int32)
-    return pa.table(columns).replace_schema_metadata({"nao_plan.sweep": key, "format": str(FORMAT)})
+    return pa.table(columns).replace_schema_metadata({"nao_plan.sweep": key, "format": str(FORMAT),
+                                                      "planned": json.dumps(planned)})
 
 
 def _write_atomic(path: Path, write) -> None:
@@ -329,8 +331,9 @@ def prepare(config: SweepConfig, out: Path) -> None:
 
 def run(config: SweepConfig, out, progress=None, process_index: int = 0, process_count: int = 1) -> dict:
     """Plans every variant's chunks that this process owns (chunk i where i % process_count == process_index) and
-    are not written yet, writing each as it finishes; returns the phases' seconds and the planning time.
-    `progress(scenarios)` is told of each chunk done, skipped chunks included."""
+    are not written yet, writing each as it finishes (with the process, its devices and the planning seconds in the
+    file's metadata); returns this process's seconds per phase.  `progress(scenarios)` is told of each chunk done,
+    skipped chunks included."""
     import pyarrow.parquet as pq
 
     out = Path(out)
@@ -342,13 +345,12 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
                                  target_distance=config.target_distance)
     phases["scenarios"] = time.perf_counter() - start
     mine = owned_chunks(config, process_index, process_count)
-    planned = {}
+    devices = [str(d) for d in jax.local_devices()]
     for variant in config.variants():
         todo = [i for i in mine if not _chunk_path(out, variant, i).exists()]
         for i in set(mine) - set(todo):
             if progress:
                 progress(chunk_rows(config, i))
-        planned[variant.name] = {"chunks": len(todo), "scenarios": 0, "seconds": 0.0}
         if not todo:
             continue
         clock = time.perf_counter()
@@ -366,19 +368,22 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             plans = planner.plan_batch(part)
             seconds = time.perf_counter() - clock
             phases["plan"] += seconds
-            planned[variant.name]["scenarios"] += len(part)
-            planned[variant.name]["seconds"] += seconds
             clock = time.perf_counter()
-            table = chunk_table(part, plans, first, config.key())
+            table = chunk_table(part, plans, first, config.key(),
+                                {"process": process_index, "devices": devices, "seconds": seconds})
             _write_atomic(_chunk_path(out, variant, i), lambda p: pq.write_table(table, p))
             phases["write"] += time.perf_counter() - clock
             if progress:
                 progress(len(part))
-    record = {"process": process_index, "processes": process_count, "phases": phases, "planned": planned,
-              "devices": [str(d) for d in jax.local_devices()]}
-    # Each process's own record: the summary gives every process's phases and planning.
-    _write_atomic(out / f"process_{process_index}.json", lambda p: p.write_text(json.dumps(record, indent=1) + "\n"))
-    return record
+    return phases
+
+
+def wait_for_chunks(out, config: SweepConfig, poll_s: float = 1.0) -> None:
+    """Returns once every chunk of every variant is written (by whichever process): the summarising process's wait
+    for the others.  A process that dies ends the others through `jax.distributed`'s heartbeats."""
+    paths = [_chunk_path(Path(out), v, i) for v in config.variants() for i in owned_chunks(config)]
+    while not all(p.exists() for p in paths):
+        time.sleep(poll_s)
 
 
 def read_variant(out, config: SweepConfig, variant: Variant):
@@ -457,9 +462,24 @@ def machine() -> dict:
             "date": time.strftime("%Y-%m-%d %H:%M:%S")}
 
 
-def report(out, config: SweepConfig, ran: dict) -> dict:
-    """summary.json, summary.md and sweep.png from every variant's chunks; `ran`: what `run` returned in this
-    process (its phases and planning; every process's record is read from its file)."""
+def _planning(out, config: SweepConfig, variant: Variant) -> dict:
+    """Per process: the chunks, scenarios and planning seconds of a variant, from its chunks' metadata."""
+    import pyarrow.parquet as pq
+
+    processes = {}
+    for i in owned_chunks(config):
+        planned = json.loads(pq.read_schema(_chunk_path(Path(out), variant, i)).metadata[b"planned"])
+        p = processes.setdefault(str(planned["process"]), {"chunks": 0, "scenarios": 0, "seconds": 0.0,
+                                                          "devices": planned["devices"]})
+        p["chunks"] += 1
+        p["scenarios"] += chunk_rows(config, i)
+        p["seconds"] += planned["seconds"]
+    return processes
+
+
+def report(out, config: SweepConfig, phases: dict) -> dict:
+    """summary.json, summary.md and sweep.png from every variant's chunks; `phases`: what `run` returned in this
+    process."""
     from nao_plan.plotting import plot_sweep
 
     out = Path(out)
@@ -468,13 +488,10 @@ def report(out, config: SweepConfig, ran: dict) -> dict:
     for variant in config.variants():
         variants[variant.name] = summarise(read_variant(out, config, variant), config,
                                            config.planner_config(variant).depth)
-        done = ran["planned"].get(variant.name, {})
-        if done.get("scenarios"):
-            variants[variant.name]["planning"] = {**done, "scenarios_per_s": done["scenarios"] / done["seconds"]}
-    phases = dict(ran["phases"], summary=time.perf_counter() - clock)
-    processes = [json.loads((out / f"process_{i}.json").read_text()) for i in range(ran["processes"])]
+        variants[variant.name]["planning"] = _planning(out, config, variant)
+    phases = dict(phases, summary=time.perf_counter() - clock)
     summary = {"config": config.to_dict(), "key": config.key(), "machine": machine(), "phases_s": phases,
-               "processes": processes, "variants": variants}
+               "variants": variants}
     plot_sweep(out / "sweep.png", variants, f"{config.n} scenarios (seed {config.seed}), {config.model} model")
     summary["phases_s"]["summary"] = time.perf_counter() - clock
     _write_atomic(out / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=1) + "\n"))
@@ -494,22 +511,18 @@ def summary_markdown(summary: dict) -> str:
                  f"{k} {v}" for k, v in m["versions"].items()) + ".", "",
              "| variant | planned | no_plan | truncated | a plan found | actions, mean "
              "| plan duration mean / p50 / p95 "
-             "| planning (this run) |", "|---|---|---|---|---|---|---|---|"]
+             "| planning: scenarios/s, per process |", "|---|---|---|---|---|---|---|---|"]
     for name, v in summary["variants"].items():
         n = v["scenarios"]
         hist = np.array(v["depth_histogram"])
         mean_actions = f"{(hist * np.arange(len(hist))).sum() / hist.sum():.2f}" if hist.sum() else "-"
         d = v["duration_s"]
         durations = f"{d['mean']:.2f} / {d['p50']:.2f} / {d['p95']:.2f} s" if d else "-"
-        p = v.get("planning")
-        rate = f"{p['scenarios']} in {p['seconds']:.2f} s ({p['scenarios_per_s']:.3g}/s)" if p else "resumed: none"
+        rate = "; ".join(f"{p['scenarios'] / p['seconds']:.3g} (process {i}: {p['scenarios']} in {p['seconds']:.2f} s)"
+                         for i, p in v["planning"].items())
         lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
                                                   for k in PlanBatch.STATUS_NAMES)
                      + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
     phases = ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
-    lines += ["", f"Time per phase (this process): {phases}."]
-    if len(summary["processes"]) > 1:
-        lines.append("Planning per process: " + "; ".join(
-            f"{p['process']}: {sum(v['scenarios'] for v in p['planned'].values())} scenarios in "
-            f"{p['phases']['plan']:.2f} s on {', '.join(p['devices'])}" for p in summary["processes"]) + ".")
+    lines += ["", f"Time per phase (the summarising process, this run): {phases}."]
     return "\n".join(lines) + "\n"

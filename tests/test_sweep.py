@@ -143,13 +143,12 @@ def test_an_interrupted_sweep_resumes_to_the_uninterrupted_ones_results(tmp_path
         sweep.run(config, cut, progress=stop_after_two)
     assert len(list((cut / "chunks" / "base").glob("*.parquet"))) == 2
     (cut / "chunks" / "base" / ".chunk_000002.parquet.99.part").write_bytes(b"PAR1 half a file")
-    resumed = sweep.run(config, cut)
-    assert resumed["planned"]["base"]["chunks"] == 4
-    sweep.report(cut, config, resumed)
+    planned = []
+    sweep.report(cut, config, sweep.run(config, cut, progress=planned.append))
+    assert planned == [8] * 6  # two skipped, four planned
     assert _rows(cut, "base") == _rows(whole, "base")
     a, b = (json.loads((d / "summary.json").read_text())["variants"]["base"] for d in (whole, cut))
-    for figures in (a, b):
-        figures.pop("planning")
+    assert a.pop("planning")["0"]["chunks"] == b.pop("planning")["0"]["chunks"] == 6
     assert a == b
 
 
@@ -160,9 +159,9 @@ def _free_port() -> int:
 
 
 def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
-    """`--processes 2` on this host through `jax.distributed` (CPU, Gloo): each process plans every other chunk on
-    its own devices and writes its own files; process 0 summarises after all are written.  Rows and figures equal
-    one process's."""
+    """`--processes 2` on this host through `jax.distributed`: each process plans every other chunk on its own
+    devices and writes its own files; process 0 summarises once all are written.  Rows and figures equal one
+    process's; the chunks' metadata say which process planned them."""
     config = _config(tmp_path)
     one, two = tmp_path / "one", tmp_path / "two"
     assert cli.main(["sweep", str(config), "--out", str(one), "--quiet"]) == 0
@@ -173,12 +172,12 @@ def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
-    # Process 0 alone summarises (Gloo, JAX's CPU collectives, prints its connections on both).
-    assert "| actions-paper |" in outputs[0][0] and "| actions-paper |" not in outputs[1][0]
+    assert "| actions-paper |" in outputs[0][0] and outputs[1][0] == ""  # process 0 alone summarises
     for variant in ("actions-paper", "actions-paper_left"):
         assert _rows(two, variant) == _rows(one, variant)
     a, b = (json.loads((d / "summary.json").read_text()) for d in (one, two))
     assert b["machine"]["processes"] == 2
     for name in a["variants"]:
-        a["variants"][name].pop("planning", None), b["variants"][name].pop("planning", None)
+        assert {p: v["chunks"] for p, v in b["variants"][name].pop("planning").items()} == {"0": 2, "1": 1}
+        assert a["variants"][name].pop("planning")["0"]["chunks"] == 3
     assert a["variants"] == b["variants"]
