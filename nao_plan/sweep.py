@@ -82,6 +82,11 @@ def _pair(name: str, value) -> tuple[float, float]:
     return float(value[0]), float(value[1])
 
 
+def _check_effects(name: str, value) -> None:
+    if not isinstance(value, str) or not (value in TABLES or Path(value).is_file()):
+        _fail(name, f"one of {TABLES} or an effect table's JSON file", value)
+
+
 @dataclasses.dataclass(frozen=True)
 class Variant:
     """One combination of the grid: its name (a folder name) and the settings it changes."""
@@ -118,13 +123,18 @@ class SweepConfig:
             _fail("model", f"one of {MODELS}", self.model)
         if self.engine not in ENGINES:
             _fail("engine", f"one of {ENGINES}", self.engine)
-        if not isinstance(self.effects, str) or not (self.effects in TABLES or Path(self.effects).is_file()):
-            _fail("effects", f"one of {TABLES} or an effect table's JSON file", self.effects)
+        _check_effects("effects", self.effects)
+        for key, _ in self.planner:
+            if key not in PLANNER_KEYS:
+                _fail(f"planner.{key}", f"a key of {PLANNER_KEYS}", key)
         for key, values in self.grid:
             if key not in GRID_KEYS:
                 _fail(f"grid.{key}", f"a key of {GRID_KEYS}", key)
             if not (isinstance(values, tuple) and values and len(set(map(repr, values))) == len(values)):
                 _fail(f"grid.{key}", "a list of distinct values", values)
+            if key == "effects":
+                for value in values:
+                    _check_effects("grid.effects", value)
         for variant in self.variants():  # every combination must make a planner configuration
             self.planner_config(variant)
 
