@@ -34,6 +34,10 @@ depths, durations, success and plan length by the robot's distance from the ball
 the planning per process; the summarising process's time per phase, the machine, devices, versions and seed),
 `sweep.png` (success and plan length against that distance and that angle, 0 where the robot stands behind the ball
 on the kick line).
+
+A chunk's rows depend on the chunk and on the devices that share it: among plans of equal time the search keeps
+the first in its pool's order, and a process's devices split each chunk.  A sweep resumed, or spread over
+processes, with as many devices per process gives the rows of one uninterrupted process.
 """
 
 from __future__ import annotations

@@ -164,14 +164,17 @@ def _free_port() -> int:
 def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
     """`--processes 2` on this host through `jax.distributed`: each process plans every other chunk on its own
     devices and writes its own files; process 0 summarises once all are written.  Rows and figures equal one
-    process's; the chunks' metadata say which process planned them."""
+    process's with as many devices (both run as `nao-plan`, a JAX device per core: the devices split a chunk, and
+    among plans of equal time the search keeps the first in its pool's order); the chunks' metadata say which
+    process planned them."""
     config = _config(tmp_path)
     one, two = tmp_path / "one", tmp_path / "two"
-    assert cli.main(["sweep", str(config), "--out", str(one), "--quiet"]) == 0
     address = f"localhost:{_free_port()}"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    procs = [subprocess.Popen([sys.executable, "-m", "nao_plan.cli", "sweep", str(config), "--out", str(two), "--quiet",
-                               "--processes", "2", "--process-id", str(i), "--coordinator", address],
+    command = [sys.executable, "-m", "nao_plan.cli", "sweep", str(config), "--quiet", "--out"]
+    single = subprocess.run(command + [str(one)], env=env, capture_output=True, text=True, timeout=600)
+    assert single.returncode == 0, single.stderr[-2000:]
+    procs = [subprocess.Popen(command + [str(two), "--processes", "2", "--process-id", str(i), "--coordinator", address],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
