@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from nao_plan import ACTION_SETS
-from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
+from nao_plan.effects import DEFAULT_TABLE, EffectModel, table_or_file
 from nao_plan.planner import Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
@@ -85,11 +85,7 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
 
 
 def _effects(args) -> EffectModel:
-    if args.effects in TABLES:
-        return named_table(args.effects)
-    if not Path(args.effects).is_file():
-        raise ValueError(f"--effects: must be one of {TABLES} or an effect table's JSON file (got {args.effects!r})")
-    return EffectModel.load(args.effects)
+    return table_or_file(args.effects, "--effects")
 
 
 def _planner(args, table_config: PlannerConfig = PlannerConfig()):

@@ -472,6 +472,15 @@ def named_table(name: str) -> EffectModel:
     return EffectModel.load(TABLES_DIR / f"{name}.json")
 
 
+def table_or_file(value, field: str = "effects") -> EffectModel:
+    """The table named `value` (`TABLES`) or the one in the JSON file at `value`; `field` names it in the error."""
+    if isinstance(value, str) and value in TABLES:
+        return named_table(value)
+    if not (isinstance(value, str) and Path(value).is_file()):
+        raise ValueError(f"{field}: must be one of {TABLES} or an effect table's JSON file (got {value!r})")
+    return EffectModel.load(value)
+
+
 def effect_table(effects) -> EffectModel:
     """An `EffectModel` as given, a named table by its name (`TABLES`), or the default (None)."""
     if effects is None:

@@ -56,7 +56,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from nao_plan.effects import DEFAULT_TABLE, TABLES, EffectModel, named_table
+from nao_plan.effects import DEFAULT_TABLE, table_or_file
 from nao_plan.planner import PlanBatch, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import random_scenarios
@@ -87,8 +87,7 @@ def _pair(name: str, value) -> tuple[float, float]:
 
 
 def _check_effects(name: str, value) -> None:
-    if not isinstance(value, str) or not (value in TABLES or Path(value).is_file()):
-        _fail(name, f"one of {TABLES} or an effect table's JSON file", value)
+    table_or_file(value, name)  # raises, naming the field, on anything but a named table or a table's file
 
 
 @dataclasses.dataclass(frozen=True)
@@ -254,18 +253,14 @@ def _label(value) -> str:
     return "".join(c if c.isalnum() or c in "._" else "_" for c in text)
 
 
-def _effects(name: str) -> EffectModel:
-    return named_table(name) if name in TABLES else EffectModel.load(name)
-
-
 def make_planner(config: SweepConfig, variant: Variant):
     """The variant's planner: the table `Planner`, or the physics one (`nao_plan.envs`)."""
     planner_config = config.planner_config(variant)
     if config.model == "physics":
         from nao_plan.envs.nao.physics_planner import PhysicsPlanner
 
-        return PhysicsPlanner(planner_config, engine=config.engine, effects=_effects(variant.effects))
-    return Planner(_effects(variant.effects), planner_config)
+        return PhysicsPlanner(planner_config, engine=config.engine, effects=table_or_file(variant.effects))
+    return Planner(table_or_file(variant.effects), planner_config)
 
 
 def check_memory(config: SweepConfig) -> None:
