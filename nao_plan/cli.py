@@ -142,8 +142,8 @@ def cmd_plan(args) -> int:
 
 
 # The flags that say what to sweep: a configuration file says it instead, so none of them may come with one.
-SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--chunk", "--depth", "--actions", "--schema", "--capacity",
-               "--pool", "--effects", "--model", "--engine")
+SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--chunk", "--depth", "--actions", "--schema",
+               "--capacity", "--pool", "--effects", "--model", "--engine")
 
 
 def _sweep_config(args):
@@ -160,7 +160,8 @@ def _sweep_config(args):
     planner.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
                     if getattr(args, k) is not None})
     return SweepConfig(n=args.n, seed=args.seed, effects=args.effects, model=args.model, engine=args.engine,
-                       rows_per_chunk=args.rows_per_chunk, planner=tuple(sorted(planner.items())))
+                       rows_per_chunk=args.rows_per_chunk, physics_sample=args.physics_sample,
+                       planner=tuple(sorted(planner.items())))
 
 
 def cmd_sweep(args) -> int:
@@ -184,8 +185,11 @@ def cmd_sweep(args) -> int:
     sweep.check_memory(config)  # before anything is made
     index, count = jax.process_index(), jax.process_count()
     mine = sum(sweep.chunk_rows(config, i) for i in sweep.owned_chunks(config, index, count)) * len(config.variants())
-    with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar:
-        phases = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count)
+    runs = config.physics_sample * len(config.variants()) if 0 in sweep.owned_chunks(config, index, count) else 0
+    with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar, \
+            tqdm(total=runs, unit="run", desc="physics", disable=args.quiet or not runs, file=sys.stderr) as runs_bar:
+        phases = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count,
+                           physics_progress=runs_bar.update)
     if index == 0:
         # The summary reads every process's chunks: a wait on the files, not a collective (Gloo's gives up after
         # 30 s, and processes finish their shares minutes apart).
@@ -450,6 +454,9 @@ def parser() -> argparse.ArgumentParser:
                    "sweep.png go; a folder of the same sweep is resumed (default nao-plan-out/sweep)")
     s.add_argument("--rows-per-chunk", type=int, default=65_536, help="scenarios per chunk file, in [1, 2**22] "
                    "(default 65536)")
+    s.add_argument("--physics-sample", type=int, default=0, help="the first scenarios (the sweep's are random: a "
+                   "uniform sample) whose plans each variant runs in MuJoCo's C engine with the monitor, in [0, the "
+                   "first chunk's rows] (default 0)")
     s.add_argument("--chunk", type=int, help=f"scenarios per device and compiled call, in [1, 2**20] (default "
                    f"{PlannerConfig.chunk})")
     s.add_argument("--processes", type=int, default=1, help="processes of a jax.distributed run, each planning "
@@ -466,7 +473,7 @@ def parser() -> argparse.ArgumentParser:
                    help="where trajectory.json (time, torso, ball, the scene's qpos per 20 ms tick; the plans) and "
                    "execution.png go (default nao-plan-out/execute)")
     e.add_argument("--video", action="store_true", help="also render execution.gif (MuJoCo's off-screen renderer: "
-                   "needs OpenGL, e.g. MUJOCO_GL=egl)")
+                   "needs OpenGL; without a display MUJOCO_GL defaults to egl, which Mesa's libEGL serves on a CPU)")
     _common(e, executes=True)
     e.set_defaults(run=cmd_execute)
     c = sub.add_parser("calibrate", help="calibrate an effect table in physics: every primitive after every "
@@ -535,11 +542,21 @@ def _use_cpu_cores() -> None:
         pass
 
 
+def _headless_rendering() -> None:
+    """Where MUJOCO_GL is unset on a Linux host without a display, MuJoCo's default (GLFW) needs a window it cannot
+    open: ask for EGL instead, which renders off-screen on a GPU's driver or Mesa's software one.  MuJoCo reads
+    the variable when it is first imported, so this runs before any command imports it."""
+    if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def main(argv=None) -> int:
     argv = _join_points(list(sys.argv[1:] if argv is None else argv))
     args = parser().parse_args(argv)
     args.argv = argv  # what was given, for commands that refuse flags beside a file
     _use_cpu_cores()
+    _headless_rendering()
     try:
         return args.run(args)
     except (ValueError, OSError) as err:

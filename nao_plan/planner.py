@@ -58,7 +58,8 @@ class PlannerConfig:
     graphplan_bound: bool = True
     table_bound: bool = True  # the tabulated cost-to-go (`nao_plan.layered.cost_to_go`); see `nao_plan.SearchOptions`
     dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
-    chunk: int = 1024  # scenarios per device and compiled call when planning a batch
+    # scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device
+    chunk: int = 1024
 
     def __post_init__(self):
         def integer(name, lo, hi):
@@ -287,13 +288,16 @@ class Planner:
                                previous=jnp.full(len(batch.robot), previous, jnp.int32))
 
     def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
-        """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: on every device
-        a chunk of a power of two (at most `chunk`), so that few shapes compile; the second pass's chunk is
-        `SECOND_PASS_CHUNK`.  A single scenario: one scenario on the first device."""
+        """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: the batch is cut
+        into chunks of a power of two (at most `chunk`, so that few shapes compile; the second pass's are
+        `SECOND_PASS_CHUNK`), one on each device per call.  The chunk's size does not depend on the devices, so
+        neither does any answer: a chunk is searched by the same program with the same neighbours in its pool
+        on one device or many (among plans of equal time the search keeps the first in the pool's order, and
+        that order's arithmetic is the program's).  A batch of fewer than `chunk` scenarios therefore runs on one
+        device.  A single scenario: one scenario on the first device."""
         if batch_size == 1:
             return self._single, 1
-        per_device = -(-batch_size // len(self.devices))
-        chunk = min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (per_device - 1).bit_length())
+        chunk = min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (batch_size - 1).bit_length())
         return self._batched[pool], chunk * len(self.devices)
 
     def memory_estimate(self, slots: int) -> int:

@@ -9,6 +9,7 @@ A configuration file (every key optional; the values shown are the defaults)::
     model = "table"          # 'table' or 'physics' (every layer rolled out in physics: nao_plan.envs)
     engine = "c"             # the physics model's rollouts: 'c' or 'mjx'
     rows_per_chunk = 65536   # scenarios per chunk file
+    physics_sample = 0       # the first scenarios (a uniform sample) whose plans each variant runs in physics
 
     [scenarios]              # nao_plan.random_scenarios
     n = 10000
@@ -33,11 +34,13 @@ that planned it, on which devices, in how many seconds), `summary.md` and `summa
 depths, durations, success and plan length by the robot's distance from the ball and by its angle around the ball,
 the planning per process; the summarising process's time per phase, the machine, devices, versions and seed),
 `sweep.png` (success and plan length against that distance and that angle, 0 where the robot stands behind the ball
-on the kick line).
+on the kick line), and with a physics sample `physics/<variant>.parquet` (per run: the plan's status and duration,
+the outcome in MuJoCo's C engine with the monitor, whether the kick sent the ball to the target, the time to the
+kick, the re-plans) and its figures in the summary.
 
-A chunk's rows depend on the chunk and on the devices that share it: among plans of equal time the search keeps
-the first in its pool's order, and a process's devices split each chunk.  A sweep resumed, or spread over
-processes, with as many devices per process gives the rows of one uninterrupted process.
+A chunk's rows depend on its scenarios and the configuration alone, not on the devices or processes that plan it
+(the planner cuts a batch into chunks of a size that is the same on one device or many, `Planner._call`): a sweep
+resumed, or spread over processes and devices, gives the rows of one uninterrupted process.
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ ENGINES = ("c", "mjx")
 MEMORY_SHARE = 0.5  # of the host's memory, for the scenarios and a chunk's plans (the search takes its own share)
 BINS = 8  # distance and angle bins of the summary
 SCENARIO_KEYS = ("n", "seed", "robot_distance", "target_distance")
-TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "scenarios", "planner", "grid")
+TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "scenarios", "planner", "grid")
 PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
 TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
 GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k != "tolerances") + tuple(
@@ -111,6 +114,9 @@ class SweepConfig:
     model: str = "table"
     engine: str = "c"
     rows_per_chunk: int = 65_536  # scenarios per chunk file
+    # scenarios of each variant whose plans run in MuJoCo's C engine with the monitor: the sweep's first ones (its
+    # scenarios are drawn at random, so these are a uniform sample), all in the first chunk
+    physics_sample: int = 0
     planner: tuple[tuple[str, object], ...] = ()  # PlannerConfig fields over the model's defaults
     grid: tuple[tuple[str, tuple], ...] = ()  # (key of GRID_KEYS, its values)
 
@@ -120,6 +126,11 @@ class SweepConfig:
             v = getattr(self, name.split(".")[-1])
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 _fail(name, f"an integer in [{lo}, {hi}]", v)
+        first_chunk = min(self.n, self.rows_per_chunk)
+        if not (isinstance(self.physics_sample, (int, np.integer)) and not isinstance(self.physics_sample, bool)
+                and 0 <= self.physics_sample <= first_chunk):
+            _fail("physics_sample", f"an integer in [0, {first_chunk}] (at most the first chunk's scenarios)",
+                  self.physics_sample)
         object.__setattr__(self, "robot_distance", _pair("scenarios.robot_distance", self.robot_distance))
         object.__setattr__(self, "target_distance", _pair("scenarios.target_distance", self.target_distance))
         if self.model not in MODELS:
@@ -163,7 +174,7 @@ class SweepConfig:
         for k, v in grid.items():
             if not isinstance(v, list):
                 _fail(f"grid.{k}", "a list of values", v)
-        top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk") if k in data}
+        top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample") if k in data}
         return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
                    planner=tuple(sorted((k, _frozen(v)) for k, v in planner.items())),
                    grid=tuple((k, tuple(_frozen(x) for x in v)) for k, v in grid.items()))
@@ -180,7 +191,7 @@ class SweepConfig:
     def to_dict(self) -> dict:
         """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
         return {"effects": self.effects, "model": self.model, "engine": self.engine,
-                "rows_per_chunk": self.rows_per_chunk,
+                "rows_per_chunk": self.rows_per_chunk, "physics_sample": self.physics_sample,
                 "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
                               "target_distance": list(self.target_distance)},
                 "planner": {k: _plain(v) for k, v in self.planner},
@@ -338,17 +349,20 @@ def prepare(config: SweepConfig, out: Path) -> None:
     _write_atomic(record, lambda p: p.write_text(json.dumps(mine, indent=1) + "\n"))
 
 
-def run(config: SweepConfig, out, progress=None, process_index: int = 0, process_count: int = 1) -> dict:
+def run(config: SweepConfig, out, progress=None, process_index: int = 0, process_count: int = 1,
+        physics_progress=None) -> dict:
     """Plans every variant's chunks that this process owns (chunk i where i % process_count == process_index) and
     are not written yet, writing each as it finishes (with the process, its devices and the planning seconds in the
-    file's metadata); returns this process's seconds per phase.  `progress(scenarios)` is told of each chunk done,
-    skipped chunks included."""
+    file's metadata), and, in the process that owns the first chunk, runs each variant's physics sample
+    (`physics_checks`, written to physics/<variant>.parquet) unless written; returns this process's seconds per
+    phase.  `progress(scenarios)` is told of each chunk done, skipped chunks included; `physics_progress(1)` of
+    each run in physics."""
     import pyarrow.parquet as pq
 
     out = Path(out)
     check_memory(config)
     prepare(config, out)
-    phases = {"scenarios": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0}
+    phases = {"scenarios": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0, "physics": 0.0}
     start = time.perf_counter()
     scenarios = random_scenarios(jax.random.key(config.seed), config.n, robot_distance=config.robot_distance,
                                  target_distance=config.target_distance)
@@ -360,7 +374,8 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
         for i in set(mine) - set(todo):
             if progress:
                 progress(chunk_rows(config, i))
-        if not todo:
+        sample = config.physics_sample if 0 in mine and not _physics_path(out, variant).exists() else 0
+        if not todo and not sample:
             continue
         clock = time.perf_counter()
         planner = make_planner(config, variant)
@@ -370,6 +385,7 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
         phases["compile"] += time.perf_counter() - clock
         folder = out / "chunks" / variant.name
         folder.mkdir(parents=True, exist_ok=True)
+        first_plans = None  # the first chunk's plans, where this process plans it now
         for i in todo:
             first = i * config.rows_per_chunk
             part = scenarios.slice(first, first + chunk_rows(config, i))
@@ -377,6 +393,7 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             plans = planner.plan_batch(part)
             seconds = time.perf_counter() - clock
             phases["plan"] += seconds
+            first_plans = plans if i == 0 else first_plans
             clock = time.perf_counter()
             table = chunk_table(part, plans, first, config.key(),
                                 {"process": process_index, "devices": devices, "seconds": seconds})
@@ -384,13 +401,57 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             phases["write"] += time.perf_counter() - clock
             if progress:
                 progress(len(part))
+        if sample:
+            clock = time.perf_counter()
+            # The first chunk's plans again where it was written before (a resumed sweep): a chunk's plans depend
+            # on its scenarios alone, so these are its rows' plans.
+            part = scenarios.slice(0, chunk_rows(config, 0))
+            plans = first_plans if first_plans is not None else planner.plan_batch(part)
+            table = physics_checks(part.slice(0, sample), plans, planner, config.key(), physics_progress)
+            _physics_path(out, variant).parent.mkdir(parents=True, exist_ok=True)
+            _write_atomic(_physics_path(out, variant), lambda p: pq.write_table(table, p))
+            phases["physics"] += time.perf_counter() - clock
     return phases
+
+
+def _physics_path(out: Path, variant: Variant) -> Path:
+    return out / "physics" / f"{variant.name}.parquet"
+
+
+def physics_checks(scenarios, plans: PlanBatch, planner, key: str, progress=None, threads: int | None = None):
+    """The plan of each of `scenarios` (the first rows of `plans`) run in MuJoCo's C engine with the monitor, which re-plans with `planner` where the world drifts
+    from the plan (`nao_plan.envs.execute`), as an Arrow table of one row per scenario (its metadata: the sweep's
+    key).  The runs go on `threads` threads (default one per core): MuJoCo steps and XLA runs without the GIL.
+    `progress(1)` is told of each run done."""
+    import concurrent.futures
+
+    import pyarrow as pa
+
+    from nao_plan.envs import execute
+
+    def one(i: int):
+        run = execute(scenarios[i], plan=plans[i], planner=planner)
+        if progress:
+            progress(1)
+        return run
+
+    with concurrent.futures.ThreadPoolExecutor(threads or os.cpu_count() or 1) as pool:
+        runs = list(pool.map(one, range(len(scenarios))))
+    n = len(runs)
+    finite = lambda v: v if math.isfinite(v) else None
+    columns = {"index": np.arange(n, dtype=np.int64), "status": np.asarray(plans.STATUS_NAMES)[plans.status[:n]],
+               "outcome": [r.outcome for r in runs], "kicked_to_target": [r.kicked_to_target for r in runs],
+               "time_to_kick": pa.array([finite(r.time_to_kick) for r in runs], pa.float32()),
+               "planned_duration": pa.array(plans.duration[:n].astype(np.float32), mask=~plans.found[:n]),
+               "replans": np.array([r.replans for r in runs], np.int32)}
+    return pa.table(columns).replace_schema_metadata({"nao_plan.sweep": key, "format": str(FORMAT)})
 
 
 def wait_for_chunks(out, config: SweepConfig, poll_s: float = 1.0) -> None:
     """Returns once every chunk of every variant is written (by whichever process): the summarising process's wait
     for the others.  A process that dies ends the others through `jax.distributed`'s heartbeats."""
     paths = [_chunk_path(Path(out), v, i) for v in config.variants() for i in owned_chunks(config)]
+    paths += [_physics_path(Path(out), v) for v in config.variants() if config.physics_sample]
     while not all(p.exists() for p in paths):
         time.sleep(poll_s)
 
@@ -457,6 +518,30 @@ def summarise(table, config: SweepConfig, depth_limit: int) -> dict:
     }
 
 
+def summarise_physics(out, config: SweepConfig, variant: Variant) -> dict:
+    """A variant's physics sample: its outcomes, and how often the kick sent the ball to the target, among all its
+    runs and among those with a plan."""
+    import pyarrow.parquet as pq
+
+    from nao_plan.envs.nao.execute import OUTCOMES
+
+    path = _physics_path(Path(out), variant)
+    if not path.exists():
+        raise ValueError(f"out: the physics sample of {variant.name} is missing ({path}); run the sweep again")
+    table = pq.read_table(path)
+    if (table.schema.metadata or {}).get(b"nao_plan.sweep") != config.key().encode():
+        raise ValueError(f"out: {path} belongs to another sweep")
+    outcome = np.asarray(table.column("outcome").to_pylist())
+    scored = (outcome == "scored") & table.column("kicked_to_target").to_numpy(zero_copy_only=False)
+    planned = np.asarray(table.column("status").to_pylist()) != "no_plan"
+    planned &= table.column("planned_duration").is_valid().to_numpy(zero_copy_only=False)
+    return {"runs": len(outcome), "outcomes": {o: int((outcome == o).sum()) for o in OUTCOMES},
+            "kicked_to_target_rate": float(scored.mean()),
+            "with_a_plan": int(planned.sum()),
+            "kicked_to_target_rate_with_a_plan": float(scored[planned].mean()) if planned.any() else None,
+            "replans_mean": float(table.column("replans").to_numpy().mean())}
+
+
 def machine() -> dict:
     import jaxlib
     import mujoco
@@ -498,6 +583,8 @@ def report(out, config: SweepConfig, phases: dict) -> dict:
         variants[variant.name] = summarise(read_variant(out, config, variant), config,
                                            config.planner_config(variant).depth)
         variants[variant.name]["planning"] = _planning(out, config, variant)
+        if config.physics_sample:
+            variants[variant.name]["physics"] = summarise_physics(out, config, variant)
     phases = dict(phases, summary=time.perf_counter() - clock)
     summary = {"config": config.to_dict(), "key": config.key(), "machine": machine(), "phases_s": phases,
                "variants": variants}
@@ -532,6 +619,18 @@ def summary_markdown(summary: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
                                                   for k in PlanBatch.STATUS_NAMES)
                      + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
+    if config.get("physics_sample"):
+        lines += ["", f"Physics checks: each variant's plans of the first {config['physics_sample']} scenarios run in "
+                  "MuJoCo's C engine with the monitor (re-planning where the world drifts from the plan).", "",
+                  "| variant | kicked to the target | of those with a plan | outcomes | re-plans per run |",
+                  "|---|---|---|---|---|"]
+        for name, v in summary["variants"].items():
+            ph = v["physics"]
+            with_plan = ph["kicked_to_target_rate_with_a_plan"]
+            outcomes = ", ".join(f"{o} {c}" for o, c in ph["outcomes"].items() if c)
+            lines.append(f"| {name} | {ph['kicked_to_target_rate']:.1%} of {ph['runs']} | "
+                         + (f"{with_plan:.1%} of {ph['with_a_plan']}" if with_plan is not None else "-")
+                         + f" | {outcomes} | {ph['replans_mean']:.2f} |")
     phases = ", ".join(f"{k} {v:.2f} s" for k, v in summary["phases_s"].items())
     lines += ["", f"Time per phase (the summarising process, this run): {phases}."]
     return "\n".join(lines) + "\n"

@@ -121,6 +121,7 @@ def test_warm_up_compiles_every_pass():
 
 _TWO_DEVICES = """
 import sys
+import jax
 import numpy as np
 import nao_plan
 sys.path.insert(0, sys.argv[2])
@@ -130,19 +131,30 @@ planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(depth=6, capacity=
 assert len(planner.devices) == 2, planner.devices
 plans = planner.plan(near_ball_scenarios(81, 128))
 np.savez(sys.argv[1], status=plans.status, actions=plans.actions, duration=plans.duration, poses=plans.poses)
+# A tight shared pool (its cuts re-planned in the second pass) and a batch that is no multiple of the chunks: every
+# answer, and every count, is the same on one device as on two.
+config = nao_plan.PlannerConfig(depth=8, pool=4, chunk=128)
+batch = nao_plan.random_scenarios(jax.random.key(5), 100)
+both = nao_plan.Planner("nao", config).plan(batch)
+one = nao_plan.Planner("nao", config, devices=jax.devices()[:1]).plan(batch)
+for field in both._array_fields():
+    np.testing.assert_array_equal(getattr(both, field), getattr(one, field), err_msg=field)
+print("same on one device and two")
 """
 
 
 def test_a_batch_spread_over_two_cpu_devices_gives_the_same_plans(tmp_path):
-    """Each call of a batch runs a chunk on every device (`use_cpu_cores`); the plans are those of one device.
-    In a fresh process, as JAX fixes its devices when it starts."""
+    """Each call of a batch runs a chunk on every device (`use_cpu_cores`); the plans are those of one device, with
+    any chunk size, and with the same chunk size every field of every answer is (ties among plans of equal time and
+    the shared pool's cuts included).  In a fresh process, as JAX fixes its devices when it starts."""
     import subprocess
     import sys
     from pathlib import Path
 
     out = tmp_path / "plans.npz"
-    subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out), str(Path(__file__).parent)], check=True,
-                   timeout=600)
+    run = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out), str(Path(__file__).parent)], timeout=600,
+                         capture_output=True, text=True)
+    assert run.returncode == 0 and "same on one device and two" in run.stdout, run.stderr[-3000:]
     spread = np.load(out)
     plans = exact_planner().plan(near_ball_scenarios(81, 2 * BATCH))
     assert (plans.status == plans.TRUNCATED).sum() < 2 * BATCH and plans.found.any()

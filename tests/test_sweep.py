@@ -112,7 +112,7 @@ def test_a_sweep_of_a_grid_writes_each_variants_plans_as_planning_them_directly(
         assert sum(figures["status"].values()) == 40 and len(figures["depth_histogram"]) == 7
         assert figures["solved_rate"] == np.mean([r["found"] for r in rows]) and 0 < figures["solved_rate"] < 1
     assert summary["machine"]["versions"]["jax"] == jax.__version__ and set(summary["phases_s"]) == {
-        "scenarios", "compile", "plan", "write", "summary"}
+        "scenarios", "compile", "plan", "write", "physics", "summary"}
     assert (out / "sweep.png").stat().st_size > 0
     # Flags beside the file, another sweep in the same folder: refused, each in a line.
     assert cli.main(["sweep", str(tmp_path / "sweep.toml"), "--n", "5", "--out", str(out)]) == 2
@@ -155,6 +155,36 @@ def test_an_interrupted_sweep_resumes_to_the_uninterrupted_ones_results(tmp_path
     assert a == b
 
 
+def test_a_physics_sample_runs_the_first_chunks_plans_in_physics_and_resumes_to_the_same_runs(tmp_path):
+    """`physics_sample`: the plans of the sweep's first scenarios run in MuJoCo's C engine with the monitor, a row
+    per run; the summary counts the outcomes.  Run again without its file (the chunk written), the first chunk's
+    plans are made again and run to the same outcomes.  More than the first chunk is refused by name."""
+    import pyarrow.parquet as pq
+
+    config = SweepConfig(n=6, seed=11, robot_distance=(0.3, 0.8), target_distance=(2.0, 4.0), rows_per_chunk=4,
+                         physics_sample=3, planner=(("depth", 6),))
+    out = tmp_path / "out"
+    runs = []
+    sweep.report(out, config, sweep.run(config, out, physics_progress=runs.append))
+    assert runs == [1, 1, 1]
+    table = pq.read_table(out / "physics" / "base.parquet").to_pylist()
+    rows = _rows(out, "base")[:3]
+    assert [t["index"] for t in table] == [0, 1, 2] and [t["status"] for t in table] == [r["status"] for r in rows]
+    assert all(t["outcome"] in ("scored", "missed", "no_plan", "fell", "gave_up", "left_field") for t in table)
+    assert [t["planned_duration"] is None for t in table] == [not r["found"] for r in rows]
+    physics = json.loads((out / "summary.json").read_text())["variants"]["base"]["physics"]
+    assert physics["runs"] == 3 and sum(physics["outcomes"].values()) == 3
+    kicked = [t["outcome"] == "scored" and t["kicked_to_target"] for t in table]
+    assert physics["kicked_to_target_rate"] == pytest.approx(np.mean(kicked))
+    assert "Physics checks" in (out / "summary.md").read_text()
+    (out / "physics" / "base.parquet").unlink()
+    sweep.run(config, out)
+    again = pq.read_table(out / "physics" / "base.parquet").to_pylist()
+    assert [(t["outcome"], t["replans"]) for t in again] == [(t["outcome"], t["replans"]) for t in table]
+    with pytest.raises(ValueError, match=r"physics_sample: must be an integer in \[0, 4\]"):
+        SweepConfig(n=6, rows_per_chunk=4, physics_sample=5)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("localhost", 0))
@@ -164,15 +194,18 @@ def _free_port() -> int:
 def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
     """`--processes 2` on this host through `jax.distributed`: each process plans every other chunk on its own
     devices and writes its own files; process 0 summarises once all are written.  Rows and figures equal one
-    process's with as many devices (both run as `nao-plan`, a JAX device per core: the devices split a chunk, and
-    among plans of equal time the search keeps the first in its pool's order); the chunks' metadata say which
-    process planned them."""
+    process's, and that process's with one JAX device rather than one per core (a chunk's answers, ties among plans
+    of equal time included, do not depend on the devices); the chunks' metadata say which process planned them."""
     config = _config(tmp_path)
     one, two = tmp_path / "one", tmp_path / "two"
     address = f"localhost:{_free_port()}"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     command = [sys.executable, "-m", "nao_plan.cli", "sweep", str(config), "--quiet", "--out"]
-    single = subprocess.run(command + [str(one)], env=env, capture_output=True, text=True, timeout=600)
+    # The reference: `nao-plan` in a process whose JAX started with one CPU device (it then keeps it).
+    one_device = ("import sys, jax; jax.config.update('jax_num_cpu_devices', 1); assert len(jax.devices()) == 1; "
+                  "from nao_plan import cli; sys.exit(cli.main(sys.argv[1:]))")
+    single = subprocess.run([sys.executable, "-c", one_device, "sweep", str(config), "--quiet", "--out", str(one)],
+                            env=env, capture_output=True, text=True, timeout=600)
     assert single.returncode == 0, single.stderr[-2000:]
     procs = [subprocess.Popen(command + [str(two), "--processes", "2", "--process-id", str(i), "--coordinator", address],
                               env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
