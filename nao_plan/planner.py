@@ -283,9 +283,11 @@ class Planner:
 
     @staticmethod
     def problems(batch: ScenarioBatch, previous: int = NO_PREVIOUS) -> layered.Problem:
-        return layered.Problem(robot=jnp.asarray(batch.robot), ball=jnp.asarray(batch.ball),
-                               target=jnp.asarray(batch.target), obstacles=jnp.asarray(batch.obstacles),
-                               previous=jnp.full(len(batch.robot), previous, jnp.int32))
+        # Host arrays: the compiled call copies them to its device itself, where a jnp array each is a dispatch
+        # of its own (a third of a single plan's time outside the search).
+        f32 = lambda v: np.asarray(v, np.float32)
+        return layered.Problem(robot=f32(batch.robot), ball=f32(batch.ball), target=f32(batch.target),
+                               obstacles=f32(batch.obstacles), previous=np.full(len(batch.robot), previous, np.int32))
 
     def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
         """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: the batch is cut
