@@ -419,10 +419,10 @@ def _physics_path(out: Path, variant: Variant) -> Path:
 
 
 def physics_checks(scenarios, plans: PlanBatch, planner, key: str, progress=None, threads: int | None = None):
-    """The plan of each of `scenarios` (the first rows of `plans`) run in MuJoCo's C engine with the monitor, which re-plans with `planner` where the world drifts
-    from the plan (`nao_plan.envs.execute`), as an Arrow table of one row per scenario (its metadata: the sweep's
-    key).  The runs go on `threads` threads (default one per core): MuJoCo steps and XLA runs without the GIL.
-    `progress(1)` is told of each run done."""
+    """The plan of each of `scenarios` (the first rows of `plans`) run in MuJoCo's C engine with the monitor, which
+    re-plans with `planner` where the world drifts from the plan (`nao_plan.envs.execute`), as an Arrow table of one
+    row per scenario (its metadata: the sweep's key).  The runs go on `threads` threads (default one per core):
+    MuJoCo steps and XLA runs without the GIL.  `progress(1)` is told of each run done."""
     import concurrent.futures
 
     import pyarrow as pa
@@ -533,8 +533,7 @@ def summarise_physics(out, config: SweepConfig, variant: Variant) -> dict:
         raise ValueError(f"out: {path} belongs to another sweep")
     outcome = np.asarray(table.column("outcome").to_pylist())
     scored = (outcome == "scored") & table.column("kicked_to_target").to_numpy(zero_copy_only=False)
-    planned = np.asarray(table.column("status").to_pylist()) != "no_plan"
-    planned &= table.column("planned_duration").is_valid().to_numpy(zero_copy_only=False)
+    planned = table.column("planned_duration").is_valid().to_numpy(zero_copy_only=False)  # null: no plan found
     return {"runs": len(outcome), "outcomes": {o: int((outcome == o).sum()) for o in OUTCOMES},
             "kicked_to_target_rate": float(scored.mean()),
             "with_a_plan": int(planned.sum()),
@@ -619,7 +618,7 @@ def summary_markdown(summary: dict) -> str:
         lines.append(f"| {name} | " + " | ".join(f"{v['status'][k]} ({v['status'][k] / n:.1%})"
                                                   for k in PlanBatch.STATUS_NAMES)
                      + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
-    if config.get("physics_sample"):
+    if config["physics_sample"]:
         lines += ["", f"Physics checks: each variant's plans of the first {config['physics_sample']} scenarios run in "
                   "MuJoCo's C engine with the monitor (re-planning where the world drifts from the plan).", "",
                   "| variant | kicked to the target | of those with a plan | outcomes | re-plans per run |",
