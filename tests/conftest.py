@@ -9,11 +9,9 @@ import tempfile
 # benchmarks in experiments/ measure speed with the default flags).  Set before JAX starts its backend.
 if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):  # xdist workers inherit it
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
-# One compilation cache for the run's processes (the first sets it, the xdist workers inherit it): a program that
-# another planner, CLI call or worker compiled already is read back rather than compiled again.
-if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="nao_plan_tests_jax_cache_")
-    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)
+# No persistent compilation cache shared by the workers: with one, a run of a fresh clone lost a worker to a
+# segmentation fault inside JAX's write of a compiled executable to it (`compilation_cache.put_executable_and_time`,
+# jax 0.10.2 on CPU) in a test that passes alone.
 # The bound's tables too (`nao_plan.layered.cost_to_go.cache_dir`): built once per run, shared by the workers, and
 # never read from a user's cache.
 if "NAO_PLAN_CACHE" not in os.environ:
