@@ -64,6 +64,8 @@ class MotionState(NamedTuple):
 def primitive_action(name: str, foot: str | None = None) -> np.ndarray:
     """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.PRIMITIVES`); a kick with `foot`
     ('left' or 'right'), or with the foot on the ball's side (None)."""
+    if name not in PRIMITIVES:
+        raise ValueError(f"primitive: unknown name {name!r}; known: {tuple(PRIMITIVES)}")
     spec = PRIMITIVES[name]
     if foot is not None and (spec.kind != "kick" or foot not in FEET):
         raise ValueError(f"foot: must be None, or one of {tuple(FEET)} for a kick (got {foot!r} for {name!r})")

@@ -33,7 +33,6 @@ from brax import envs
 from brax.envs.base import PipelineEnv, State
 from brax.io import mjcf
 
-from nao_plan.effects import PRIMITIVES
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field
 from nao_plan.envs.nao import base, constants, kick, model as nao_model, motion, walk
@@ -45,11 +44,9 @@ GOAL_TARGET = (4.5, 0.0)  # m, `NaoSoccerGoal`'s target unless given: beyond eve
 
 
 def primitive_command(name: str) -> jax.Array:
-    """The action [4] of a primitive of `nao_plan.effects.PRIMITIVES`: its twist, and 1 for the kick."""
-    if name not in PRIMITIVES:
-        raise ValueError(f"primitive: unknown name {name!r}; known: {tuple(PRIMITIVES)}")
-    spec = PRIMITIVES[name]
-    return jnp.array([spec.forward, spec.lateral, spec.turn, float(spec.kind == "kick")], jnp.float32)
+    """The action [4] of a primitive of `nao_plan.effects.PRIMITIVES` (`motion.primitive_action`: its twist, and
+    for the kick the foot on the ball's side)."""
+    return jnp.asarray(motion.primitive_action(name))
 
 
 class NaoSoccer(PipelineEnv):
