@@ -99,10 +99,8 @@ def main() -> None:
         bench.warm_up(b)
         seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))
         key = f"{b}" if devices is every else f"{b} on one device"
-        # Devices given real scenarios: a single scenario runs on the first; a batch in chunks of a power of two
-        # (at most `chunk`), one a device per call (`Planner._call`).
-        per_device = min(bench.config.chunk, 1 << (b - 1).bit_length())
-        used = 1 if b == 1 else min(len(devices), -(-b // per_device))
+        # Devices given real scenarios: a single scenario runs on the first; a batch in chunks, one a device per call.
+        used = 1 if b == 1 else min(len(devices), -(-b // bench.chunk_size(b)))
         throughput[key] = {"seconds": seconds, "scenarios_per_s": b / seconds, "devices": used}
         print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {used} device(s))")
     results["throughput"] = throughput

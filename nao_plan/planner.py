@@ -299,8 +299,11 @@ class Planner:
         device.  A single scenario: one scenario on the first device."""
         if batch_size == 1:
             return self._single, 1
-        chunk = min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (batch_size - 1).bit_length())
-        return self._batched[pool], chunk * len(self.devices)
+        return self._batched[pool], self.chunk_size(batch_size, second) * len(self.devices)
+
+    def chunk_size(self, batch_size: int, second: bool = False) -> int:
+        """The scenarios a device searches per call in a batch of `batch_size` (of its second pass: `second`)."""
+        return min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (batch_size - 1).bit_length())
 
     def memory_estimate(self, slots: int) -> int:
         """Bytes a compiled search of `slots` node slots in all (scenarios times slots per scenario) needs."""
