@@ -473,7 +473,8 @@ def parser() -> argparse.ArgumentParser:
                    help="where trajectory.json (time, torso, ball, the scene's qpos per 20 ms tick; the plans) and "
                    "execution.png go (default nao-plan-out/execute)")
     e.add_argument("--video", action="store_true", help="also render execution.gif (MuJoCo's off-screen renderer: "
-                   "needs OpenGL; without a display MUJOCO_GL defaults to egl, which Mesa's libEGL serves on a CPU)")
+                   "needs OpenGL; without a display, where libEGL is installed, MUJOCO_GL defaults to egl, which Mesa "
+                   "serves on a CPU)")
     _common(e, executes=True)
     e.set_defaults(run=cmd_execute)
     c = sub.add_parser("calibrate", help="calibrate an effect table in physics: every primitive after every "
@@ -544,10 +545,13 @@ def _use_cpu_cores() -> None:
 
 def _headless_rendering() -> None:
     """Where MUJOCO_GL is unset on a Linux host without a display, MuJoCo's default (GLFW) needs a window it cannot
-    open: ask for EGL instead, which renders off-screen on a GPU's driver or Mesa's software one.  MuJoCo reads
-    the variable when it is first imported, so this runs before any command imports it."""
+    open: ask for EGL instead, which renders off-screen on a GPU's driver or Mesa's software one, where libEGL is
+    installed (without it EGL cannot serve either, and GLFW's failure says what to install).  MuJoCo reads the
+    variable when it is first imported, so this runs before any command imports it."""
+    import ctypes.util
+
     if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and not (
-            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and ctypes.util.find_library("EGL"):
         os.environ["MUJOCO_GL"] = "egl"
 
 
