@@ -10,9 +10,12 @@ from nao_plan.scenario import Scenario, as_batch
 
 
 def test_the_estimate_is_xlas_count_of_the_compiled_search():
-    planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="full", depth=6, capacity=32, pool=32))
+    # One device, whatever this process has (a test before may have asked JAX for one per core): the arguments'
+    # sharding and the compiled search's must name the same devices.
+    planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="full", depth=6, capacity=32, pool=32),
+                               devices=jax.devices()[:1])
     size, pool = 8, 32
-    fn = planner_module._compiled("batch", planner.devices[:1], pool, 6, 32, planner.options)
+    fn = planner_module._compiled("batch", planner.devices, pool, 6, 32, planner.options)
     batch = as_batch([Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))] * size)
     compiled = fn.lower(*planner._arguments(batch, planner_module.NO_PREVIOUS, single=False)).compile()
     xla = compiled.memory_analysis()
