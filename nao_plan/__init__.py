@@ -9,7 +9,7 @@ vectorised array; many scenarios are planned in one call.
 
 from nao_plan.compiled_iddfs import CompiledIDDFS
 from nao_plan.effects import ACTION_SETS, PRIMITIVES, TABLES, EffectModel, Sequels, action_set, analytic_effects, \
-    named_table
+    named_table, primitive, vary
 from nao_plan.planner import Plan, PlanBatch, Planner, PlannerConfig, Step, default_effects, plan, use_cpu_cores
 from nao_plan.propositions import Tolerances
 from nao_plan.reference import Reference
@@ -21,5 +21,6 @@ __all__ = [
     "ACTION_SETS", "ANY", "ActionSchema", "CompiledIDDFS", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",
     "Planner", "PlannerConfig", "RELAXATIONS", "RELAXED", "Reference", "Scenario", "ScenarioBatch", "Schema",
     "SearchOptions", "SearchResult", "Step", "Tolerances", "action_set", "analytic_effects", "default_effects",
-    "make_model", "named_table", "plan", "random_scenarios", "search", "Sequels", "TABLES", "use_cpu_cores",
+    "make_model", "named_table", "plan", "primitive", "random_scenarios", "search", "Sequels", "TABLES", "use_cpu_cores",
+    "vary",
 ]

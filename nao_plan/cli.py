@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from nao_plan import ACTION_SETS
-from nao_plan.effects import DEFAULT_TABLE, EffectModel, table_or_file
+from nao_plan.effects import CURVE_RADII, DEFAULT_TABLE, EffectModel, table_or_file
 from nao_plan.planner import Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
@@ -44,6 +44,25 @@ def _numbers(n: int):
     return parse
 
 
+def _radii(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated radii (m), got {text!r}") from None
+
+
+def _variation_args(p: argparse.ArgumentParser) -> None:
+    """The flags that vary the action set's primitives (`PlannerConfig.curve_radii`, `quantum`)."""
+    p.add_argument("--curve-radii", type=_radii, metavar="R,R,...",
+                   help=f"the action set's curves of these radii instead (m, each in [{CURVE_RADII[0]:g}, "
+                   f"{CURVE_RADII[1]:g}]; default: the set's)")
+    p.add_argument("--quantum", type=float, help="every walk of the action set held this many times as long "
+                   "(default 1: as the set names them)")
+
+
+VARIATION_KEYS = ("curve_radii", "quantum")
+
+
 def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", type=_numbers(3), required=True, metavar="X,Y,TH",
                    help="the torso's pose on the field: x, y (m, the field centre the origin, |x| <= 10.5, |y| <= 7) "
@@ -66,6 +85,7 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
         p.add_argument("--actions", choices=tuple(ACTION_SETS), help="action set (default: " + (
             "full, as execute plans" if executes else "paper with the table model, full with the physics model")
             + ")")
+        _variation_args(p)
     p.add_argument("--schema", default="relaxed", choices=tuple(SCHEMAS), help="symbolic schema (default relaxed)")
     p.add_argument("--capacity", type=int, help="nodes kept per layer and scenario, in [1, 65536] (default: " + (
         "1024 with the table model, as execute plans" if executes else f"{PlannerConfig.capacity} with the table model")
@@ -92,7 +112,7 @@ def _planner(args, table_config: PlannerConfig = PlannerConfig()):
     """The planner the arguments ask for: the table `Planner` (`table_config` where the arguments say nothing), or
     the physics one (`nao_plan.envs`)."""
     given = dict(depth=args.depth, schema=args.schema)
-    given.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
+    given.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk") + VARIATION_KEYS
                   if getattr(args, k, None) is not None})
     if getattr(args, "model", "table") == "physics":
         from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
@@ -142,8 +162,8 @@ def cmd_plan(args) -> int:
 
 
 # The flags that say what to sweep: a configuration file says it instead, so none of them may come with one.
-SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--chunk", "--depth", "--actions", "--schema",
-               "--capacity", "--pool", "--effects", "--model", "--engine")
+SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--chunk", "--depth", "--actions",
+               "--curve-radii", "--quantum", "--schema", "--capacity", "--pool", "--effects", "--model", "--engine")
 
 
 def _sweep_config(args):
@@ -157,7 +177,7 @@ def _sweep_config(args):
                              "or the flags")
         return SweepConfig.load(args.config)
     planner = dict(depth=args.depth, schema=args.schema)
-    planner.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk")
+    planner.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk") + VARIATION_KEYS
                     if getattr(args, k) is not None})
     return SweepConfig(n=args.n, seed=args.seed, effects=args.effects, model=args.model, engine=args.engine,
                        rows_per_chunk=args.rows_per_chunk, physics_sample=args.physics_sample,
@@ -189,7 +209,7 @@ def cmd_sweep(args) -> int:
     with tqdm(total=mine, unit="scenario", disable=args.quiet, file=sys.stderr) as bar, \
             tqdm(total=runs, unit="run", desc="physics", disable=args.quiet or not runs, file=sys.stderr) as runs_bar:
         phases = sweep.run(config, args.out, progress=bar.update, process_index=index, process_count=count,
-                           physics_progress=runs_bar.update)
+                           physics_progress=runs_bar.update, calibration_bars=not args.quiet)
     if index == 0:
         # The summary reads every process's chunks: a wait on the files, not a collective (Gloo's gives up after
         # 30 s, and processes finish their shares minutes apart).
@@ -299,18 +319,22 @@ def cmd_baseline(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    from nao_plan.effects import action_set
     from nao_plan.envs.nao import calibrate
 
-    effects, jobs, results = calibrate.calibrated_table(action_set(args.actions), args.rollouts, args.seed,
-                                                        "nao-plan calibrate", provenance={"action_set": args.actions})
+    variation = {k: getattr(args, k) for k in VARIATION_KEYS if getattr(args, k) is not None}
+    names = PlannerConfig(actions=args.actions, **variation).action_names()  # refuses a bad variation by name
+    provenance = {"action_set": args.actions, **{k: str(v) for k, v in variation.items()}}
+    effects, jobs, results = calibrate.calibrated_table(names, args.rollouts, args.seed, "nao-plan calibrate",
+                                                        provenance=provenance)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     effects.save(out)
     kicks = [r for j, r in zip(jobs, results) if effects.kinds[effects.index(j.name)] == "kick"]
     print(f"{len(jobs)} rollouts in {dict(effects.provenance)['seconds']} s; falls: {sum(r['fell'] for r in results)}; "
           f"kicks not begun within their approach time: {sum(r['missed'] for r in kicks)} of {len(kicks)}")
-    print(f"wrote {out}; plan with it: nao-plan plan --effects {out} ...")
+    flags = f"--actions {args.actions}" + "".join(
+        f" --{k.replace('_', '-')} {','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in variation.items())
+    print(f"wrote {out}; plan with it: nao-plan plan --effects {out} {flags} ...")
     return 0
 
 
@@ -481,6 +505,7 @@ def parser() -> argparse.ArgumentParser:
                                           "predecessor, rolled out in MuJoCo's C engine on every core (32 rollouts "
                                           "a pair: 4-5 min for the full set on a 2-core CPU)")
     c.add_argument("--actions", default="full", choices=tuple(ACTION_SETS), help="the action set (default full)")
+    _variation_args(c)
     c.add_argument("--rollouts", type=int, default=32, help="rollouts per primitive and predecessor, in [2, 256] "
                    "(default 32)")
     c.add_argument("--seed", type=_seed, default=0, help="the rollouts' random lead-ins and balls, in [0, 2**32 - 1] "

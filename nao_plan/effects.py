@@ -86,7 +86,11 @@ _KICK_DISTANCE = 8.0  # m, the 3D league's best keyframe kicks (8.5 m, nao-facts
 
 
 def _curve(side: int, radius: float, duration: float = 1.0) -> PrimitiveSpec:
-    speed = _CURVE_SPEED[radius]
+    # Between and beyond the tabulated radii the speed follows the line through them (0.26 m/s at 0.3 m), up to
+    # the widest curve's 0.5 m/s (below the straight walk's 0.6).
+    radii = sorted(_CURVE_SPEED)
+    slope = (_CURVE_SPEED[radii[1]] - _CURVE_SPEED[radii[0]]) / (radii[1] - radii[0])
+    speed = min(_CURVE_SPEED[radii[0]] + slope * (radius - radii[0]), max(_CURVE_SPEED.values()))
     return PrimitiveSpec("curve", duration, speed, 0.0, side * speed / radius)
 
 
@@ -108,6 +112,96 @@ PRIMITIVES: dict[str, PrimitiveSpec] = {
     "turn_right_half": PrimitiveSpec("turn", 0.5, 0.0, 0.0, -_TURN_RATE),
     "kick": PrimitiveSpec("kick", 1.0, 0.0, 0.0, 0.0),
 }
+
+# Primitives beyond `PRIMITIVES`, by name (`primitive`), for sweeps over the primitives themselves: a curve of
+# another radius, ``curve_left_0.8`` (radius in CURVE_RADII m), and any walk held for another time, its name and
+# ``_<seconds>s``, ``straight_0.5s`` (seconds in HOLD_SECONDS; the twist is the walk's, so it goes proportionally
+# less far).  A kick's time is its own (walking up to the ball, then kicking), so it has no variant.
+CURVE_RADII = (0.3, 3.0)  # m
+HOLD_SECONDS = (0.1, 4.0)  # s
+_SIDES = {"left": 1, "right": -1}
+
+
+def _decimal(value: float) -> str:
+    """A number as a primitive's name writes it: at most three decimals, at least one (1.0, 0.25)."""
+    text = f"{value:.3f}".rstrip("0")
+    return text + "0" if text.endswith(".") else text
+
+
+def curve_name(side: str, radius: float) -> str:
+    return f"curve_{side}_{_decimal(radius)}"
+
+
+def held_name(name: str, seconds: float) -> str:
+    """The name of the walk `name` held for `seconds`."""
+    return f"{name}_{_decimal(seconds)}s"
+
+
+def _number(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and text.replace(".", "", 1).isdigit() else None
+
+
+def primitive(name: str) -> PrimitiveSpec:
+    """What the primitive `name` is: one of `PRIMITIVES`, a curve of another radius or a walk held for another
+    time (see `CURVE_RADII`); anything else is refused, naming what is known."""
+    if not isinstance(name, str):
+        raise ValueError(f"primitive: must be a name (got {name!r})")
+    if name in PRIMITIVES:
+        return PRIMITIVES[name]
+    known = (f"one of {tuple(PRIMITIVES)}, curve_<left|right>_<radius m in [{CURVE_RADII[0]:g}, "
+             f"{CURVE_RADII[1]:g}]> or a walk's name and _<seconds in [{HOLD_SECONDS[0]:g}, {HOLD_SECONDS[1]:g}]>s")
+    base, _, last = name.rpartition("_")
+    held = _number(last[:-1]) if last.endswith("s") else None
+    if base and held is not None:
+        spec = primitive(base)
+        if spec.kind == "kick":
+            raise ValueError(f"primitive: {name!r}: a kick is not held for a time (its time is its own)")
+        if not HOLD_SECONDS[0] <= held <= HOLD_SECONDS[1]:
+            raise ValueError(f"primitive: {name!r}: a walk is held for seconds in [{HOLD_SECONDS[0]:g}, "
+                             f"{HOLD_SECONDS[1]:g}] (got {held:g})")
+        return dataclasses.replace(spec, duration=held)
+    parts = name.split("_")
+    radius = _number(parts[2]) if len(parts) == 3 else None
+    if parts[0] == "curve" and len(parts) == 3 and parts[1] in _SIDES and radius is not None and (
+            CURVE_RADII[0] <= radius <= CURVE_RADII[1]):
+        return _curve(_SIDES[parts[1]], radius)
+    raise ValueError(f"primitive: unknown name {name!r}; must be {known}")
+
+
+def check_primitives(names, field: str) -> None:
+    """Refuse, naming `field`, a name `primitive` does not know (one the motion controller cannot run)."""
+    for n in names:
+        try:
+            primitive(n)
+        except ValueError as err:
+            raise ValueError(f"{field}: {err}") from None
+
+
+def vary(names, curve_radii=None, quantum=None) -> tuple[str, ...]:
+    """The primitives `names` with their curves of the radii `curve_radii` (m; each side the names curve to, every
+    radius, in place of their curves) and every walk held `quantum` times as long (None: as they are)."""
+    names = tuple(names)
+    if curve_radii is None and quantum in (None, 1):
+        return names  # names a table of one's own may define, which `primitive` need not know
+    check_primitives(names, "actions")
+    if curve_radii is not None:
+        curves = [i for i, n in enumerate(names) if primitive(n).kind == "curve"]
+        if not curves:
+            raise ValueError(f"curve_radii: the actions {names} have no curve to give other radii")
+        sides = list(dict.fromkeys("left" if primitive(names[i]).turn > 0 else "right" for i in curves))
+        block = tuple(curve_name(side, r) for r in curve_radii for side in sides)
+        names = names[:curves[0]] + block + tuple(n for i, n in enumerate(names[curves[0]:], curves[0])
+                                                 if i not in curves)
+    if quantum is not None and quantum != 1:
+        names = tuple(n if primitive(n).kind == "kick" else held_name(n, primitive(n).duration * quantum)
+                      for n in names)
+        check_primitives(names, "quantum")  # a time beyond HOLD_SECONDS
+    return names
+
 
 ACTION_SETS: dict[str, tuple[str, ...]] = {
     # The paper's b = 6: straight walk, three curve radii, turn in place, kick.  It says nothing that makes them turn
@@ -443,12 +537,11 @@ def action_set(name_or_names) -> tuple[str, ...]:
 
 
 def analytic_effects(actions=tuple(PRIMITIVES)) -> EffectModel:
-    """The unicycle effect table for an action set: exact displacements, zero covariance, no falls."""
+    """The unicycle effect table for an action set (any primitive `primitive` knows): exact displacements, zero
+    covariance, no falls."""
     names = action_set(actions)
-    for n in names:
-        if n not in PRIMITIVES:
-            raise ValueError(f"actions: unknown primitive {n!r}; known: {tuple(PRIMITIVES)}")
-    specs = [PRIMITIVES[n] for n in names]
+    check_primitives(names, "actions")
+    specs = [primitive(n) for n in names]
     a = len(names)
     kick = np.zeros((a, 2))
     for i, s in enumerate(specs):
@@ -479,6 +572,20 @@ def table_or_file(value, field: str = "effects") -> EffectModel:
     if not (isinstance(value, str) and Path(value).is_file()):
         raise ValueError(f"{field}: must be one of {TABLES} or an effect table's JSON file (got {value!r})")
     return EffectModel.load(value)
+
+
+def table_for(effects, names) -> EffectModel:
+    """The table `effects` (as `effect_table` takes it) narrowed to the primitives `names` in their order (None: the
+    whole table); the named analytic table is made for the names, whatever primitives they are."""
+    library = effect_table(effects)
+    if names is not None and library is named_table("analytic"):
+        return analytic_effects(names)
+    missing = [] if names is None else [n for n in names if n not in library.names]
+    if missing:
+        raise ValueError(f"actions: the effect table has no primitive {missing[0]!r} (it has {library.names}); "
+                         f"calibrate one that has (nao-plan calibrate, with --curve-radii and --quantum for varied "
+                         f"primitives) or plan with the 'analytic' table")
+    return library if names is None else library.select(names)
 
 
 def effect_table(effects) -> EffectModel:

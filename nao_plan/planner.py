@@ -23,7 +23,7 @@ from jax.sharding import PartitionSpec as P
 
 from nao_plan import schema as schema_lib
 from nao_plan import layered
-from nao_plan.effects import EffectModel, action_set, effect_table, turns_towards
+from nao_plan.effects import CURVE_RADII, EffectModel, action_set, effect_table, table_for, turns_towards, vary
 from nao_plan.propositions import NAMES as PROPOSITIONS
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
@@ -50,6 +50,10 @@ class PlannerConfig:
     # single scenario always has (it shares with nobody, and one pass keeps its latency predictable).
     pool: int | None = 32
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
+    # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
+    # times as long (`effects.vary`): a sweep over the primitives themselves.  None: the actions as named.
+    curve_radii: tuple[float, ...] | None = None
+    quantum: float | None = None
     schema: str | schema_lib.Schema = "relaxed"
     tolerances: Tolerances = Tolerances()
     field: Field = Field()
@@ -87,7 +91,34 @@ class PlannerConfig:
             names = action_set(self.actions)  # raises on an unknown action set
             if not isinstance(self.actions, str):
                 object.__setattr__(self, "actions", names)
+        self._check_variation()
         schema_lib.get(self.schema)
+
+
+    def _check_variation(self) -> None:
+        number = lambda v: isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and (
+            math.isfinite(v))
+        if self.curve_radii is not None:
+            radii = tuple(self.curve_radii) if isinstance(self.curve_radii, (list, tuple)) else ()
+            lo, hi = CURVE_RADII
+            if not (radii and all(number(r) and lo <= r <= hi for r in radii) and len(set(radii)) == len(radii)):
+                raise ValueError(f"curve_radii: must be None or distinct radii in [{lo:g}, {hi:g}] m "
+                                 f"(got {self.curve_radii!r})")
+            object.__setattr__(self, "curve_radii", tuple(float(r) for r in radii))
+        if self.quantum is not None:
+            if not (number(self.quantum) and self.quantum > 0):
+                raise ValueError(f"quantum: must be None or a factor > 0 of every walk's time (got {self.quantum!r})")
+            object.__setattr__(self, "quantum", float(self.quantum))
+        varied = [k for k in ("curve_radii", "quantum") if getattr(self, k) is not None]
+        if varied and self.actions is None:
+            raise ValueError(f"{varied[0]}: varies an action set (actions), not the whole table (actions is None)")
+        self.action_names()  # raises, naming the field, on primitives the variation cannot vary or make
+
+    def action_names(self) -> tuple[str, ...] | None:
+        """The primitives planned with: the action set, varied by `curve_radii` and `quantum` (None: the table's)."""
+        if self.actions is None:
+            return None
+        return vary(action_set(self.actions), self.curve_radii, self.quantum)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,8 +259,7 @@ class Planner:
         that is one device unless JAX was asked for more, see `use_cpu_cores`)."""
         if not isinstance(config, PlannerConfig):
             raise ValueError(f"config: must be a PlannerConfig (got {type(config).__name__})")
-        library = effect_table(effects)
-        self.effects = library if config.actions is None else library.select(action_set(config.actions))
+        self.effects = table_for(effects, config.action_names())
         self.config = config
         self.schema = schema_lib.get(config.schema)
         self.options = search_options(config)

@@ -5,7 +5,8 @@ stopped with the results of an uninterrupted one, the chunks spread over the pro
 
 A configuration file (every key optional; the values shown are the defaults)::
 
-    effects = "nao"          # 'nao', 'analytic' or an effect table's JSON file
+    effects = "nao"          # 'nao', 'analytic', an effect table's JSON file, or 'calibrate' (below)
+    calibration_rollouts = 8 # with effects 'calibrate': rollouts per primitive and predecessor
     model = "table"          # 'table' or 'physics' (every layer rolled out in physics: nao_plan.envs)
     engine = "c"             # the physics model's rollouts: 'c' or 'mjx'
     rows_per_chunk = 65536   # scenarios per chunk file
@@ -26,6 +27,15 @@ A configuration file (every key optional; the values shown are the defaults)::
     [grid]                   # each key a list: the sweep runs every combination
     actions = ["paper", "paper_left"]
     "tolerances.heading" = [0.2, 0.3]
+    curve_radii = [[0.5, 1.0, 1.5], [0.4, 0.8, 1.2]]  # the primitives themselves (PlannerConfig.curve_radii,
+    quantum = [1.0, 0.5]                              # .quantum: nao_plan.vary)
+
+A variant whose primitives the table lacks (curves of other radii, walks of another time: the calibrated 'nao'
+table holds the 16 of `nao_plan.PRIMITIVES`) is refused before anything runs, unless its effects are 'analytic' (the
+unicycle table is made for any primitive) or 'calibrate': each variant's own table is then calibrated in physics
+(`nao_plan.envs`' calibration, MuJoCo's C engine on every core, `calibration_rollouts` a pair, seed 0) by the first
+process, written to `tables/<variant>.json` (a resumed sweep reuses it; the other processes wait for it) and
+planned with.
 
 Files under the output folder: `sweep.json` (the configuration; a sweep of another configuration refuses the
 folder), `chunks/<variant>/chunk_<i>.parquet` (one row per scenario: its index, robot, ball, target, the status,
@@ -59,7 +69,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from nao_plan.effects import DEFAULT_TABLE, table_or_file
+from nao_plan.effects import DEFAULT_TABLE, table_for, table_or_file
 from nao_plan.planner import PlanBatch, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import random_scenarios
@@ -70,7 +80,9 @@ ENGINES = ("c", "mjx")
 MEMORY_SHARE = 0.5  # of the host's memory, for the scenarios and a chunk's plans (the search takes its own share)
 BINS = 8  # distance and angle bins of the summary
 SCENARIO_KEYS = ("n", "seed", "robot_distance", "target_distance")
-TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "scenarios", "planner", "grid")
+TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "calibration_rollouts", "scenarios",
+            "planner", "grid")
+CALIBRATE = "calibrate"  # the effects of a variant calibrated in physics for its own primitives
 PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
 TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
 GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k != "tolerances") + tuple(
@@ -90,7 +102,8 @@ def _pair(name: str, value) -> tuple[float, float]:
 
 
 def _check_effects(name: str, value) -> None:
-    table_or_file(value, name)  # raises, naming the field, on anything but a named table or a table's file
+    if value != CALIBRATE:
+        table_or_file(value, name)  # raises, naming the field, on anything but a named table or a table's file
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,12 +130,13 @@ class SweepConfig:
     # scenarios of each variant whose plans run in MuJoCo's C engine with the monitor: the sweep's first ones (its
     # scenarios are drawn at random, so these are a uniform sample), all in the first chunk
     physics_sample: int = 0
+    calibration_rollouts: int = 8  # with effects 'calibrate': rollouts per primitive and predecessor
     planner: tuple[tuple[str, object], ...] = ()  # PlannerConfig fields over the model's defaults
     grid: tuple[tuple[str, tuple], ...] = ()  # (key of GRID_KEYS, its values)
 
     def __post_init__(self):
         for name, lo, hi in (("scenarios.n", 1, 2 ** 40), ("scenarios.seed", 0, 2 ** 32 - 1),
-                             ("rows_per_chunk", 1, 1 << 22)):
+                             ("rows_per_chunk", 1, 1 << 22), ("calibration_rollouts", 2, 256)):
             v = getattr(self, name.split(".")[-1])
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 _fail(name, f"an integer in [{lo}, {hi}]", v)
@@ -149,8 +163,18 @@ class SweepConfig:
             if key == "effects":
                 for value in values:
                     _check_effects("grid.effects", value)
-        for variant in self.variants():  # every combination must make a planner configuration
-            self.planner_config(variant)
+        for variant in self.variants():  # every combination must make a planner configuration and find its table
+            names = self.planner_config(variant).action_names()
+            prefix = "effects" if variant.name == "base" else f"{variant.name}: effects"
+            if variant.effects == CALIBRATE:
+                if names is None:
+                    _fail(prefix, "a table (a named one or a file) where actions is None (the whole table): "
+                          "'calibrate' calibrates an action set's primitives", variant.effects)
+                continue
+            try:
+                table_for(table_or_file(variant.effects), names)
+            except ValueError as err:
+                raise ValueError(f"{prefix} ({variant.effects}): {err}; or sweep with effects 'calibrate'") from None
 
     @classmethod
     def from_dict(cls, data: dict) -> "SweepConfig":
@@ -174,7 +198,8 @@ class SweepConfig:
         for k, v in grid.items():
             if not isinstance(v, list):
                 _fail(f"grid.{k}", "a list of values", v)
-        top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample") if k in data}
+        top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample",
+                                    "calibration_rollouts") if k in data}
         return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
                    planner=tuple(sorted((k, _frozen(v)) for k, v in planner.items())),
                    grid=tuple((k, tuple(_frozen(x) for x in v)) for k, v in grid.items()))
@@ -192,6 +217,7 @@ class SweepConfig:
         """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
         return {"effects": self.effects, "model": self.model, "engine": self.engine,
                 "rows_per_chunk": self.rows_per_chunk, "physics_sample": self.physics_sample,
+                "calibration_rollouts": self.calibration_rollouts,
                 "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
                               "target_distance": list(self.target_distance)},
                 "planner": {k: _plain(v) for k, v in self.planner},
@@ -225,7 +251,7 @@ class SweepConfig:
         fields = dict(variant.planner)
         if "tolerances" in fields:
             fields["tolerances"] = Tolerances(**dict(fields["tolerances"]))
-        for k in ("actions", "dedup_cell"):  # TOML gives lists where the configuration holds tuples
+        for k in ("actions", "dedup_cell", "curve_radii"):  # TOML gives lists where the configuration holds tuples
             if isinstance(fields.get(k), list):
                 fields[k] = tuple(fields[k])
         base = PlannerConfig()
@@ -264,14 +290,44 @@ def _label(value) -> str:
     return "".join(c if c.isalnum() or c in "._" else "_" for c in text)
 
 
-def make_planner(config: SweepConfig, variant: Variant):
-    """The variant's planner: the table `Planner`, or the physics one (`nao_plan.envs`)."""
+def make_planner(config: SweepConfig, variant: Variant, effects=None):
+    """The variant's planner: the table `Planner`, or the physics one (`nao_plan.envs`), with `effects` (default:
+    the variant's)."""
     planner_config = config.planner_config(variant)
+    effects = table_or_file(variant.effects) if effects is None else effects
     if config.model == "physics":
         from nao_plan.envs.nao.physics_planner import PhysicsPlanner
 
-        return PhysicsPlanner(planner_config, engine=config.engine, effects=table_or_file(variant.effects))
-    return Planner(table_or_file(variant.effects), planner_config)
+        return PhysicsPlanner(planner_config, engine=config.engine, effects=effects)
+    return Planner(effects, planner_config)
+
+
+def _table_path(out: Path, variant: Variant) -> Path:
+    return out / "tables" / f"{variant.name}.json"
+
+
+def variant_effects(config: SweepConfig, variant: Variant, out: Path, process_index: int = 0, bars: bool = False,
+                    poll_s: float = 1.0):
+    """The variant's effect table: its named table or file; with effects 'calibrate', its own primitives calibrated
+    in physics by process 0 into tables/<variant>.json unless written before (the others wait for the file), with
+    the calibration's progress bars where `bars`."""
+    from nao_plan.effects import EffectModel
+
+    if variant.effects != CALIBRATE:
+        return table_or_file(variant.effects)
+    path = _table_path(out, variant)
+    if not path.exists() and process_index == 0:
+        from nao_plan.envs.nao import calibrate
+
+        names = config.planner_config(variant).action_names()
+        table, _, _ = calibrate.calibrated_table(names, config.calibration_rollouts, 0, "nao-plan sweep",
+                                                 provenance={"sweep": config.key(), "variant": variant.name},
+                                                 progress=bars)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_atomic(path, table.save)
+    while not path.exists():
+        time.sleep(poll_s)
+    return EffectModel.load(path)
 
 
 def check_memory(config: SweepConfig) -> None:
@@ -350,19 +406,19 @@ def prepare(config: SweepConfig, out: Path) -> None:
 
 
 def run(config: SweepConfig, out, progress=None, process_index: int = 0, process_count: int = 1,
-        physics_progress=None) -> dict:
+        physics_progress=None, calibration_bars: bool = False) -> dict:
     """Plans every variant's chunks that this process owns (chunk i where i % process_count == process_index) and
     are not written yet, writing each as it finishes (with the process, its devices and the planning seconds in the
     file's metadata), and, in the process that owns the first chunk, runs each variant's physics sample
     (`physics_checks`, written to physics/<variant>.parquet) unless written; returns this process's seconds per
     phase.  `progress(scenarios)` is told of each chunk done, skipped chunks included; `physics_progress(1)` of
-    each run in physics."""
+    each run in physics; a variant calibrated here shows its calibration's bars where `calibration_bars`."""
     import pyarrow.parquet as pq
 
     out = Path(out)
     check_memory(config)
     prepare(config, out)
-    phases = {"scenarios": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0, "physics": 0.0}
+    phases = {"scenarios": 0.0, "calibrate": 0.0, "compile": 0.0, "plan": 0.0, "write": 0.0, "physics": 0.0}
     start = time.perf_counter()
     scenarios = random_scenarios(jax.random.key(config.seed), config.n, robot_distance=config.robot_distance,
                                  target_distance=config.target_distance)
@@ -378,7 +434,10 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
         if not todo and not sample:
             continue
         clock = time.perf_counter()
-        planner = make_planner(config, variant)
+        effects = variant_effects(config, variant, out, process_index, calibration_bars)
+        phases["calibrate"] += time.perf_counter() - clock
+        clock = time.perf_counter()
+        planner = make_planner(config, variant, effects)
         if config.model == "table":  # compile both passes for each size of chunk, outside the timing
             for size in sorted({chunk_rows(config, i) for i in todo}):
                 planner.warm_up(size)

@@ -195,3 +195,65 @@ def test_names_and_provenance_must_be_what_they_say_and_big_files_are_refused(tm
     data["primitives"][0]["kind"] = "x" * 100_000
     with pytest.raises(ValueError, match=r"\.\.\. \(100002 characters\)\)$"):  # a long value, cut short
         EffectModel.from_json(data)
+
+
+def test_varied_primitives_are_what_their_names_say():
+    """A curve of another radius follows its circle at the speed of the line through the tabulated curves' speeds;
+    a walk held for another time goes as far as its twist takes it in that time; the names of `PRIMITIVES` keep
+    their meaning; a name that says nothing known is refused, saying why."""
+    assert nao_plan.primitive("curve_left_1.0") == PRIMITIVES["curve_left_1.0"]
+    curve = nao_plan.primitive("curve_right_0.8")
+    assert curve.kind == "curve" and math.isclose(curve.forward / -curve.turn, 0.8)
+    assert PRIMITIVES["curve_right_0.5"].forward < curve.forward < PRIMITIVES["curve_right_1.0"].forward
+    e = analytic_effects(["straight_0.25s", "curve_left_0.8", "curve_left_0.8_2.0s", "kick"])
+    assert e.names[0] == "straight_0.25s" and e.duration.tolist() == [0.25, 1.0, 2.0, 1.0]
+    np.testing.assert_allclose(e.mean[0], [0.15, 0.0, 0.0])
+    dx, dy, dth = e.mean[1]
+    assert math.isclose(dx, 0.8 * math.sin(dth), rel_tol=1e-9) and math.isclose(dy, 0.8 * (1 - math.cos(dth)),
+                                                                                    rel_tol=1e-9)
+    assert math.isclose(e.mean[2, 2], 2 * dth)
+    for bad, message in [("kick_0.5s", "a kick is not held"), ("straight_9s", r"seconds in \[0.1, 4\] \(got 9\)"),
+                         ("curve_left_0.1", "unknown name"), ("curve_up_1.0", "unknown name"),
+                         ("straight_-1s", "unknown name"), ("curve_left_nan", "unknown name"),
+                         ("straight_1e1s", "unknown name"), (3, "must be a name")]:
+        with pytest.raises(ValueError, match=message):
+            nao_plan.primitive(bad)
+
+
+def test_vary_gives_an_action_set_other_curve_radii_and_another_quantum():
+    paper = nao_plan.ACTION_SETS["paper"]
+    assert nao_plan.vary(paper) == paper and nao_plan.vary(paper, quantum=1.0) == paper
+    assert nao_plan.vary(paper, (0.4, 0.8)) == ("straight", "curve_left_0.4", "curve_right_0.4", "curve_left_0.8",
+                                                "curve_right_0.8", "turn_left", "turn_right", "kick")
+    assert nao_plan.vary(nao_plan.ACTION_SETS["paper_left"], (2.0,), 0.5) == (
+        "straight_0.5s", "curve_left_2.0_0.5s", "turn_left_0.5s", "kick")
+    assert nao_plan.vary(("straight_half", "kick"), quantum=0.5) == ("straight_half_0.25s", "kick")
+    with pytest.raises(ValueError, match="curve_radii: the actions .* have no curve"):
+        nao_plan.vary(("straight", "kick"), (1.0,))
+
+
+def test_a_planner_of_varied_primitives_plans_with_them_and_runs_them():
+    """The analytic table is made for a variation's primitives (the paper's two-way reading kept); a table that
+    lacks them, the calibrated one, is refused by name, as are variations that mean nothing; the motion
+    controller runs a varied primitive's twist."""
+    from nao_plan.envs.nao import motion
+
+    config = nao_plan.PlannerConfig(actions="paper", curve_radii=(0.4, 0.8, 1.2), quantum=0.5)
+    planner = nao_plan.Planner("analytic", config)
+    assert planner.effects.names == config.action_names() and planner.options.turn_towards
+    plan = planner.plan(nao_plan.Scenario(robot=(-1.0, 0.5, 0.0), ball=(0.0, 0.0), target=(4.0, 0.0)))
+    assert plan.found and {s.action for s in plan.steps} <= set(config.action_names())
+    assert all(s.duration == 0.5 for s in plan.steps if s.action != "kick")
+    curve = nao_plan.primitive("curve_left_0.8")
+    np.testing.assert_allclose(motion.primitive_action("curve_left_0.8_0.5s"), [curve.forward, 0.0, curve.turn, 0.0],
+                               rtol=1e-6)
+    with pytest.raises(ValueError, match="actions: the effect table has no primitive 'curve_left_0.4'"):
+        nao_plan.Planner("nao", nao_plan.PlannerConfig(curve_radii=(0.4,)))
+    for fields, message in [({"quantum": 0.05}, r"quantum: primitive: 'straight_0.05s'"),
+                            ({"quantum": -1.0}, "quantum: must be None or a factor > 0"),
+                            ({"curve_radii": (1.0, 1.0)}, "curve_radii: must be None or distinct radii"),
+                            ({"curve_radii": (5.0,)}, r"curve_radii: must be None or distinct radii in \[0.3, 3\]"),
+                            ({"actions": None, "curve_radii": (1.0,)}, "curve_radii: varies an action set"),
+                            ({"actions": ("straight", "kick"), "curve_radii": (1.0,)}, "curve_radii: the actions")]:
+        with pytest.raises(ValueError, match=message):
+            nao_plan.PlannerConfig(**fields)

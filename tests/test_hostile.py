@@ -160,7 +160,11 @@ SETTINGS = {
                                                "tolerances": st.sampled_from(["strict", 1, None, {}]),
                                                "field": st.sampled_from(["fifa", 21.0, None, ()]),
                                                "time_bound": st.sampled_from(["yes", 1, None, 0.5]),
-                                               "table_bound": st.sampled_from(["no", 0, None])}),
+                                               "table_bound": st.sampled_from(["no", 0, None]),
+                                               "curve_radii": st.sampled_from([(), (0.1,), (1.0, 1.0), "0.5", 0.5,
+                                                                               (math.nan,), (5.0,), (True,)]),
+                                               "quantum": bad_positive.filter(lambda v: v is not None) | st.floats(
+                                                   min_value=4.01, max_value=1e9)}),
     "Tolerances": (nao_plan.Tolerances, {name: bad_positive for name in
                                           ("kick_far", "kick_half_width", "target_radius")}
                    | {"heading": bad_positive | st.floats(min_value=math.pi, max_value=1e9),

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from nao_plan.effects import PRIMITIVES, STANDING, TABLES_DIR, EffectModel, Sequels
+from nao_plan.effects import STANDING, check_primitives, primitive, TABLES_DIR, EffectModel, Sequels
 from nao_plan.envs.nao import constants
 from nao_plan.propositions import Tolerances
 
@@ -67,14 +67,14 @@ def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances())
     """`rollouts` jobs per primitive of `names` and predecessor (each walking primitive of `names`, and standing),
     reproducible from `seed`."""
     rng = np.random.default_rng(seed)
-    walks = [n for n in names if PRIMITIVES[n].kind != "kick"]
+    walks = [n for n in names if primitive(n).kind != "kick"]
     shortest, longest = (round(t / constants.CONTROL_DT) for t in LEAD_IN)
     out = []
     for name in names:
         for previous in walks + [STANDING]:
             for _ in range(rollouts):
                 ball, aim = (0.0, 0.0), 0.0
-                if PRIMITIVES[name].kind == "kick":
+                if primitive(name).kind == "kick":
                     ball = (float(rng.uniform(tolerances.kick_near, tolerances.kick_far)),
                             float(rng.uniform(-tolerances.kick_half_width, tolerances.kick_half_width)))
                     aim = float(rng.uniform(-tolerances.heading, tolerances.heading))
@@ -86,7 +86,7 @@ def jobs(names, rollouts: int, seed: int, tolerances: Tolerances = Tolerances())
 
 
 def _ticks(name: str) -> int:
-    return round(PRIMITIVES[name].duration / constants.CONTROL_DT)
+    return round(primitive(name).duration / constants.CONTROL_DT)
 
 
 def _in_frame(pose, point) -> np.ndarray:
@@ -108,7 +108,7 @@ def run(jobs_: list[Job], engine, progress=None) -> list[dict]:
     # Tick by tick each robot runs its lead-in, its predecessor, then its primitive (a kick: asked for until it
     # begins, then nothing, as an executor does).
     starts = np.array([j.lead_ticks + (0 if j.previous == STANDING else _ticks(j.previous)) for j in jobs_])
-    kicks = np.array([PRIMITIVES[j.name].kind == "kick" for j in jobs_])
+    kicks = np.array([primitive(j.name).kind == "kick" for j in jobs_])
     ends = starts + np.where(kicks, round(KICK_SECONDS / dt), [_ticks(j.name) for j in jobs_])
     phases = np.stack([np.stack([action(j.lead_in), action("" if j.previous == STANDING else j.previous),
                                  action(j.name)]) for j in jobs_])  # [R, 3, 4]
@@ -179,7 +179,7 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
     """The `EffectModel` of the primitives `names`, with their `Sequels`, from their jobs' results (`run`'s)."""
     names = tuple(names)
     a = len(names)
-    kinds = tuple(PRIMITIVES[n].kind for n in names)
+    kinds = tuple(primitive(n).kind for n in names)
     rows = {n: (a if k == "kick" else i) for i, (n, k) in enumerate(zip(names, kinds))} | {STANDING: a}
     mean, cov = np.zeros((a, 3)), np.zeros((a, 3, 3))
     kick, kick_cov = np.zeros((a, 2)), np.zeros((a, 2, 2))
@@ -202,7 +202,7 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
         everything = [r for _, r in mine]
         fall_rate[i] = sum(r["fell"] for r in everything) / len(everything)
         mean[i], cov[i] = stats(up(everything), repr(name))
-        duration[i] = PRIMITIVES[name].duration
+        duration[i] = primitive(name).duration
         if kinds[i] == "kick":
             travel = np.array([r["kick"] for r in up(everything)])
             kick[i], kick_cov[i] = travel.mean(0), np.cov(travel.T)
@@ -211,7 +211,7 @@ def effect_model(names, jobs_: list[Job], results: list[dict], provenance: dict)
             pair = up([r for j, r in mine if j.previous == previous])
             row = rows[previous]
             after["mean"][row, i], after["cov"][row, i] = stats(pair, f"{name!r} after {previous!r}")
-            after["duration"][row, i] = PRIMITIVES[name].duration
+            after["duration"][row, i] = primitive(name).duration
             if kinds[i] == "kick":
                 travel = np.array([r["kick"] for r in pair])
                 after["kick"][row, i], after["kick_cov"][row, i] = travel.mean(0), np.cov(travel.T)
@@ -241,16 +241,14 @@ def calibrated_table(names, rollouts: int, seed: int, source: str, provenance: d
         raise ValueError(f"rollouts: must be an integer in [2, {MAX_ROLLOUTS}] (a mean and a covariance need two; "
                          f"got {rollouts!r})")
     names = tuple(names)
-    unknown = [n for n in names if n not in PRIMITIVES]
-    if unknown:
-        raise ValueError(f"actions: unknown primitives {unknown}; known: {tuple(PRIMITIVES)}")
+    check_primitives(names, "actions")
     todo = jobs(names, rollouts, seed)
     start = time.time()
     engine = rollouts_lib.CEngine()
     results = [None] * len(todo)
     try:
         for label, kicking in (("walks", False), ("kicks", True)):
-            rows = [i for i, j in enumerate(todo) if (PRIMITIVES[j.name].kind == "kick") == kicking]
+            rows = [i for i, j in enumerate(todo) if (primitive(j.name).kind == "kick") == kicking]
             if not rows:
                 continue
             with tqdm(desc=f"{label} ({len(rows)} rollouts), ticks", unit="tick", disable=not progress) as bar:

@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from nao_plan.checks import finite_number
-from nao_plan.effects import PRIMITIVES
+from nao_plan.effects import check_primitives, primitive
 from nao_plan.envs.nao import c_engine, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
@@ -248,10 +248,7 @@ def execute(scenario: Scenario, plan: Plan | None = None, planner=None, monitor:
     if len(batch) != 1:
         raise ValueError(f"scenario: execute runs one scenario (got a batch of {len(batch)})")
     scenario = batch[0]
-    unknown = [n for n in planner.effects.names if n not in PRIMITIVES]
-    if unknown:
-        raise ValueError(f"planner.effects: the motion controller runs only the primitives of "
-                         f"nao_plan.PRIMITIVES; the table has {unknown}")
+    check_primitives(planner.effects.names, "planner.effects")  # the motion controller runs what `primitive` knows
     if plan is not None and not isinstance(plan, Plan):
         raise ValueError(f"plan: must be None or a Plan (got {type(plan).__name__})")
     if move_ball is not None:
@@ -312,7 +309,7 @@ def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list
             return finish("no_plan")
         reason = None
         for step in plans[-1].steps:
-            if PRIMITIVES[step.action].kind != "kick":
+            if primitive(step.action).kind != "kick":
                 if world.walk(step):
                     return finish("fell")
                 reason = _drift(monitor, step, world.sim)
@@ -375,7 +372,7 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
     world = World(scenario, scene, None)
     poses, balls, outcome = [], [], "missed"
     for step in plan.steps:
-        if PRIMITIVES[step.action].kind != "kick":
+        if primitive(step.action).kind != "kick":
             if world.walk(step):
                 outcome = "fell"
                 break

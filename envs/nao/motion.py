@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from nao_plan.effects import PRIMITIVES
+from nao_plan.effects import primitive
 from nao_plan.envs.nao import kick, walk
 
 SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at which a kick begins (tuned for 2 cm)
@@ -62,11 +62,9 @@ class MotionState(NamedTuple):
 
 
 def primitive_action(name: str, foot: str | None = None) -> np.ndarray:
-    """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.PRIMITIVES`); a kick with `foot`
+    """The action [4] that runs the planner's primitive `name` (`nao_plan.effects.primitive`); a kick with `foot`
     ('left' or 'right'), or with the foot on the ball's side (None)."""
-    if name not in PRIMITIVES:
-        raise ValueError(f"primitive: unknown name {name!r}; known: {tuple(PRIMITIVES)}")
-    spec = PRIMITIVES[name]
+    spec = primitive(name)  # raises on a name it does not know
     if foot is not None and (spec.kind != "kick" or foot not in FEET):
         raise ValueError(f"foot: must be None, or one of {tuple(FEET)} for a kick (got {foot!r} for {name!r})")
     kick_component = (KICK_BALL_SIDE if foot is None else FEET[foot]) if spec.kind == "kick" else 0.0

@@ -18,7 +18,7 @@ import numpy as np
 
 from nao_plan import layered
 from nao_plan import schema as schema_lib
-from nao_plan.effects import PRIMITIVES, EffectModel, action_set, effect_table
+from nao_plan.effects import EffectModel, check_primitives, table_for
 from nao_plan.envs.nao import physics_search, rollouts
 from nao_plan.planner import Plan, PlanBatch, PlannerConfig, log_survival_rates, plan_arrays, search_options
 from nao_plan.propositions import Tolerances
@@ -44,11 +44,8 @@ class PhysicsPlanner:
         if config.pool is not None and config.pool < config.capacity:
             raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
                              f"gives every scenario room for its capacity (got {config.pool})")
-        library = effect_table(effects)
-        self.effects = library if config.actions is None else library.select(action_set(config.actions))
-        unknown = [n for n in self.effects.names if n not in PRIMITIVES]
-        if unknown:
-            raise ValueError(f"actions: the motion controller runs only {tuple(PRIMITIVES)} (got {unknown})")
+        self.effects = table_for(effects, config.action_names())
+        check_primitives(self.effects.names, "actions")  # the motion controller runs what `primitive` knows
         if isinstance(engine, str) and engine not in ("c", "mjx"):
             raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
         self.config = config

@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from nao_plan import layered
-from nao_plan.effects import PRIMITIVES, EffectModel
+from nao_plan.effects import EffectModel, primitive
 from nao_plan.envs.nao import constants, motion, rollouts
 from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
@@ -97,7 +97,7 @@ def roll_walks(engine, robots: rollouts.Robots, names) -> Rolled:
     """Each robot walks its primitive (`names` [R], walking primitives) for the primitive's quantum."""
     count = len(robots)
     actions = np.stack([motion.primitive_action(n) for n in names])
-    ticks = np.array([round(PRIMITIVES[n].duration / constants.CONTROL_DT) for n in names])
+    ticks = np.array([round(primitive(n).duration / constants.CONTROL_DT) for n in names])
     torso, ball, path = np.zeros((count, 3)), np.zeros((count, 2)), np.zeros((count, PATH_SAMPLES, 2))
     fell, pushed = np.zeros(count, bool), np.zeros(count, bool)
     ball_before, speed_before = engine.read(robots).ball, np.linalg.norm(engine.ball_velocity(robots), axis=-1)
