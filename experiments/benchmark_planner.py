@@ -9,7 +9,7 @@ paper's search in C, what a developer would write instead) plans the same scenar
 this project's bounds, on one core and on every core, and is checked against the planner's proven answers.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
-                                            [--peer-batch 10000] [--peer-simple 1000]
+                                            [--peer-batch 10000] [--peer-simple 1000] [--pruning 1000]
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--batches", default="1,1000,10000")
     ap.add_argument("--reference", type=int, default=12, help="scenarios the recursive reference plans")
+    ap.add_argument("--pruning", type=int, default=1000, help="scenarios of the pruning table (0: none)")
     ap.add_argument("--latency-calls", type=int, default=200)
     ap.add_argument("--peer-batch", type=int, default=10000, help="scenarios the peer plans with this project's bounds")
     ap.add_argument("--peer-simple", type=int, default=1000,
@@ -128,13 +129,13 @@ def main() -> None:
               f"agree: {agree}")
 
     pruning = {}
-    part = scenarios.slice(0, 1000)
+    part = scenarios.slice(0, args.pruning)
     variants = {"default (bounds, no duplicate pruning)": {},
                 "with duplicate pruning (1 mm x 1 mrad)": {"dedup_cell": (1e-3, 1e-3)},
                 "no tabulated bound": {"table_bound": False}, "no cone bound": {"cone_bound": False},
                 "no time bound": {"time_bound": False}, "no planning-graph bound": {"graphplan_bound": False},
                 "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
-    for name, change in variants.items():
+    for name, change in variants.items() if args.pruning else ():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
         p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=None, **change)).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
@@ -164,9 +165,8 @@ def main() -> None:
         lines += [f"| recursive reference ({k} scenarios) | {ref['scenarios_per_s']:.2f} scenarios/s |",
                   f"| batch {best_b} / reference | {ref[f'speedup_vs_batch_{best_b}']:.0f}x |"]
     lines += peer_lines(results["peer"])
-    lines += ["", "| pruning (1000 scenarios, capacity 256, no shared pool) | nodes generated per scenario | planned | "
-              "no_plan | truncated |",
-              "|---|---|---|---|---|"]
+    lines += ["", f"| pruning ({args.pruning} scenarios, capacity 256, no shared pool) | nodes generated per scenario | "
+              "planned | no_plan | truncated |", "|---|---|---|---|---|"] if pruning else []
     lines += [f"| {n} | {v['nodes_generated_mean']:.0f} | {v['planned']} | {v['no_plan']} | {v['truncated']} |"
               for n, v in pruning.items()]
     (OUT / f"{name}.md").write_text("\n".join(lines) + "\n")
