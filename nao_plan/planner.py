@@ -94,7 +94,6 @@ class PlannerConfig:
         self._check_variation()
         schema_lib.get(self.schema)
 
-
     def _check_variation(self) -> None:
         number = lambda v: isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and (
             math.isfinite(v))

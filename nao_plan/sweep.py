@@ -163,6 +163,9 @@ class SweepConfig:
             if key == "effects":
                 for value in values:
                     _check_effects("grid.effects", value)
+        if self.calibration_rollouts != SweepConfig.calibration_rollouts and not self.calibrates():
+            _fail("calibration_rollouts", "left out where no variant's effects are 'calibrate'",
+                  self.calibration_rollouts)
         for variant in self.variants():  # every combination must make a planner configuration and find its table
             names = self.planner_config(variant).action_names()
             prefix = "effects" if variant.name == "base" else f"{variant.name}: effects"
@@ -217,11 +220,16 @@ class SweepConfig:
         """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
         return {"effects": self.effects, "model": self.model, "engine": self.engine,
                 "rows_per_chunk": self.rows_per_chunk, "physics_sample": self.physics_sample,
-                "calibration_rollouts": self.calibration_rollouts,
+                # only where it counts: the configurations of sweeps written before it keep their keys
+                **({"calibration_rollouts": self.calibration_rollouts} if self.calibrates() else {}),
                 "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
                               "target_distance": list(self.target_distance)},
                 "planner": {k: _plain(v) for k, v in self.planner},
                 "grid": {k: [_plain(x) for x in v] for k, v in self.grid}}
+
+    def calibrates(self) -> bool:
+        """Whether a variant's effects are calibrated by the sweep ('calibrate')."""
+        return self.effects == CALIBRATE or CALIBRATE in dict(self.grid).get("effects", ())
 
     def variants(self) -> list[Variant]:
         """Every combination of the grid, in the grid's order (one, 'base', without a grid)."""

@@ -214,6 +214,9 @@ def test_a_grid_over_the_primitives_plans_each_variant_with_a_table_of_its_own(t
         SweepConfig(effects="nao", planner=(("actions", "paper_left"),), grid=(("curve_radii", ((0.4, 0.8),)),))
     with pytest.raises(ValueError, match="effects: must be a table .* where actions is None"):
         SweepConfig(effects="calibrate", planner=(("actions", None),))
+    with pytest.raises(ValueError, match="calibration_rollouts: must be left out where no variant's effects"):
+        SweepConfig(calibration_rollouts=4)
+    assert "calibration_rollouts" not in SweepConfig().to_dict()  # a sweep of before keeps its key
 
     calibrated = SweepConfig(n=6, seed=5, effects="calibrate", calibration_rollouts=3, rows_per_chunk=6,
                              planner=(("actions", "paper_left"), ("depth", 6), ("curve_radii", (0.8,))))
