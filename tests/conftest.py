@@ -9,6 +9,9 @@ import tempfile
 # benchmarks in experiments/ measure speed with the default flags).  Set before JAX starts its backend.
 if "--xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):  # xdist workers inherit it
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+# glibc's own fatal messages (a heap found corrupt, say) to stderr, where the worker's log keeps them, not to the
+# terminal: the native crashes this suite has met left no message.
+os.environ.setdefault("LIBC_FATAL_STDERR_", "1")
 # No persistent compilation cache shared by the workers: with one, a run of a fresh clone lost a worker to a
 # segmentation fault inside JAX's write of a compiled executable to it (`compilation_cache.put_executable_and_time`,
 # jax 0.10.2 on CPU) in a test that passes alone.

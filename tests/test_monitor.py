@@ -162,7 +162,7 @@ def test_bad_arguments_are_refused_before_planning():
         with pytest.raises(ValueError, match=field):
             execute(planner=planner, **kwargs)
     strange = dataclasses.replace(nao_plan.analytic_effects(("straight", "kick")), names=("stroll", "kick"))
-    with pytest.raises(ValueError, match="planner.effects: the motion controller runs only"):
+    with pytest.raises(ValueError, match="planner.effects: primitive: unknown name"):
         execute(FAR, planner=nao_plan.Planner(strange, nao_plan.PlannerConfig(actions=None)))
 
 

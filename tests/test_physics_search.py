@@ -154,7 +154,7 @@ def test_bad_input_is_refused_before_anything_runs():
     with pytest.raises(ValueError, match="engine: must be"):
         PhysicsPlanner(SMALL, engine="warp")
     moonwalk = dataclasses.replace(analytic_effects(("straight", "kick")), names=("moonwalk", "kick"))
-    with pytest.raises(ValueError, match="actions: the motion controller runs only"):
+    with pytest.raises(ValueError, match="actions: primitive: unknown name"):
         PhysicsPlanner(dataclasses.replace(SMALL, actions=None), effects=moonwalk)
 
 

@@ -1,11 +1,17 @@
 """A run rendered again from its recorded configurations: MuJoCo's off-screen renderer, frames to an animated GIF.
 
 The renderer needs an OpenGL context (`MUJOCO_GL=egl` with libEGL, or `osmesa` with libOSMesa, on a machine without
-a display); where none can be had, `render` raises `NoRenderer` with a line that says so.
+a display); where none can be had, `render` raises `NoRenderer` with a line that says so.  It draws in a child
+process: Mesa's software OpenGL (llvmpipe, what EGL gives on a machine without a GPU) loads an LLVM of its own
+into the process, and XLA, which compiles with another LLVM, must not share a process with it (test workers that
+compiled searches after rendering in-process died in XLA's compiler); a GL backend that aborts kills only the
+child, too.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
+import multiprocessing
 import warnings
 from pathlib import Path
 
@@ -21,29 +27,36 @@ class NoRenderer(RuntimeError):
     """MuJoCo's off-screen renderer could not start (no OpenGL context)."""
 
 
-_no_context: str | None = None  # why the renderer could not start, once it could not
-
-
 def render(path, qpos: np.ndarray, ticks_per_frame: int = FRAME_TICKS, size=(360, 480)) -> Path:
     """The configurations `qpos` [T, nq] (one per control tick, as `Execution.qpos` holds them) as an animated GIF
-    at `path`, a frame every `ticks_per_frame` ticks, seen by a camera that follows the torso."""
+    at `path`, a frame every `ticks_per_frame` ticks, seen by a camera that follows the torso; drawn in a child
+    process (see the module's docstring)."""
+    qpos = np.asarray(qpos, np.float64)
+    nq = nao_model.load_model().nq
+    if qpos.ndim != 2 or qpos.shape[1] != nq or not len(qpos):
+        raise ValueError(f"qpos: must be [T, {nq}] with T >= 1 (got shape {qpos.shape})")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as child:
+        try:
+            why = child.submit(_draw, str(path), qpos, ticks_per_frame, size).result()
+        except concurrent.futures.process.BrokenProcessPool:
+            why = "MuJoCo's off-screen renderer ended its process (the GL backend aborted)"
+    if why is not None:
+        raise NoRenderer(why)
+    return Path(path)
+
+
+def _draw(path: str, qpos: np.ndarray, ticks_per_frame: int, size) -> str | None:
+    """`render`'s drawing, in the child: None once the GIF is written, else why there is no OpenGL context."""
     from PIL import Image
 
     model = nao_model.load_model()
-    qpos = np.asarray(qpos, np.float64)
-    if qpos.ndim != 2 or qpos.shape[1] != model.nq or not len(qpos):
-        raise ValueError(f"qpos: must be [T, {model.nq}] with T >= 1 (got shape {qpos.shape})")
-    global _no_context
-    if _no_context is not None:  # a second try in the same process can abort it (GLFW), so it is not made
-        raise NoRenderer(_no_context)
     try:
         with warnings.catch_warnings():  # GLFW warns of a missing display before it fails
             warnings.simplefilter("ignore")
             renderer = mujoco.Renderer(model, *size)
     except Exception as err:  # the GL backends raise their own types
-        _no_context = (f"MuJoCo's off-screen renderer found no OpenGL context ({type(err).__name__}); set "
-                       "MUJOCO_GL=egl (with libEGL) or MUJOCO_GL=osmesa (with libOSMesa)")
-        raise NoRenderer(_no_context) from None
+        return (f"MuJoCo's off-screen renderer found no OpenGL context ({type(err).__name__}); set MUJOCO_GL=egl "
+                "(with libEGL) or MUJOCO_GL=osmesa (with libOSMesa)")
     data, camera = mujoco.MjData(model), mujoco.MjvCamera()
     camera.distance, camera.elevation, camera.azimuth = 2.5, -25.0, 135.0
     frames = []
@@ -54,7 +67,6 @@ def render(path, qpos: np.ndarray, ticks_per_frame: int = FRAME_TICKS, size=(360
             camera.lookat[:] = (q[0], q[1], 0.2)
             renderer.update_scene(data, camera)
             frames.append(Image.fromarray(renderer.render()))
-    path = Path(path)
     frames[0].save(path, save_all=True, append_images=frames[1:], loop=0,
                    duration=round(1000 * ticks_per_frame * constants.CONTROL_DT))
-    return path
+    return None
