@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from nao_plan.effects import PRIMITIVES, primitive
+from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import constants, walk
 
 OUT = Path(__file__).parent / "results" / "walk_robustness"
@@ -101,7 +101,7 @@ def main(argv=None) -> None:
                 row["radius"] = float(np.mean(radii))
                 row["radius_error"] = float(row["radius"] / float(name.rsplit("_", 1)[1]) - 1)
         if name in PRIMITIVES:
-            spec = primitive(name)
+            spec = PRIMITIVES[name]
             row["command"] = [spec.forward, spec.lateral, spec.turn]
         rows.append(row)
 

@@ -122,7 +122,7 @@ def test_a_chain_of_primitives_ends_where_the_c_engine_ends_it(chain):
     """From standing, the chain composed from the shipped table's pairs ends within its calibrated spread of the C
     engine's run (one C-engine run; the spread summed along the chain), nearer than the marginal means predict."""
     effects = named_table("nao")
-    actions = np.concatenate([np.repeat(motion.primitive_action(n)[None], round(nao_plan.primitive(n).duration /
+    actions = np.concatenate([np.repeat(motion.primitive_action(n)[None], round(nao_plan.PRIMITIVES[n].duration /
                                                                                   0.02), 0) for n in chain])
     trajectory, _ = c_engine.run_actions(actions, ball=(5.0, 5.0))
     assert not math.isfinite(trajectory.fell_at)

@@ -15,7 +15,7 @@ import pytest
 
 import nao_plan
 from nao_plan import Scenario
-from nao_plan.effects import primitive
+from nao_plan.effects import PRIMITIVES
 from nao_plan.envs import Monitor, execute
 from nao_plan.envs.nao import execute as execute_module
 from nao_plan.envs.nao import model as nao_model
@@ -27,7 +27,7 @@ UNKNOWN = {"HaBall": False, "BallDir": False, "BallTarg": False}
 
 def handmade(scenario: Scenario, steps) -> Plan:
     """A plan of (action, predicted pose, predicted ball) steps, as if a planner had made it."""
-    made = tuple(Step(a, primitive(a).duration, tuple(map(float, pose)), tuple(map(float, ball)), dict(UNKNOWN))
+    made = tuple(Step(a, PRIMITIVES[a].duration, tuple(map(float, pose)), tuple(map(float, ball)), dict(UNKNOWN))
                  for a, pose, ball in steps)
     return Plan(status="planned", found=True, actions=tuple(s.action for s in made),
                 durations=tuple(s.duration for s in made), steps=made, start=scenario.robot, depth=len(made),

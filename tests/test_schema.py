@@ -90,7 +90,7 @@ def test_pyperplan_parses_the_export_and_agrees_with_the_planner(tmp_path, schem
     state = task.initial_state
     props = start
     for step in plan.steps:
-        kind = nao_plan.primitive(step.action).kind
+        kind = nao_plan.PRIMITIVES[step.action].kind
         row = schema.row(kind)
         free = [p for p, v in row.eff if v is ANY]
         suffix = "".join(f"__{p}_{str(step.propositions[p]).lower()}" for p in free)

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from nao_plan.effects import primitive
+from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import c_engine, constants, model as nao_model, walk
 
 PARAMS = walk.default_params()
@@ -25,7 +25,7 @@ def mj_model():
 
 
 def _command(name):
-    spec = primitive(name)
+    spec = PRIMITIVES[name]
     return np.array([spec.forward, spec.lateral, spec.turn], np.float32)
 
 

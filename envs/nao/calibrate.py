@@ -37,7 +37,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from nao_plan.effects import STANDING, check_primitives, primitive, TABLES_DIR, EffectModel, Sequels
+from nao_plan.effects import STANDING, TABLES_DIR, EffectModel, Sequels, check_primitives, primitive
 from nao_plan.envs.nao import constants
 from nao_plan.propositions import Tolerances
 

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from nao_plan.checks import finite_number
-from nao_plan.effects import primitive
+from nao_plan.effects import PRIMITIVES
 from nao_plan.envs.nao import motion
 from nao_plan.envs.nao.execute import EXECUTION_CONFIG, Execution, Monitor, RunEnded, World
 from nao_plan.scenario import Scenario, validate
@@ -42,9 +42,9 @@ class ReactiveParams:
     behind_cone: float = 0.6  # rad: from within this angle of the line behind the ball, walk straight to the point
     orbit_step: float = 1.0  # rad: how far round the ball the next waypoint lies
     face_goal_beyond: float = 0.5  # m: farther than this from the waypoint, face it; nearer, face the target line
-    forward: float = primitive("straight").forward  # m/s: the fastest walk forward (the planner's straight walk)
-    side: float = primitive("side_left").lateral  # m/s: sideways (its side steps)
-    turn: float = primitive("turn_left").turn  # rad/s: turning (its turn in place)
+    forward: float = PRIMITIVES["straight"].forward  # m/s: the fastest walk forward (the planner's straight walk)
+    side: float = PRIMITIVES["side_left"].lateral  # m/s: sideways (its side steps)
+    turn: float = PRIMITIVES["turn_left"].turn  # rad/s: turning (its turn in place)
     position_gain: float = 1.5  # 1/s: the walk's speed per metre from the waypoint
     heading_gain: float = 2.0  # 1/s: the turn's rate per radian from the wanted heading
     kick_near: float = EXECUTION_CONFIG.tolerances.kick_near  # m: the kick zone, as the planner's kick has it
