@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from nao_plan.effects import EffectModel, action_set, primitive
+from nao_plan.effects import PRIMITIVES, EffectModel, action_set
 from nao_plan.envs.nao import calibrate, constants, motion, rollouts
 
 OUT = Path(__file__).parent / "results" / "prediction_error"
@@ -62,15 +62,15 @@ def main(argv=None) -> None:
     effects = EffectModel.load(args.effects)
     if effects.after is None:
         ap.error(f"--effects: {args.effects} has no sequels (calibrate it with experiments/calibrate_effects.py)")
-    walks = [n for n in action_set(args.actions) if primitive(n).kind != "kick"]
+    walks = [n for n in action_set(args.actions) if PRIMITIVES[n].kind != "kick"]
     rng = np.random.default_rng(args.seed)
     chains = rng.choice(walks, (args.chains, args.steps))
     # The steps of the chains differ in duration: each chain holds each primitive for its own ticks, all advancing
     # tick by tick, and each step's start and end are read where that chain's primitive changes.
-    schedule = [[n for n in chain for _ in range(round(primitive(n).duration / constants.CONTROL_DT))]
+    schedule = [[n for n in chain for _ in range(round(PRIMITIVES[n].duration / constants.CONTROL_DT))]
                 for chain in chains]
     length = max(len(s) for s in schedule)
-    boundaries = [np.cumsum([0] + [round(primitive(n).duration / constants.CONTROL_DT) for n in chain])
+    boundaries = [np.cumsum([0] + [round(PRIMITIVES[n].duration / constants.CONTROL_DT) for n in chain])
                   for chain in chains]
     engine = rollouts.CEngine()
     start = time.time()
