@@ -69,7 +69,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from nao_plan.effects import DEFAULT_TABLE, table_for, table_or_file
+from nao_plan.effects import DEFAULT_TABLE, TABLES, table_for, table_or_file
 from nao_plan.planner import PlanBatch, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import random_scenarios
@@ -102,8 +102,11 @@ def _pair(name: str, value) -> tuple[float, float]:
 
 
 def _check_effects(name: str, value) -> None:
-    if value != CALIBRATE:
-        table_or_file(value, name)  # raises, naming the field, on anything but a named table or a table's file
+    if value == CALIBRATE:
+        return
+    if not (isinstance(value, str) and (value in TABLES or Path(value).is_file())):
+        _fail(name, f"one of {TABLES}, an effect table's JSON file or {CALIBRATE!r}", value)
+    table_or_file(value, name)  # a file that is no effect table: its own line says why
 
 
 @dataclasses.dataclass(frozen=True)

@@ -70,7 +70,7 @@ def test_the_configuration_file_and_its_grid(tmp_path):
                           ({"grid": {"depth": 5}}, r"grid.depth: must be a list of values"),
                           ({"grid": {"depth": [5, 99]}}, r"depth: must be an integer in \[1, 24\]"),
                           ({"model": "graph"}, r"model: must be one of"),
-                          ({"effects": "nowhere.json"}, r"effects: must be one of"),
+                          ({"effects": "nowhere.json"}, r"effects: must be one of .*or 'calibrate'"),
                           ({"grid": {"effects": ["analytic", "nowhere.json"]}}, r"grid.effects: must be one of")]:
         with pytest.raises(ValueError, match=message):
             SweepConfig.from_dict(data)
