@@ -3,9 +3,8 @@
 The renderer needs an OpenGL context (`MUJOCO_GL=egl` with libEGL, or `osmesa` with libOSMesa, on a machine without
 a display); where none can be had, `render` raises `NoRenderer` with a line that says so.  It draws in a child
 process: Mesa's software OpenGL (llvmpipe, what EGL gives on a machine without a GPU) loads an LLVM of its own
-into the process beside the one XLA compiles with (native crashes inside XLA's compiler began in the test
-workers when rendering in-process did; that the two are cause and effect is not shown); in a child they never
-meet, and a GL backend that aborts kills only the child.
+into the process beside the one XLA compiles with; in a child the two never meet, and a GL backend that aborts
+kills only the child.
 """
 
 from __future__ import annotations
