@@ -1,5 +1,6 @@
 import atexit
 import functools
+import gc
 import os
 import shutil
 import tempfile
@@ -26,6 +27,25 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import nao_plan  # noqa: E402
+
+# One CPU device in every worker, whatever file it runs first (`nao-plan` asks JAX for a device per core where JAX
+# has not started, so a worker's device count used to depend on the order of its files).  The tests of several
+# devices run in processes of their own.
+jax.config.update("jax_num_cpu_devices", 1)
+jax.devices()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _release_compiled_programs():
+    """Each test file's compiled programs freed when it ends.  XLA's CPU backend maps three memory regions for each
+    kernel it compiles and unmaps them only with its executable; a worker that kept every file's programs neared
+    Linux's limit of 65 530 maps per process (`vm.max_map_count`) late in a run, and a compile at the limit fails
+    ('LLVM compilation error: Cannot allocate memory') and crashes the process, as CI's workers did inside
+    `backend_compile_and_load`."""
+    yield
+    _planner.cache_clear()
+    jax.clear_caches()
+    gc.collect()
 
 
 @pytest.fixture(scope="session")
