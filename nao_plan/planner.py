@@ -463,7 +463,12 @@ def _plans(arrays, problems, *, depth: int, capacity: int, pool: int, options: l
     return plan_arrays(result, log_survival), ~result.pool_exact
 
 
-@functools.lru_cache(maxsize=64)
+# Four entries per configuration (a planner's two batch pools, its single plan and its tree), so the searches of
+# the last four configurations are kept.  Not more: each compiled search holds about 1 300 of the process's memory
+# maps (XLA's CPU backend maps three regions per kernel, measured with a planner of depth 6 on 2026-12-21), Linux
+# allows 65 530 (`vm.max_map_count`), and a compile past that crashes the process; a sweep over many variants
+# thus frees each variant's programs once its planner is dropped.
+@functools.lru_cache(maxsize=16)
 def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, options: layered.SearchOptions):
     """The compiled search of a configuration, shared by every planner of it (whatever its effect table: the
     table's numbers are arguments), so that a second planner of a configuration compiles nothing.  `kind`:

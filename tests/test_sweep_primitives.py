@@ -1,7 +1,6 @@
 """A sweep over the primitives themselves (`PlannerConfig.curve_radii`, `.quantum`): each variant planned with a table
-of its own, analytic or calibrated in physics by the sweep.  (Its own file: in the file of the other sweep tests it
-compiled right after the physics-sample test, and two of three fresh-clone runs lost that worker to a native crash
-in that compile; see the README.)"""
+of its own, analytic or calibrated in physics by the sweep.
+(A file of its own, which a second worker can run beside the other sweep tests.)"""
 
 import jax
 import pyarrow.parquet as pq
