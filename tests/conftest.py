@@ -28,11 +28,12 @@ import pytest  # noqa: E402
 
 import nao_plan  # noqa: E402
 
-# One CPU device in every worker, whatever file it runs first (`nao-plan` asks JAX for a device per core where JAX
-# has not started, so a worker's device count used to depend on the order of its files).  The tests of several
-# devices run in processes of their own.
-jax.config.update("jax_num_cpu_devices", 1)
-jax.devices()
+def pytest_configure(config):
+    """One CPU device in every worker, whatever file it runs first (`nao-plan` asks JAX for a device per core where
+    JAX has not started, so a worker's device count used to depend on the order of its files).  The tests of several
+    devices run in processes of their own, which import this file's helpers: hence a hook, not an import's effect."""
+    jax.config.update("jax_num_cpu_devices", 1)
+    jax.devices()
 
 
 @pytest.fixture(scope="module", autouse=True)
