@@ -28,6 +28,7 @@ import pytest  # noqa: E402
 
 import nao_plan  # noqa: E402
 
+
 def pytest_configure(config):
     """One CPU device in every worker, whatever file it runs first (`nao-plan` asks JAX for a device per core where
     JAX has not started, so a worker's device count used to depend on the order of its files).  The tests of several
