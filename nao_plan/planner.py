@@ -38,6 +38,11 @@ NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan
 # actions, depth 5-20, 2 048 slots: within 1.5 % of each); `tests/test_planner_memory.py` checks them against it.
 SLOT_BYTES, CHILD_BYTES, LAYER_BYTES = 180, 35, 35
 MEMORY_SHARE = 0.8  # the share of a device's memory (a CPU's: the host's, which its devices share) a search may take
+# Memory maps a compile of a search takes on a CPU: XLA's CPU backend maps three regions for each kernel it compiles
+# and unmaps them only with the program, about 1 300 a search (2 677 for a planner of depth 6 warmed up for a batch,
+# both its passes; this project's CPU, jax 0.10.2, 2026-12-21); a compile past Linux's `vm.max_map_count` crashes
+# the process.
+MAPS_PER_SEARCH = 1_500
 
 
 @dataclasses.dataclass(frozen=True)
@@ -283,6 +288,7 @@ class Planner:
         # A single scenario runs on the first device alone.
         self._single = _compiled("single", self.devices[:1], config.capacity, *static)
         self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
+        self._checked_shapes: set[tuple] = set()  # (tree, pool, scenarios a call) of the passes checked before
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
@@ -290,8 +296,7 @@ class Planner:
         if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool) and batch_size >= 1):
             raise ValueError(f"batch_size: must be an integer >= 1 (got {batch_size!r})")
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
-        for k, pool in enumerate(self._passes(batch_size)):
-            self._check_memory(batch_size, pool, second=k > 0)
+        self._check_passes(batch_size)
         for k, pool in enumerate(self._passes(batch_size)):
             fn, size = self._call(batch_size, pool, second=k > 0)
             jax.block_until_ready(fn(*self._arguments(probe.pad_to(size), NO_PREVIOUS, single=batch_size == 1)))
@@ -338,6 +343,26 @@ class Planner:
         """Bytes a compiled search of `slots` node slots in all (scenarios times slots per scenario) needs."""
         per_slot = SLOT_BYTES + CHILD_BYTES * self.effects.num_actions + LAYER_BYTES * (self.config.depth + 1)
         return slots * per_slot + sum(np.asarray(a).nbytes for a in jax.tree.leaves(self._arrays))
+
+    def _check_passes(self, batch_size: int, tree: bool = False) -> None:
+        """Refuse, before anything is compiled or allocated, the passes of a batch of `batch_size` (with `tree`:
+        the explored tree of one scenario) where a search would not fit the devices' memory, or where compiling
+        those not compiled yet would take a CPU's process past the memory maps Linux allows it."""
+        passes = (self.config.capacity,) if tree else self._passes(batch_size)
+        shapes = set()
+        for k, pool in enumerate(passes):
+            self._check_memory(batch_size, pool, second=k > 0)
+            shapes.add((tree, pool, self._call(batch_size, pool, second=k > 0)[1]))
+        new = shapes - self._checked_shapes
+        if new and self.devices[0].platform == "cpu":
+            maps = memory_maps()
+            if maps is not None and maps[0] + MAPS_PER_SEARCH * len(new) > maps[1]:
+                raise RuntimeError(
+                    f"memory maps: this process holds {maps[0]} of the {maps[1]} Linux allows it (vm.max_map_count) "
+                    f"and compiling {len(new)} search(es) takes about {MAPS_PER_SEARCH * len(new)} more, past which "
+                    f"the process would crash: drop planners no longer used (their compiled searches go with them), "
+                    f"call jax.clear_caches(), or raise vm.max_map_count")
+        self._checked_shapes |= new
 
     def _check_memory(self, batch_size: int, pool: int, second: bool) -> None:
         """Refuse, before anything is allocated, a pass whose search would not fit the devices' memory."""
@@ -396,8 +421,7 @@ class Planner:
         index = self.previous_index(previous)
         batch = self.check(scenarios)
         passes = self._passes(len(batch))
-        for k, pool in enumerate(passes):
-            self._check_memory(len(batch), pool, second=k > 0)
+        self._check_passes(len(batch))
         plans, cut = self._plan_at(batch, index, passes[0], progress)
         if len(passes) > 1 and cut.any():
             again = np.flatnonzero(cut)
@@ -422,7 +446,7 @@ class Planner:
         batch = self.check(scenario)
         if len(batch) != 1:  # the tree of one search; a batch's would answer for its first scenario only
             raise ValueError(f"scenario: explore searches one scenario (got a batch of {len(batch)})")
-        self._check_memory(1, self.config.capacity, second=False)
+        self._check_passes(1, tree=True)
         result = jax.device_get(self._tree(self.model, self.problems(batch, index), pool=self.config.capacity))
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
@@ -464,10 +488,8 @@ def _plans(arrays, problems, *, depth: int, capacity: int, pool: int, options: l
 
 
 # Four entries per configuration (a planner's two batch pools, its single plan and its tree), so the searches of
-# the last four configurations are kept.  Not more: each compiled search holds about 1 300 of the process's memory
-# maps (XLA's CPU backend maps three regions per kernel, measured with a planner of depth 6 on 2026-12-21), Linux
-# allows 65 530 (`vm.max_map_count`), and a compile past that crashes the process; a sweep over many variants
-# thus frees each variant's programs once its planner is dropped.
+# the last four configurations are kept.  Not more: each compiled search holds memory maps (`MAPS_PER_SEARCH`), and
+# a sweep over many variants must free each variant's programs once its planner is dropped.
 @functools.lru_cache(maxsize=16)
 def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, options: layered.SearchOptions):
     """The compiled search of a configuration, shared by every planner of it (whatever its effect table: the
@@ -493,6 +515,18 @@ def _device_memory(device) -> int | None:
             return None
     stats = device.memory_stats() or {}
     return stats.get("bytes_limit")
+
+
+def memory_maps() -> tuple[int, int] | None:
+    """(memory maps this process holds, the most Linux lets a process hold), or None where /proc does not say."""
+    try:
+        with open("/proc/sys/vm/max_map_count", "rb") as f:
+            limit = int(f.read())
+        with open("/proc/self/maps", "rb") as f:
+            held = sum(1 for _ in f)
+    except (OSError, ValueError):
+        return None
+    return held, limit
 
 
 def use_cpu_cores(count: int | None = None) -> int:
