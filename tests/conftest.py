@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 import nao_plan  # noqa: E402
+from nao_plan.planner import memory_maps  # noqa: E402
 
 
 def pytest_configure(config):
@@ -39,15 +40,19 @@ def pytest_configure(config):
 
 @pytest.fixture(scope="module", autouse=True)
 def _release_compiled_programs():
-    """Each test file's compiled programs freed when it ends.  XLA's CPU backend maps three memory regions for each
-    kernel it compiles and unmaps them only with its executable; a worker that kept every file's programs neared
-    Linux's limit of 65 530 maps per process (`vm.max_map_count`) late in a run, and a compile at the limit fails
-    ('LLVM compilation error: Cannot allocate memory') and crashes the process, as CI's workers did inside
-    `backend_compile_and_load`."""
+    """A test file's compiled programs freed when it ends, once the worker holds a third of the memory maps Linux
+    allows a process (`vm.max_map_count`, 65 530 by default; always where /proc does not say).  XLA's CPU backend
+    maps three regions for each kernel it compiles and unmaps them only with its program (`planner.MAPS_PER_SEARCH`);
+    workers that kept every file's programs reached the limit late in CI runs, and their next compile aborted or
+    crashed them inside `backend_compile_and_load`.  A worker that freed every file's programs held at most
+    29 831 in a CI-like run (2026-12-21), so one file adds under 30 000 and a worker stays below about 52 000; below
+    a third, later files reuse what earlier ones compiled."""
     yield
-    _planner.cache_clear()
-    jax.clear_caches()
-    gc.collect()
+    maps = memory_maps()
+    if maps is None or maps[0] > maps[1] // 3:
+        _planner.cache_clear()
+        jax.clear_caches()
+        gc.collect()
 
 
 @pytest.fixture(scope="session")
