@@ -155,6 +155,9 @@ MUTATIONS = (
     Mutation("plan table: positions not advanced", "nao_plan/planner.py",
              "(x, y, th), elapsed = step.pose, elapsed + step.duration", "elapsed = elapsed + step.duration",
              ("test_search.py::test_predicted_poses_follow_the_effect_table",)),
+    Mutation("planner: a compile past the memory maps Linux allows is not refused", "nao_plan/planner.py",
+             "if maps is not None and maps[0] + MAPS_PER_SEARCH * len(new) > maps[1]:", "if False:",
+             ("test_planner_memory.py::test_a_process_near_its_memory_maps_limit_gets_the_refusal_not_a_crash",)),
     # The physics-built search.
     Mutation("physics: the replay kicks with the ball's side, not the plan's foot", "envs/nao/execute.py",
              'motion.primitive_action("kick", step.foot)', 'motion.primitive_action("kick")',
