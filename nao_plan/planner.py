@@ -288,7 +288,7 @@ class Planner:
         # A single scenario runs on the first device alone.
         self._single = _compiled("single", self.devices[:1], config.capacity, *static)
         self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
-        self._checked_shapes: set[tuple] = set()  # (tree, pool, scenarios a call) of the passes checked before
+        self._checked_shapes: set[tuple] = set()  # (tree, pool, scenarios a call) of the passes that passed
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
@@ -347,14 +347,19 @@ class Planner:
     def _check_passes(self, batch_size: int, tree: bool = False) -> None:
         """Refuse, before anything is compiled or allocated, the passes of a batch of `batch_size` (with `tree`:
         the explored tree of one scenario) where a search would not fit the devices' memory, or where compiling
-        those not compiled yet would take a CPU's process past the memory maps Linux allows it."""
+        them would take a CPU's process past the memory maps Linux allows it.  Once per shape of a pass: both
+        depend on the shape alone, and a plan's call then pays for neither."""
         passes = (self.config.capacity,) if tree else self._passes(batch_size)
-        shapes = set()
+        new = {}  # (tree, pool, scenarios a call) -> the pass
         for k, pool in enumerate(passes):
-            self._check_memory(batch_size, pool, second=k > 0)
-            shapes.add((tree, pool, self._call(batch_size, pool, second=k > 0)[1]))
-        new = shapes - self._checked_shapes
-        if new and self.devices[0].platform == "cpu":
+            shape = (tree, pool, self._call(batch_size, pool, second=k > 0)[1])
+            if shape not in self._checked_shapes:
+                new[shape] = (pool, k > 0)
+        if not new:
+            return
+        for pool, second in new.values():
+            self._check_memory(batch_size, pool, second)
+        if self.devices[0].platform == "cpu":
             maps = memory_maps()
             if maps is not None and maps[0] + MAPS_PER_SEARCH * len(new) > maps[1]:
                 raise RuntimeError(
@@ -362,7 +367,7 @@ class Planner:
                     f"and compiling {len(new)} search(es) takes about {MAPS_PER_SEARCH * len(new)} more, past which "
                     f"the process would crash: drop planners no longer used (their compiled searches go with them), "
                     f"call jax.clear_caches(), or raise vm.max_map_count")
-        self._checked_shapes |= new
+        self._checked_shapes |= new.keys()
 
     def _check_memory(self, batch_size: int, pool: int, second: bool) -> None:
         """Refuse, before anything is allocated, a pass whose search would not fit the devices' memory."""
