@@ -61,7 +61,6 @@ def test_a_compile_past_the_memory_maps_linux_allows_is_refused_before_it_runs(m
 
 _FILLED_MAPS = """
 import ctypes, mmap
-import jax
 import nao_plan
 from nao_plan.planner import MAPS_PER_SEARCH, memory_maps
 planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(depth=4, table_bound=False))
