@@ -78,6 +78,21 @@ def test_mjx_walks_like_the_c_engine(env, batched, name):
     assert gap <= 0.03 and heading_gap <= 0.10, (name, gap, heading_gap)
 
 
+def test_the_mjx_runner_walks_like_the_c_engine():
+    """`MjxRunner.rollout` (what the walk's tuning and the physics benchmark run in MJX) over half a second of the
+    straight walk: the torso's path within the 3 cm of the test above, no fall, the poses in order."""
+    from nao_plan.envs.nao import mjx_engine, walk
+
+    runner, params = mjx_engine.MjxRunner(), walk.default_params()
+    commands = np.tile(np.asarray(soccer.primitive_command("straight")[:3]), (25, 1))
+    rollout = jax.jit(runner.rollout)(params, commands)
+    c = c_engine.run_walk(commands, params)
+    assert rollout.base.shape == (25, 3) and rollout.ball.shape == (25, 2)
+    assert math.isnan(c.fell_at) and math.isinf(float(rollout.fell_at))
+    assert np.abs(np.asarray(rollout.base)[:, :2] - c.base[:, :2]).max() <= 0.03
+    assert np.asarray(rollout.base)[-1, 0] > 0.05  # it walked
+
+
 def test_a_kick_in_mjx_kicks_like_the_c_engine(env, batched):
     """The kick action from standing, with the left foot for a ball on the left and the right foot for
     one on the right, in MJX and in the C engine: the kick begins at once, ends (a kick still asked for

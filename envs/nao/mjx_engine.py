@@ -103,5 +103,5 @@ class MjxRunner:
 
         ticks = jnp.arange(inputs.shape[0])
         carry = (state, data, gyro, jnp.zeros(()), jnp.array(jnp.inf))
-        (_, _, _, _, fell_at), (base, height, ball) = jax.lax.scan(body, carry, (ticks, inputs))
-        return Rollout(base=base, height=height, ball=ball, fell_at=fell_at)
+        (_, _, _, _, fell_at), (pose, height, ball) = jax.lax.scan(body, carry, (ticks, inputs))
+        return Rollout(base=pose, height=height, ball=ball, fell_at=fell_at)
