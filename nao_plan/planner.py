@@ -29,8 +29,9 @@ from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
 
 MAX_CAPACITY = 1 << 16
-# Scenarios per call of the second pass (the few the shared pool cut), always this many padded: one compiled
-# shape, which `warm_up` compiles, rather than one per power of two of however many were cut.
+# Scenarios per call of the second pass (those the shared pool cut) at least, always as many padded: one compiled
+# shape, which `warm_up` compiles, rather than one per power of two of however many were cut.  More where a first
+# pass's call holds the slots of more (`Planner.chunk_size`): a GPU's call costs its launches whatever its size.
 SECOND_PASS_CHUNK = 64
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
@@ -326,7 +327,7 @@ class Planner:
     def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
         """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: the batch is cut
         into chunks of a power of two (at most `chunk`, so that few shapes compile; the second pass's are
-        `SECOND_PASS_CHUNK`), one on each device per call.  The chunk's size does not depend on the devices, so
+        `chunk_size`'s), one on each device per call.  The chunk's size does not depend on the devices, so
         neither does any answer: a chunk is searched by the same program with the same neighbours in its pool
         on one device or many (among plans of equal time the search keeps the first in the pool's order, and
         that order's arithmetic is the program's).  A batch of fewer than `chunk` scenarios therefore runs on one
@@ -336,8 +337,13 @@ class Planner:
         return self._batched[pool], self.chunk_size(batch_size, second) * len(self.devices)
 
     def chunk_size(self, batch_size: int, second: bool = False) -> int:
-        """The scenarios a device searches per call in a batch of `batch_size` (of its second pass: `second`)."""
-        return min(self.config.chunk, SECOND_PASS_CHUNK if second else 1 << (batch_size - 1).bit_length())
+        """The scenarios a device searches per call in a batch of `batch_size` (of its second pass: `second`, as
+        many as fill the node slots of a whole first-pass call, a power of two, at least `SECOND_PASS_CHUNK`)."""
+        c = self.config
+        if not second:
+            return min(c.chunk, 1 << (batch_size - 1).bit_length())
+        filling = max(1, c.chunk * self.pools[0] // self.pools[-1])
+        return min(c.chunk, max(SECOND_PASS_CHUNK, 1 << (filling.bit_length() - 1)))
 
     def memory_estimate(self, slots: int) -> int:
         """Bytes a compiled search of `slots` node slots in all (scenarios times slots per scenario) needs."""

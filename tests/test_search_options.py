@@ -87,6 +87,19 @@ def test_a_small_shared_pool_changes_no_answer():
         np.testing.assert_array_equal(getattr(again, field), getattr(alone, field), err_msg=field)
 
 
+def test_the_second_pass_calls_hold_a_first_pass_calls_slots():
+    """The second pass (room for the capacity) runs as many scenarios a call as fill the node slots of a first-pass
+    call, a power of two, at least `SECOND_PASS_CHUNK` and at most the chunk; the test above shows its answers."""
+    tight = planner(**TIGHT)  # 2 slots a scenario first, then 16
+    assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 1024 * 2 // 16
+    assert tight.chunk_size(3) == 4 and tight.chunk_size(3, second=True) == 128  # whatever the batch: one shape
+    wide = dataclasses.replace(tight.config, chunk=1 << 16, pool=32, capacity=256)
+    assert nao_plan.Planner(tight.effects, wide).chunk_size(10 ** 6, second=True) == 8192
+    few = dataclasses.replace(tight.config, chunk=48)
+    assert nao_plan.Planner(tight.effects, few).chunk_size(100, second=True) == 48  # the floor, within the chunk
+    assert nao_plan.planner.SECOND_PASS_CHUNK == 64
+
+
 @pytest.mark.parametrize("dedup_cell", [None, (1e-3, 1e-3)])
 def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
     """Not on the pool it shares, nor on the duplicate pruning's hash table, which the batch fills."""
