@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import jax
-import numpy as np
 
 import nao_plan
 from nao_plan import PlannerConfig

@@ -214,7 +214,9 @@ def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: 
     """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
     first: a scenario the pool cut is searched again with its whole capacity, see `search`).  [A, N] arrays;
     returns the selected ones and what was dropped."""
-    counts = jnp.zeros(levels, jnp.int32).at[priority].add(chosen.astype(jnp.int32), mode="drop")
+    # A sum per level, not a scatter-add: on a GPU the scatter's A * N atomic adds into `levels` counters serialise
+    # (81 % of a chunk's time on an H200, 65 536 scenarios).
+    counts = jnp.sum(chosen[..., None] & (priority[..., None] == jnp.arange(levels)), (0, 1), dtype=jnp.int32)
     threshold, room = _fill(counts[None], limit)
     at = chosen & (priority == threshold[0])
     selected = chosen & ((priority < threshold[0]) | (at & (_rank_in_pool_order(at) <= room[0])))
