@@ -162,8 +162,9 @@ def cmd_plan(args) -> int:
 
 
 # The flags that say what to sweep: a configuration file says it instead, so none of them may come with one.
-SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--chunk", "--depth", "--actions",
-               "--curve-radii", "--quantum", "--schema", "--capacity", "--pool", "--effects", "--model", "--engine")
+SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--physics-check", "--chunk", "--depth",
+               "--actions", "--curve-radii", "--quantum", "--schema", "--capacity", "--pool", "--effects", "--model",
+               "--engine")
 
 
 def _sweep_config(args):
@@ -181,7 +182,7 @@ def _sweep_config(args):
                     if getattr(args, k) is not None})
     return SweepConfig(n=args.n, seed=args.seed, effects=args.effects, model=args.model, engine=args.engine,
                        rows_per_chunk=args.rows_per_chunk, physics_sample=args.physics_sample,
-                       planner=tuple(sorted(planner.items())))
+                       physics_check=args.physics_check, planner=tuple(sorted(planner.items())))
 
 
 def cmd_sweep(args) -> int:
@@ -479,8 +480,11 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--rows-per-chunk", type=int, default=65_536, help="scenarios per chunk file, in [1, 2**22] "
                    "(default 65536)")
     s.add_argument("--physics-sample", type=int, default=0, help="the first scenarios (the sweep's are random: a "
-                   "uniform sample) whose plans each variant runs in MuJoCo's C engine with the monitor, in [0, the "
-                   "first chunk's rows] (default 0)")
+                   "uniform sample) whose plans each variant runs in physics (see --physics-check), in [0, the first "
+                   "chunk's rows] (default 0)")
+    s.add_argument("--physics-check", choices=("monitor", "c", "mjx"), default="monitor", help="how the physics "
+                   "sample runs: each plan with the monitor in MuJoCo's C engine, re-planning (monitor, the default), "
+                   "or open loop as one batch in the C engine (c) or in MJX (mjx, for an accelerator)")
     s.add_argument("--chunk", type=int, help=f"scenarios per device and compiled call, in [1, 2**20] (default "
                    f"{PlannerConfig.chunk})")
     s.add_argument("--processes", type=int, default=1, help="processes of a jax.distributed run, each planning "

@@ -244,6 +244,10 @@ class PlanBatch:
         return PlanBatch(parts[0].action_names,
                          **{f: np.concatenate([getattr(p, f) for p in parts]) for f in PlanBatch._array_fields()})
 
+    def take(self, rows) -> "PlanBatch":
+        """The plans of `rows` (indices, in order)."""
+        return PlanBatch(self.action_names, **{f: getattr(self, f)[rows] for f in self._array_fields()})
+
     def replace_rows(self, rows: np.ndarray, other: "PlanBatch") -> "PlanBatch":
         """This batch with `rows` taken from `other` (one row of `other` per index, in order)."""
         fields = {}

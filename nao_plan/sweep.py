@@ -11,6 +11,9 @@ A configuration file (every key optional; the values shown are the defaults)::
     engine = "c"             # the physics model's rollouts: 'c' or 'mjx'
     rows_per_chunk = 65536   # scenarios per chunk file
     physics_sample = 0       # the first scenarios (a uniform sample) whose plans each variant runs in physics
+    physics_check = "monitor"  # how: 'monitor' (each plan in MuJoCo's C engine with the monitor, which re-plans,
+                             # a plan per core), or open loop as one batch (nao_plan.envs.replay_batch) in the C
+                             # engine ('c') or in MJX ('mjx', for an accelerator)
 
     [scenarios]              # nao_plan.random_scenarios
     n = 10000
@@ -45,7 +48,7 @@ depths, durations, success and plan length by the robot's distance from the ball
 the planning per process; the summarising process's time per phase, the machine, devices, versions and seed),
 `sweep.png` (success and plan length against that distance and that angle, 0 where the robot stands behind the ball
 on the kick line), and with a physics sample `physics/<variant>.parquet` (per run: the plan's status and duration,
-the outcome in MuJoCo's C engine with the monitor, whether the kick sent the ball to the target, the time to the
+the outcome in physics as `physics_check` runs it, whether the kick sent the ball to the target, the time to the
 kick, the re-plans) and its figures in the summary.
 
 A chunk's rows depend on its scenarios and the configuration alone, not on the devices or processes that plan it
@@ -77,11 +80,12 @@ from nao_plan.scenario import random_scenarios
 FORMAT = 1  # of sweep.json and the chunk files
 MODELS = ("table", "physics")
 ENGINES = ("c", "mjx")
+PHYSICS_CHECKS = ("monitor",) + ENGINES  # `SweepConfig.physics_check`
 MEMORY_SHARE = 0.5  # of the host's memory, for the scenarios and a chunk's plans (the search takes its own share)
 BINS = 8  # distance and angle bins of the summary
 SCENARIO_KEYS = ("n", "seed", "robot_distance", "target_distance")
-TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "calibration_rollouts", "scenarios",
-            "planner", "grid")
+TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "physics_check", "calibration_rollouts",
+            "scenarios", "planner", "grid")
 CALIBRATE = "calibrate"  # the effects of a variant calibrated in physics for its own primitives
 PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
 TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
@@ -130,9 +134,12 @@ class SweepConfig:
     model: str = "table"
     engine: str = "c"
     rows_per_chunk: int = 65_536  # scenarios per chunk file
-    # scenarios of each variant whose plans run in MuJoCo's C engine with the monitor: the sweep's first ones (its
-    # scenarios are drawn at random, so these are a uniform sample), all in the first chunk
+    # scenarios of each variant whose plans run in physics: the sweep's first ones (its scenarios are drawn at
+    # random, so these are a uniform sample), all in the first chunk
     physics_sample: int = 0
+    # how the sample runs: 'monitor' (execute: the C engine, re-planning where the world drifts), or open loop as
+    # one batch in the C engine ('c') or MJX ('mjx'; `nao_plan.envs.replay_batch`)
+    physics_check: str = "monitor"
     calibration_rollouts: int = 8  # with effects 'calibrate': rollouts per primitive and predecessor
     planner: tuple[tuple[str, object], ...] = ()  # PlannerConfig fields over the model's defaults
     grid: tuple[tuple[str, tuple], ...] = ()  # (key of GRID_KEYS, its values)
@@ -154,6 +161,10 @@ class SweepConfig:
             _fail("model", f"one of {MODELS}", self.model)
         if self.engine not in ENGINES:
             _fail("engine", f"one of {ENGINES}", self.engine)
+        if self.physics_check not in PHYSICS_CHECKS:
+            _fail("physics_check", f"one of {PHYSICS_CHECKS}", self.physics_check)
+        if self.physics_check != SweepConfig.physics_check and not self.physics_sample:
+            _fail("physics_check", "left out where physics_sample is 0 (nothing runs in physics)", self.physics_check)
         _check_effects("effects", self.effects)
         for key, _ in self.planner:
             if key not in PLANNER_KEYS:
@@ -205,7 +216,7 @@ class SweepConfig:
             if not isinstance(v, list):
                 _fail(f"grid.{k}", "a list of values", v)
         top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample",
-                                    "calibration_rollouts") if k in data}
+                                    "physics_check", "calibration_rollouts") if k in data}
         return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
                    planner=tuple(sorted((k, _frozen(v)) for k, v in planner.items())),
                    grid=tuple((k, tuple(_frozen(x) for x in v)) for k, v in grid.items()))
@@ -223,7 +234,8 @@ class SweepConfig:
         """The configuration as sweep.json holds it (and as `from_dict` reads it back)."""
         return {"effects": self.effects, "model": self.model, "engine": self.engine,
                 "rows_per_chunk": self.rows_per_chunk, "physics_sample": self.physics_sample,
-                # only where it counts: the configurations of sweeps written before it keep their keys
+                # only where they count: the configurations of sweeps written before them keep their keys
+                **({"physics_check": self.physics_check} if self.physics_check != SweepConfig.physics_check else {}),
                 **({"calibration_rollouts": self.calibration_rollouts} if self.calibrates() else {}),
                 "scenarios": {"n": self.n, "seed": self.seed, "robot_distance": list(self.robot_distance),
                               "target_distance": list(self.target_distance)},
@@ -477,7 +489,8 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             # on its scenarios alone, so these are its rows' plans.
             part = scenarios.slice(0, chunk_rows(config, 0))
             plans = first_plans if first_plans is not None else planner.plan_batch(part)
-            table = physics_checks(part.slice(0, sample), plans, planner, config.key(), physics_progress)
+            table = physics_checks(part.slice(0, sample), plans, planner, config.key(), physics_progress,
+                                   check=config.physics_check)
             _physics_path(out, variant).parent.mkdir(parents=True, exist_ok=True)
             _write_atomic(_physics_path(out, variant), lambda p: pq.write_table(table, p))
             phases["physics"] += time.perf_counter() - clock
@@ -488,32 +501,44 @@ def _physics_path(out: Path, variant: Variant) -> Path:
     return out / "physics" / f"{variant.name}.parquet"
 
 
-def physics_checks(scenarios, plans: PlanBatch, planner, key: str, progress=None, threads: int | None = None):
-    """The plan of each of `scenarios` (the first rows of `plans`) run in MuJoCo's C engine with the monitor, which
-    re-plans with `planner` where the world drifts from the plan (`nao_plan.envs.execute`), as an Arrow table of one
-    row per scenario (its metadata: the sweep's key).  The runs go on `threads` threads (default one per core):
-    MuJoCo steps and XLA runs without the GIL.  `progress(1)` is told of each run done."""
+def physics_checks(scenarios, plans: PlanBatch, planner, key: str, progress=None, threads: int | None = None,
+                   check: str = "monitor"):
+    """The plan of each of `scenarios` (the first rows of `plans`) run in physics, as an Arrow table of one row per
+    scenario (its metadata: the sweep's key).  `check` 'monitor': in MuJoCo's C engine with the monitor, which
+    re-plans with `planner` where the world drifts from the plan (`nao_plan.envs.execute`), on `threads` threads
+    (default one per core: MuJoCo steps and XLA runs without the GIL); 'c' or 'mjx': open loop, the plans as one
+    batch in that engine (`nao_plan.envs.replay_batch`; no re-plans).  `progress(1)` is told of each run done
+    (open loop: `progress(n)` of the batch's n, once done)."""
     import concurrent.futures
 
     import pyarrow as pa
 
-    from nao_plan.envs import execute
+    from nao_plan.envs import execute, replay_batch
 
-    def one(i: int):
-        run = execute(scenarios[i], plan=plans[i], planner=planner)
+    n = len(scenarios)
+    if check == "monitor":
+        def one(i: int):
+            run = execute(scenarios[i], plan=plans[i], planner=planner)
+            if progress:
+                progress(1)
+            return run
+
+        with concurrent.futures.ThreadPoolExecutor(threads or os.cpu_count() or 1) as pool:
+            runs = list(pool.map(one, range(n)))
+        outcome, kicked = [r.outcome for r in runs], [r.kicked_to_target for r in runs]
+        time_to_kick, replans = np.array([r.time_to_kick for r in runs]), np.array([r.replans for r in runs])
+    else:
+        replayed = replay_batch(scenarios, plans.take(np.arange(n)), engine=check,
+                                tolerances=planner.config.tolerances)
         if progress:
-            progress(1)
-        return run
-
-    with concurrent.futures.ThreadPoolExecutor(threads or os.cpu_count() or 1) as pool:
-        runs = list(pool.map(one, range(len(scenarios))))
-    n = len(runs)
-    finite = lambda v: v if math.isfinite(v) else None
+            progress(n)
+        outcome, kicked = replayed.outcome.tolist(), replayed.kicked_to_target.tolist()
+        time_to_kick, replans = replayed.time_to_kick, np.zeros(n)
     columns = {"index": np.arange(n, dtype=np.int64), "status": np.asarray(plans.STATUS_NAMES)[plans.status[:n]],
-               "outcome": [r.outcome for r in runs], "kicked_to_target": [r.kicked_to_target for r in runs],
-               "time_to_kick": pa.array([finite(r.time_to_kick) for r in runs], pa.float32()),
+               "outcome": outcome, "kicked_to_target": kicked,
+               "time_to_kick": pa.array(time_to_kick.astype(np.float32), mask=~np.isfinite(time_to_kick)),
                "planned_duration": pa.array(plans.duration[:n].astype(np.float32), mask=~plans.found[:n]),
-               "replans": np.array([r.replans for r in runs], np.int32)}
+               "replans": replans.astype(np.int32)}
     return pa.table(columns).replace_schema_metadata({"nao_plan.sweep": key, "format": str(FORMAT)})
 
 
@@ -593,8 +618,9 @@ def summarise_physics(out, config: SweepConfig, variant: Variant) -> dict:
     runs and among those with a plan."""
     import pyarrow.parquet as pq
 
-    from nao_plan.envs.nao.execute import OUTCOMES
+    from nao_plan.envs.nao import batch_replay, execute
 
+    outcomes = execute.OUTCOMES if config.physics_check == "monitor" else batch_replay.OUTCOMES
     path = _physics_path(Path(out), variant)
     if not path.exists():
         raise ValueError(f"out: the physics sample of {variant.name} is missing ({path}); run the sweep again")
@@ -604,7 +630,7 @@ def summarise_physics(out, config: SweepConfig, variant: Variant) -> dict:
     outcome = np.asarray(table.column("outcome").to_pylist())
     scored = (outcome == "scored") & table.column("kicked_to_target").to_numpy(zero_copy_only=False)
     planned = table.column("planned_duration").is_valid().to_numpy(zero_copy_only=False)  # null: no plan found
-    return {"runs": len(outcome), "outcomes": {o: int((outcome == o).sum()) for o in OUTCOMES},
+    return {"runs": len(outcome), "outcomes": {o: int((outcome == o).sum()) for o in outcomes},
             "kicked_to_target_rate": float(scored.mean()),
             "with_a_plan": int(planned.sum()),
             "kicked_to_target_rate_with_a_plan": float(scored[planned].mean()) if planned.any() else None,
@@ -689,8 +715,11 @@ def summary_markdown(summary: dict) -> str:
                                                   for k in PlanBatch.STATUS_NAMES)
                      + f" | {v['solved_rate']:.1%} | {mean_actions} | {durations} | {rate} |")
     if config["physics_sample"]:
+        how = {"monitor": "MuJoCo's C engine with the monitor (re-planning where the world drifts from the plan)",
+               "c": "MuJoCo's C engine, open loop (no monitor, no re-plan), as one batch",
+               "mjx": "MJX, open loop (no monitor, no re-plan), as one batch"}[config.get("physics_check", "monitor")]
         lines += ["", f"Physics checks: each variant's plans of the first {config['physics_sample']} scenarios run in "
-                  "MuJoCo's C engine with the monitor (re-planning where the world drifts from the plan).", "",
+                  f"{how}.", "",
                   "| variant | kicked to the target | of those with a plan | outcomes | re-plans per run |",
                   "|---|---|---|---|---|"]
         for name, v in summary["variants"].items():

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from nao_plan import Scenario
-from nao_plan.envs import Monitor, execute
+from nao_plan.envs import Monitor, execute, replay, replay_batch
+from nao_plan.envs.nao.execute import calibrated_planner
 from nao_plan.envs.nao import c_engine, walk
 
 BEHIND_THE_BALL = Scenario(robot=(-1.2, 0.1, 0.0), ball=(0.0, 0.0), target=(4.5, 0.0))
@@ -53,3 +54,42 @@ def test_bad_input_is_refused_before_anything_runs():
         Monitor(position_drift=0.0)
     with pytest.raises(ValueError, match="ball"):
         execute(Scenario(robot=(0.0, 0.0, 0.0), ball=(30.0, 0.0), target=(4.5, 0.0)))
+
+
+def test_a_batch_of_plans_replays_as_each_plan_alone():
+    """`replay_batch` (every robot's step k rolled out together, the C engine's batch) against `replay` (one plan,
+    the C engine's simulation), on plans from several starts and a scenario without one: the same outcomes, steps
+    and poses."""
+    scenarios = [BEHIND_THE_BALL, Scenario(robot=(-0.9, -0.7, 0.6), ball=(0.2, 0.1), target=(4.0, 1.5)),
+                 Scenario(robot=(0.8, 0.5, 2.5), ball=(0.0, 0.0), target=(-4.0, 0.0)),
+                 Scenario(robot=(-9.0, 0.0, 3.0), ball=(0.0, 0.0), target=(4.5, 0.0))]
+    plans = calibrated_planner().plan(scenarios)
+    assert plans.found[:3].all() and not plans.found[3]
+    together = replay_batch(scenarios, plans)
+    assert together.outcome[3] == "no_plan" and together.steps[3] == 0 and math.isnan(together.time_to_kick[3])
+    for i in range(3):
+        alone = replay(scenarios[i], plans[i])
+        n = len(alone.poses)
+        assert (together.outcome[i], together.steps[i]) == (alone.outcome, n), i
+        assert together.kicked_to_target[i] == alone.kicked_to_target
+        np.testing.assert_allclose(together.poses[i, :n, :2], alone.poses[:, :2], atol=0.02)
+        np.testing.assert_allclose(together.balls[i, :n], alone.balls, atol=0.05)
+        if alone.outcome in ("scored", "missed"):  # the kick's end, as `execute` counts it
+            assert 0 < together.time_to_kick[i] <= plans.duration[i] + 5.0
+    with pytest.raises(ValueError, match="plans"):
+        replay_batch(scenarios[:2], plans)
+    with pytest.raises(ValueError, match="engine"):
+        replay_batch(scenarios, plans, engine="gpu")
+
+
+@pytest.mark.slow
+def test_a_batch_of_plans_replays_in_mjx_as_in_the_c_engine():
+    """The open-loop batch in MJX (what a sweep's `physics_check = "mjx"` runs on an accelerator) against the C
+    engine's: the same outcomes and steps (MJX's float32 contacts part the paths by centimetres: 0.15 m at most
+    after six steps in a run on this project's CPU, 2026-12-21; six minutes there, compiles included)."""
+    scenarios = [BEHIND_THE_BALL, Scenario(robot=(-0.9, -0.7, 0.6), ball=(0.2, 0.1), target=(4.0, 1.5))]
+    plans = calibrated_planner().plan(scenarios)
+    by_c, by_mjx = replay_batch(scenarios, plans, "c"), replay_batch(scenarios, plans, "mjx")
+    assert by_mjx.outcome.tolist() == by_c.outcome.tolist() and by_mjx.steps.tolist() == by_c.steps.tolist()
+    done = ~np.isnan(by_c.poses[..., 0])
+    assert np.abs(by_mjx.poses[..., :2] - by_c.poses[..., :2])[done].max() <= 0.3

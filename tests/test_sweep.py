@@ -2,6 +2,7 @@
 files against planning the same scenarios directly, an interrupted sweep resumed to the uninterrupted one's
 results, and a sweep of two `jax.distributed` processes equal to one process's."""
 
+import dataclasses
 import json
 import os
 import socket
@@ -183,6 +184,36 @@ def test_a_physics_sample_runs_the_first_chunks_plans_in_physics_and_resumes_to_
     assert [(t["outcome"], t["replans"]) for t in again] == [(t["outcome"], t["replans"]) for t in table]
     with pytest.raises(ValueError, match=r"physics_sample: must be an integer in \[0, 4\]"):
         SweepConfig(n=6, rows_per_chunk=4, physics_sample=5)
+
+
+def test_an_open_loop_physics_check_runs_the_sample_as_one_batch(tmp_path):
+    """`physics_check = "c"`: the sample's plans run open loop as one batch (`replay_batch`, the C engine here; 'mjx'
+    is the same code on MJX's engine), no re-plans; its outcomes are the replay's, its configuration round-trips,
+    and a check without a sample, or of an unknown kind, is refused by name."""
+    import pyarrow.parquet as pq
+
+    from nao_plan.envs.nao import batch_replay
+
+    config = SweepConfig(n=6, seed=11, robot_distance=(0.3, 0.8), target_distance=(2.0, 4.0), rows_per_chunk=4,
+                         physics_sample=3, physics_check="c", planner=(("depth", 6),))
+    assert SweepConfig.from_dict(config.to_dict()) == config and config.to_dict()["physics_check"] == "c"
+    assert "physics_check" not in dataclasses.replace(config, physics_check="monitor").to_dict()  # older folders
+    out = tmp_path / "out"
+    runs = []
+    sweep.report(out, config, sweep.run(config, out, physics_progress=runs.append))
+    assert runs == [3]
+    table = pq.read_table(out / "physics" / "base.parquet").to_pylist()
+    rows = _rows(out, "base")[:3]
+    assert all(t["outcome"] in batch_replay.OUTCOMES and t["replans"] == 0 for t in table)
+    assert [t["outcome"] == "no_plan" for t in table] == [not r["found"] for r in rows]
+    assert all(t["time_to_kick"] is not None for t in table if t["outcome"] in ("scored", "missed"))
+    physics = json.loads((out / "summary.json").read_text())["variants"]["base"]["physics"]
+    assert physics["runs"] == 3 and sum(physics["outcomes"].values()) == 3
+    assert "open loop" in (out / "summary.md").read_text()
+    with pytest.raises(ValueError, match="physics_check: must be left out where physics_sample is 0"):
+        SweepConfig(n=6, physics_check="mjx")
+    with pytest.raises(ValueError, match="physics_check: must be one of"):
+        SweepConfig(n=6, physics_sample=2, physics_check="gpu")
 
 
 def _free_port() -> int:

@@ -83,6 +83,7 @@ class Rolled(NamedTuple):
     fell: np.ndarray  # [R] bool
     pushed: np.ndarray  # [R] bool: a walk, or a kick's approach, pushed the ball (PUSH_SPEED)
     duration: np.ndarray  # [R] s (a kick: from its ask until it ended, the approach included)
+    seconds: np.ndarray  # [R] s rolled out (a kick: until its ball was left, the roll included)
     path: np.ndarray  # [R, S, 2] the torso along the primitive
     ticks: int  # control ticks rolled out, summed over the robots
 
@@ -115,20 +116,25 @@ def roll_walks(engine, robots: rollouts.Robots, names) -> Rolled:
         order.append(rows)
     robots_after = rollouts.take(rollouts.concatenate(parts), np.argsort(np.concatenate(order)))
     return Rolled(robots=robots_after, torso=torso, ball=ball, done=~fell & ~pushed, fell=fell, pushed=pushed,
-                  duration=ticks * constants.CONTROL_DT, path=path, ticks=int(ticks.sum()))
+                  duration=ticks * constants.CONTROL_DT, seconds=ticks * constants.CONTROL_DT, path=path,
+                  ticks=int(ticks.sum()))
 
 
-def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_misses: bool) -> Rolled:
+def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_misses: bool, feet=None,
+               stop_on_push: bool = True) -> Rolled:
     """Each robot runs the kick primitive: walks up to the ball, turning to aim at its target, until the kick begins
     (within `motion.APPROACH_SECONDS`), kicks, and the ball is followed until it rests, or, once the ball has come
     within `radius` of its robot's target ([R, 2]), until it has passed its closest approach; unless
     `follow_misses`, a ball whose closest approach is outside the radius is not followed to rest either (its kick
-    cannot be a goal). An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done."""
+    cannot be a goal). An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done (unless
+    not `stop_on_push`: then only `pushed` says so, and it goes on).  `feet` [R]: each kick's foot ('left',
+    'right', or None: the one on the ball's side; default None for all)."""
     dt = constants.CONTROL_DT
     count = len(robots)
     approach_ticks, roll_ticks = round(motion.APPROACH_SECONDS / dt), round(motion.ROLL_SECONDS / dt)
     targets = np.asarray(targets, float)
-    ask, rest = motion.primitive_action("kick"), np.zeros(4, np.float32)
+    ask = np.stack([motion.primitive_action("kick", foot) for foot in ([None] * count if feet is None else feet)])
+    rest = np.zeros(4, np.float32)
     phase = np.zeros(count, int)  # 0: walking up to the ball, 1: kicking, 2: the ball rolls
     elapsed, ended = np.zeros(count, int), np.zeros(count, int)
     done, fell, pushed = np.zeros(count, bool), np.zeros(count, bool), np.zeros(count, bool)
@@ -140,7 +146,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     finished, parts, ticks = [], [], 0
     while active.size:
         previous = ball[active]
-        group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask, rest), targets[active])
+        group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask[active], rest), targets[active])
         ticks += active.size
         elapsed[active] += 1
         torso[active], ball[active] = tick.torso, tick.ball
@@ -171,7 +177,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
             settled |= rolling & (closest[active] > radius) & ((aside > radius + _MISS_MARGIN) | away)
         late = (phase[active] == 0) & (elapsed[active] >= approach_ticks)
         fell[active] |= tick.fallen
-        stop = settled | late | pushing | tick.fallen
+        stop = settled | late | (pushing & stop_on_push) | tick.fallen
         done[active[settled & ~tick.fallen]] = True
         if stop.any():
             finished.append(active[stop])
@@ -182,7 +188,7 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     ball = np.where(reached[:, None], nearest, ball)
     path = np.stack([_path(t, len(t)) if t else np.zeros((PATH_SAMPLES, 2)) for t in trajectories])
     return Rolled(robots=robots_after, torso=torso, ball=ball, done=done, fell=fell, pushed=pushed,
-                  duration=ended * dt, path=path, ticks=ticks)
+                  duration=ended * dt, seconds=elapsed * dt, path=path, ticks=ticks)
 
 
 class LayerCost(NamedTuple):
