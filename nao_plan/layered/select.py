@@ -215,7 +215,7 @@ def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: 
     first: a scenario the pool cut is searched again with its whole capacity, see `search`).  [A, N] arrays;
     returns the selected ones and what was dropped."""
     # A sum per level, not a scatter-add: on a GPU the scatter's A * N atomic adds into `levels` counters serialise
-    # (81 % of a chunk's time on an H200, 65 536 scenarios).
+    # (81 % of the operations' own time in a call of 65 536 scenarios on an H200, XLA's profiler).
     counts = jnp.sum(chosen[..., None] & (priority[..., None] == jnp.arange(levels)), (0, 1), dtype=jnp.int32)
     threshold, room = _fill(counts[None], limit)
     at = chosen & (priority == threshold[0])
