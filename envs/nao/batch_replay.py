@@ -46,6 +46,16 @@ def _put(tree, rows, values):
     return jax.tree.map(one, tree, values)
 
 
+def _one_shape(count: int) -> int | None:
+    """MJX's batch for a replay of `count` plans: on an accelerator the whole replay's (padded) width, one shape
+    per run length, as its walks and its kicks' ticks shrink while plans end and each new shape compiles in
+    10-30 s; on a CPU None (each call as wide as it needs: there a call costs its width)."""
+    devices = jax.local_devices()
+    if devices[0].platform == "cpu":
+        return None
+    return -(-max(count, 1) // len(devices)) * len(devices)
+
+
 def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | rollouts.MjxEngine = "c",
                  tolerances: Tolerances | None = None) -> BatchReplay:
     """Run each of `plans` (a `PlanBatch`, row r the plan of `scenarios[r]`) from its scenario's start, open loop;
@@ -60,7 +70,7 @@ def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | r
     if isinstance(engine, str):
         if engine not in ("c", "mjx"):
             raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
-        made = rollouts.CEngine() if engine == "c" else rollouts.MjxEngine()
+        made = rollouts.CEngine() if engine == "c" else rollouts.MjxEngine(batch=_one_shape(len(batch)))
         try:
             return replay_batch(batch, plans, made, tolerances)
         finally:

@@ -25,7 +25,10 @@ import numpy as np
 from nao_plan.envs.nao import base, kick, model as nao_model, motion, walk
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_MIN_PAD = 16  # the smallest padded batch of MJX
+# The smallest padded batch of MJX: on a CPU a call costs its width; on an accelerator a tick of 1 024 walking robots
+# took 28 ms and one of 4 096 52 ms (H100, 2026-12-15, experiments/results/benchmark_physics_search/) while each
+# new shape compiles in 10-30 s, so there the shapes that a search's or a replay's shrinking batches meet are few.
+_MIN_PAD_CPU, _MIN_PAD_ACCELERATOR = 16, 1024
 # Robots per call of the C engine's compiled motion controller: one shape, one compile (about 5 s on a 2-core CPU),
 # and a layer of the physics search is a few calls a tick.
 CONTROL_BLOCK = 64
@@ -64,8 +67,8 @@ def concatenate(trees):
     return jax.tree.map(lambda *v: np.concatenate(v), *trees)
 
 
-def _padded(n: int) -> int:
-    return max(_MIN_PAD, 1 << (n - 1).bit_length())
+def _padded(n: int, smallest: int) -> int:
+    return max(smallest, 1 << (n - 1).bit_length())
 
 
 def _pad(tree, size: int):
@@ -201,8 +204,9 @@ class MjxEngine(_Engine):
     def __init__(self, model: mujoco.MjModel | None = None, walk_params: walk.WalkParams | None = None,
                  kick_params: kick.KickParams | None = None, batch: int | None = None, devices=None):
         """`batch`: run every call in chunks of exactly this many robots (padded), so that one shape compiles per
-        run length (a GPU's compiles take minutes); default: each call padded to a power of two.  `devices`: the
-        robots of a call are spread over these (default JAX's local devices), each device rolling out its share."""
+        run length; default: each call padded to a power of two, at least 16 robots on a CPU and 1 024 on an
+        accelerator.  `devices`: the robots of a call are spread over these (default JAX's local devices), each
+        device rolling out its share."""
         super().__init__(model, walk_params, kick_params)
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
         from mujoco import mjx
@@ -215,6 +219,7 @@ class MjxEngine(_Engine):
         if batch is not None and batch % len(self.devices):
             raise ValueError(f"batch: must be a multiple of the {len(self.devices)} devices (got {batch})")
         self.batch = batch
+        self._smallest = _MIN_PAD_CPU if self.devices[0].platform == "cpu" else _MIN_PAD_ACCELERATOR
         self._spread = NamedSharding(Mesh(np.array(self.devices), ("robots",)), PartitionSpec("robots"))
         self._mjx = mjx
         self.mx = mjx.put_model(self.model)
@@ -257,7 +262,7 @@ class MjxEngine(_Engine):
             self._runs[ticks, aiming] = jax.jit(jax.vmap(lambda p, s, u, g, t: self._one(p, s, u, g, t, ticks,
                                                                                            aiming)))
         count, shares = len(robots), len(self.devices)
-        size = -(-_padded(count) // shares) * shares if self.batch is None else self.batch
+        size = -(-_padded(count, self._smallest) // shares) * shares if self.batch is None else self.batch
         actions = np.asarray(actions, np.float32)
         targets = np.zeros((count, 2), np.float32) if targets is None else np.asarray(targets, np.float32)
         parts = []
