@@ -210,3 +210,39 @@ def test_the_pooled_tree_is_well_formed():
                              y + np.sin(th) * move[:, 0] + np.cos(th) * move[:, 1]], 1)
         np.testing.assert_allclose(tree.pose[d, :n, :2], expected, atol=1e-4)
 
+
+
+def test_the_two_way_rows_pair_each_turn_with_its_mirror_or_leave_the_order():
+    """A left curve or turn shares its row with its right mirror, in the order of the lower one; where the pairing
+    would reorder a node's actions (ties go to the lower action), every action keeps its own row."""
+    from nao_plan.layered.rules import two_way_rows
+
+    names = ("straight", "curve_left_0.5", "curve_right_0.5", "turn_left", "turn_right", "side_left", "kick")
+    assert two_way_rows(names, [0, 1, -1, 1, -1, 0, 0]) == ((0, 0), (1, 2), (3, 4), (5, 5), (6, 6))
+    # A calibrated "right" curve that turns left is no mirror.
+    assert two_way_rows(names, [0, 1, 1, 1, -1, 0, 0]) == ((0, 0), (1, 1), (2, 2), (3, 4), (5, 5), (6, 6))
+    reordering = ("turn_right", "kick", "turn_left")
+    assert two_way_rows(reordering, [-1, 0, 1]) == ((0, 0), (1, 1), (2, 2))
+
+
+@pytest.mark.parametrize("table", ["analytic", "calibrated"])  # calibrated: a pair's rows after each predecessor
+def test_the_two_way_rows_give_the_masked_expansions_answers(table):
+    """The paper set's two-way expansion with a row per mirrored pair (6 rows) plans exactly as with a row per action
+    and the other side masked (10 rows): the same plans, times, statuses and nodes, on random scenarios with a
+    capacity and a pool that cut."""
+    from nao_plan import layered
+
+    chosen = planner(table, actions="paper")
+    assert len(chosen.model.rules.two_way_rows) == 6
+    masked = dataclasses.replace(chosen.model, rules=dataclasses.replace(chosen.model.rules, two_way_rows=()))
+    problems = chosen.problems(nao_plan.random_scenarios(jax.random.key(23), BATCH))
+    run = jax.jit(functools.partial(layered.search, depth=8, capacity=8, pool=4 * BATCH, options=chosen.options))
+    paired, plain = jax.device_get(run(chosen.model, problems)), jax.device_get(run(masked, problems))
+    assert not paired.exact.all() and paired.found.any()  # the limits bind and plans are found
+    for field in ("found", "depth", "actions", "exact", "pool_exact", "nodes_expanded", "nodes_generated"):
+        np.testing.assert_array_equal(getattr(paired, field), getattr(plain, field), err_msg=field)
+    np.testing.assert_array_equal(paired.elapsed, plain.elapsed)
+    for field in ("valid", "scenario", "parent", "action"):  # and the explored trees
+        np.testing.assert_array_equal(getattr(paired.tree, field), getattr(plain.tree, field), err_msg=field)
+    # XLA fuses a pair's per-node choice into the pose arithmetic: the same poses to within a float32 rounding.
+    np.testing.assert_allclose(paired.tree.pose, plain.tree.pose, rtol=0, atol=1e-5)

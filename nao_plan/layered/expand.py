@@ -3,9 +3,10 @@
 The successor model says where each action takes each node (`Successors`); what follows is the same for every
 model: the propositions evaluated on the successor's pose and ball, the schema's preconditions and guaranteed
 effects, the obstacles along the robot's path and the kicked ball's, and the bound.  The successors come out as
-[A, N] arrays from a `lax.scan` over the actions, because its outputs are arrays in memory: XLA on a CPU otherwise
-fuses each successor's arithmetic into every consumer of its results and recomputes it there (about four times
-the work).
+[R, N] arrays, a row per action, from a `lax.scan` over the rows, because its outputs are arrays in memory: XLA on
+a CPU otherwise fuses each successor's arithmetic into every consumer of its results and recomputes it there
+(about four times the work).  With the two-way reading a row holds a mirrored pair of turning actions, each node's
+side picking one (`Rules.two_way_rows`; `Expansion.action` says which): the other would be masked.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from nao_plan.schema import FREE, KEEP, SET_TRUE
 
 
 class Expansion(NamedTuple):
-    """A layer's successors, [A, N] each (action-major: row a holds action a applied to every slot); [A] where the
+    """A layer's successors, [R, N] each (row-major: row r holds its action applied to every slot); [R] where the
     model gives one value per action."""
 
     x: jax.Array
@@ -44,13 +45,16 @@ class Expansion(NamedTuple):
     seconds: jax.Array | None
     duration: jax.Array  # [A, N] or [A] s
     rank: jax.Array | None  # float32: depth plus the beam's estimate (`SearchOptions.beam`), else None
+    # int32 [R, N]: the action of each successor where a row holds a mirrored pair (`Rules.two_way_rows`); None where
+    # row r is action r
+    action: jax.Array | None
 
-    def per_successor(self, field: str, node=None, action=None):
-        """`field` [A, N] (broadcast from [A] where per action); at (`action`, `node`) if given."""
+    def per_successor(self, field: str, node=None, row=None):
+        """`field` [R, N] (broadcast from [R] where per row); at (`row`, `node`) if given."""
         value = getattr(self, field)
-        if action is None:
+        if row is None:
             return value if value.ndim == 2 else jnp.broadcast_to(value[:, None], self.x.shape)
-        return value[action, node] if value.ndim == 2 else value[action]
+        return value[row, node] if value.ndim == 2 else value[row]
 
 
 def _action_rules(rules: Rules) -> dict:
@@ -109,12 +113,14 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
         end = jnp.stack([succ.ball_x, succ.ball_y], -1)
         ball_gaps = jax.vmap(jax.vmap(geometry.segment_distance, (None, None, 0)))(start, end, jnp.stack([ox, oy], -1))
         allowed &= jnp.all(~active | (ball_gaps > radius + tol.ball_radius), 1)
-    # The successor's row of the tabulated bound: the action's (with sequels, what its next walk follows).
+    # The successor's row of the tabulated bound: the action's (with sequels, what its next walk follows); [N] where
+    # each node's side picks its action.
     row = rules.bound.cost.row_of_action[act["index"]] if has_table(rules.bound, options) else None
-    bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11 + (None,))(
+    row_axis = None if row is None or row.ndim == 0 else 0
+    bound = jax.vmap(actions_to_go, (None, None) + (0,) * 11 + (row_axis,))(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1],
         to_target[2], *new_props, row)
-    seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9 + (None,))(
+    seconds = jax.vmap(seconds_to_go, (None, None) + (0,) * 9 + (row_axis,))(
         rules.bound, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, to_target[1], to_target[2],
         new_props[2], row) if has_table(rules.bound, options) else None
     estimate = (heuristic.actions_estimate(rules.pace, options, succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y,
@@ -123,7 +129,7 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
 
 
 def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expanding, d, inputs) -> Expansion:
-    """The successors of every slot of `layer` at depth `d` by every action of `model` ([A, N] arrays).
+    """The successors of every slot of `layer` at depth `d` by every action of `model` ([R, N] arrays).
 
     `expanding` [N]: the slots whose successors are wanted (valid, of a scenario still searching); `inputs`: the
     model's per-action inputs, a pytree with a leading [A] axis (`model.action_inputs()` for the table model).
@@ -142,25 +148,44 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
         _, ux, uy = propositions.ball_to_target(nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
         side = towards_side(nodes.x, nodes.y, nodes.cos, nodes.sin, nodes.ball_x, nodes.ball_y, ux, uy,
                             options.tolerances)
+    pairs = model.rules.two_way_rows if options.turn_towards else ()
+    paired = any(a != b for a, b in pairs)  # else a row per action
+    on_left = None if side is None else side > 0
+    per_node = lambda v: jnp.broadcast_to(v, nodes.x.shape)
 
-    def one_action(_, xs):
-        act, model_inputs = xs
+    def judged(succ, act, kick: bool):
+        props, allowed, bound, to_go, estimate = _judge(model.rules, options, nodes, expanding, obstacles, to_target,
+                                                        succ, act, kick, model.walks_move_ball, side)
+        # Where rows hold pairs, every branch's per-row values are per node, as a pair's are.
+        widen = per_node if paired else (lambda v: v)
+        # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the bound: a
+        # second one (whether it is kept) would have XLA compute the bound twice.
+        return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=widen(succ.turn_cos),
+                         turn_sin=widen(succ.turn_sin), ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0],
+                         dr=props[1], tg=props[2], allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
+                         seconds=None if to_go is None else layer.elapsed + succ.duration + to_go,
+                         duration=widen(succ.duration), rank=None if estimate is None else d + 1 + estimate,
+                         action=per_node(act["index"]) if paired else None)
 
-        def successors(kick: bool):
-            succ = model.successors(nodes, model_inputs, kick, options)
-            props, allowed, bound, to_go, estimate = _judge(model.rules, options, nodes, expanding, obstacles,
-                                                            to_target, succ, act, kick, model.walks_move_ball,
-                                                            side)
-            # Depth plus bound; BIG where the rules forbid the successor.  The scan's only output that needs the
-            # bound: a second one (whether it is kept) would have XLA compute the bound twice.
-            return Expansion(x=succ.x, y=succ.y, theta=succ.theta, turn_cos=succ.turn_cos, turn_sin=succ.turn_sin,
-                             ball_x=succ.ball_x, ball_y=succ.ball_y, ha=props[0], dr=props[1], tg=props[2],
-                             allowed=allowed, priority=jnp.where(allowed, d + 1 + bound, BIG),
-                             seconds=None if to_go is None else layer.elapsed + succ.duration + to_go,
-                             duration=succ.duration, rank=None if estimate is None else d + 1 + estimate)
+    def one_row(_, xs):
+        (act, model_inputs), (mirror_act, mirror_inputs), is_pair = xs
+        single = lambda kick: judged(model.successors(nodes, model_inputs, kick, options), act, kick)
 
-        # One branch runs per action: a walk's skips the kicked ball's arithmetic.
-        return None, jax.lax.cond(act["is_kick"], lambda: successors(True), lambda: successors(False))
+        def pair():  # a left-turning action and its mirror: each node's side picks one, a walk of either
+            def pick(left, right):  # per node: [N] from scalars, [N, ...] from [N, ...]
+                trailing = max(jnp.ndim(left), jnp.ndim(right), 1) - 1
+                return jnp.where(on_left.reshape(on_left.shape + (1,) * trailing), left, right)
 
-    _, expansion = jax.lax.scan(one_action, None, (_action_rules(model.rules), inputs))
+            succ = jax.tree.map(pick, model.successors(nodes, model_inputs, False, options),
+                                model.successors(nodes, mirror_inputs, False, options))
+            return judged(succ, jax.tree.map(pick, act, mirror_act), False)
+
+        # One branch runs per row: a walk's skips the kicked ball's arithmetic, a single action its mirror's.
+        branches = [lambda: single(False), lambda: single(True)] + ([pair] if paired else [])
+        return None, jax.lax.switch(jnp.where(is_pair, 2, act["is_kick"].astype(jnp.int32)), branches)
+
+    per_action = (_action_rules(model.rules), inputs)
+    rows = lambda member: jax.tree.map(lambda v: v[jnp.asarray([p[member] for p in pairs])], per_action)
+    _, expansion = jax.lax.scan(one_row, None, (rows(0), rows(1), jnp.asarray([a != b for a, b in pairs])) if paired
+                                else (per_action, per_action, jnp.zeros(model.rules.is_kick.shape[0], bool)))
     return expansion

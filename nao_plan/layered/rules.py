@@ -3,6 +3,8 @@ which actions kick, which way each turns (`towards_side`), the bound, and the pa
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,6 +29,10 @@ class Rules:
     turn_side: jax.Array
     bound: Bound
     pace: jax.Array  # [3] the beam's estimate's speeds (`heuristic.pace`)
+    # Static: the rows of the two-way expansion (`SearchOptions.turn_towards`), each the action it applies at a node
+    # whose side is left and the one at a node whose side is right (`two_way_rows`).  At any node one action of a
+    # mirrored pair applies, so the pair as one row is the work of one action: 6 rows for the paper set's 10.
+    two_way_rows: tuple = dataclasses.field(default=(), metadata=dict(static=True))
 
 
 def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None, cost: CostToGo | None = None
@@ -38,13 +44,29 @@ def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None,
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
                  turn_side=jnp.asarray(turn_sides(effects), jnp.int32),
                  bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds, cost),
-                 pace=jnp.asarray(heuristic.pace(effects)))
+                 pace=jnp.asarray(heuristic.pace(effects)), two_way_rows=two_way_rows(effects.names, turn_sides(effects)))
 
 
 def turn_sides(effects: EffectModel) -> np.ndarray:
     """[A] which way each action turns (`Rules.turn_side`): the sign of a curve's or a turn's mean heading change."""
     turning = np.array([k in ("curve", "turn") for k in effects.kinds])
     return np.where(turning, np.sign(effects.mean[:, 2]), 0).astype(np.int32)
+
+
+def two_way_rows(names, sides) -> tuple[tuple[int, int], ...]:
+    """`Rules.two_way_rows` of actions `names` turning to `sides` ([A], `turn_sides`): each left-turning action with
+    the right-turning one of the mirrored name ('right' for 'left'), every other action alone, in the order of each
+    row's lower action; every action alone where that order would change a node's order of actions (a tie between
+    successors goes to the lower action)."""
+    index = {name: a for a, name in enumerate(names)}
+    mirror = {a: index[name.replace("left", "right")] for a, name in enumerate(names)
+              if sides[a] == 1 and sides[index.get(name.replace("left", "right"), a)] == -1}
+    paired = set(mirror) | set(mirror.values())
+    rows = sorted([(a, b) for a, b in mirror.items()] + [(a, a) for a in range(len(names)) if a not in paired],
+                  key=min)
+    if any(np.any(np.diff([row[side] for row in rows]) <= 0) for side in (0, 1)):
+        return tuple((a, a) for a in range(len(names)))
+    return tuple(rows)
 
 
 def towards_side(x, y, c, s, bx, by, ux, uy, tol):

@@ -1,13 +1,14 @@
-"""Selection and compaction: from a layer's successors ([A, N]) to the next layer's `pool` slots.
+"""Selection and compaction: from a layer's successors ([R, N], a row per action or mirrored pair of actions,
+`expand`) to the next layer's `pool` slots.
 
 Per scenario: its best goal (shortest elapsed time, then the ball nearest the target, both at the resolution of
 `TIE_SECONDS` and `TIE_METRES`, then pool order); at most `capacity` successors, smallest depth-plus-bound first,
 then (for a model with the tabulated bound) smallest bound on the plan's seconds (to `SECONDS_BUCKET`), then pool
 order; and at most `pool` for the whole batch.  What is dropped is recorded by its least depth-plus-bound and,
 among those of that bound, its least seconds: an answer is proven when nothing dropped could have been shorter or
-faster.  "Pool order" is node-major (slot, then action), which keeps each scenario's successors together, as its
-slots are.  The work on all M = N * A successors is a few elementwise
-passes: what is reduced per scenario is reduced over each slot's actions first, ranks in pool order come from a
+faster.  "Pool order" is node-major (slot, then row: a row's actions are in the order of the rows at every node),
+which keeps each scenario's successors together, as its slots are.  The work on all M = N * R successors is a few
+elementwise passes: what is reduced per scenario is reduced over each slot's rows first, ranks in pool order come from a
 prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
 `lax.cond` branches only when they occur.
 """
@@ -82,7 +83,7 @@ def _fill(counts, limit):
 
 
 def _duplicates(options: SearchOptions, expansion: Expansion, flat, owner, elapsed, keep):
-    """[M] bool (flat, node-major, as `flat` [A, N] -> [M] orders them): kept successors of which another of the
+    """[M] bool (flat, node-major, as `flat` [R, N] -> [M] orders them): kept successors of which another of the
     same scenario, in the same grid cell with the same propositions and ball cell, is faster, or as fast and
     earlier.
 
@@ -126,23 +127,23 @@ def _duplicates(options: SearchOptions, expansion: Expansion, flat, owner, elaps
 
 
 def _rank_in_pool_order(mask):
-    """[A, N] int32: each True entry's 1-based rank among the True entries of `mask` [A, N] in pool order
-    (node-major: slot, then action).  A prefix sum over the N slots and a running sum over the A actions,
-    not a prefix sum over all N * A successors."""
+    """[R, N] int32: each True entry's 1-based rank among the True entries of `mask` [R, N] in pool order
+    (node-major: slot, then row).  A prefix sum over the N slots and a running sum over the R rows,
+    not a prefix sum over all N * R successors."""
     rows = [mask[0].astype(jnp.int32)]
     for a in range(1, mask.shape[0]):
         rows.append(rows[-1] + mask[a])
-    within = jnp.stack(rows)  # [A, N]: up to and including this action, in this slot
+    within = jnp.stack(rows)  # [R, N]: up to and including this row, in this slot
     return (_prefix_sum(within[-1]) - within[-1])[None, :] + within
 
 
 def _slot_min(value, mask):
-    """[N]: the least `value` [A, N] over each slot's actions where `mask`; BIG where none."""
+    """[N]: the least `value` [R, N] over each slot's rows where `mask`; BIG where none."""
     return functools.reduce(jnp.minimum, [jnp.where(mask[a], value[a], BIG) for a in range(value.shape[0])])
 
 
 def _dropped(priority, seconds, dropped, slot_owner, batch: int) -> Dropped:
-    """`Dropped` of the successors `dropped` [A, N]; without `seconds` (None) a dropped plan may be of any
+    """`Dropped` of the successors `dropped` [R, N]; without `seconds` (None) a dropped plan may be of any
     duration (-inf)."""
     least = jnp.full(batch, BIG, jnp.int32).at[slot_owner].min(_slot_min(priority, dropped), mode="drop")
     if seconds is None:
@@ -154,7 +155,7 @@ def _dropped(priority, seconds, dropped, slot_owner, batch: int) -> Dropped:
 
 
 def _buckets(seconds, fastest):
-    """Each successor's bucket of `seconds` [A, N] from `fastest` ([] or [1, N])."""
+    """Each successor's bucket of `seconds` [R, N] from `fastest` ([] or [1, N])."""
     return jnp.clip(jnp.floor((seconds - fastest) * (1 / SECONDS_BUCKET)), 0, _BUCKETS - 1).astype(jnp.int32)
 
 
@@ -162,7 +163,7 @@ def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
     """At most `limit[b]` of scenario b's kept successors, smallest priority first, then smallest `seconds` bucket,
     then in pool order.
 
-    [A, N] arrays, `slot_owner` [N]: each slot's scenario (the batch size where none); the slots are grouped
+    [R, N] arrays, `slot_owner` [N]: each slot's scenario (the batch size where none); the slots are grouped
     by scenario.  Returns the chosen ones and what was dropped.  What depends on the scenario is gathered per
     slot ([N]), not per successor.
     """
@@ -170,7 +171,7 @@ def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
     of = jnp.minimum(slot_owner, batch - 1)
 
     def fill(level, mask, limit, size):
-        """Per scenario, the `level` [A, N] at which `limit` runs out among `mask` ([1, N]), the room left at it
+        """Per scenario, the `level` [R, N] at which `limit` runs out among `mask` ([1, N]), the room left at it
         ([B]), the successors at it, and how many of those earlier scenarios hold ([1, N])."""
         owners = jnp.where(mask, slot_owner[None, :], batch)
         counts = jnp.zeros(batch * size, jnp.int32).at[owners * size + level].add(1, mode="drop").reshape(batch, size)
@@ -197,10 +198,10 @@ def _cap_per_scenario(priority, seconds, keep, slot_owner, limit, levels: int):
 
 
 def _cap_by_estimate(priority, seconds, estimate, keep, slot_owner, limit):
-    """At most `limit[b]` of scenario b's kept successors, smallest `estimate` first (then in action-major order):
-    the beam of `SearchOptions.beam`.  [A, N] arrays; returns the chosen ones and what was dropped."""
+    """At most `limit[b]` of scenario b's kept successors, smallest `estimate` first (then in row-major order):
+    the beam of `SearchOptions.beam`.  [R, N] arrays; returns the chosen ones and what was dropped."""
     batch = limit.shape[0]
-    owner = jnp.where(keep, slot_owner[None, :], batch)  # [A, N]; the others after every scenario
+    owner = jnp.where(keep, slot_owner[None, :], batch)  # [R, N]; the others after every scenario
     order = jnp.lexsort((jnp.where(keep, estimate, 0.0).reshape(-1), owner.reshape(-1)))
     position = jnp.zeros(order.shape[0], jnp.int32).at[order].set(jnp.arange(order.shape[0], dtype=jnp.int32))
     kept = jnp.zeros(batch + 1, jnp.int32).at[owner].add(1)[:batch]
@@ -212,7 +213,7 @@ def _cap_by_estimate(priority, seconds, estimate, keep, slot_owner, limit):
 
 def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: int):
     """At most `limit` of all chosen successors, smallest priority first, then in pool order (earlier scenarios
-    first: a scenario the pool cut is searched again with its whole capacity, see `search`).  [A, N] arrays;
+    first: a scenario the pool cut is searched again with its whole capacity, see `search`).  [R, N] arrays;
     returns the selected ones and what was dropped."""
     # A sum per level, not a scatter-add: on a GPU the scatter's A * N atomic adds into `levels` counters serialise
     # (81 % of the operations' own time in a call of 65 536 scenarios on an H200, XLA's profiler).
@@ -228,34 +229,34 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     """The next layer of every scenario of a batch (`pool` slots) from `expansion`, the successors of `layer`'s
     N slots; `expanding` [N]: the slots that were expanded; `target` [B, 2] the scenarios' targets."""
     batch = target.shape[0]
-    num_actions, slots = expansion.x.shape
+    num_rows, slots = expansion.x.shape
     levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
     slot_owner = jnp.where(layer.valid, layer.scenario, batch)  # [N]; batch: no scenario
     of = jnp.minimum(slot_owner, batch - 1)
     keep_all = expansion.priority <= depth
-    rows = range(num_actions)
+    rows = range(num_rows)
     # Each node's best goal: shortest elapsed time, then the ball nearest the target (both at the resolution of
-    # TIE_SECONDS and TIE_METRES), then the lowest action.
+    # TIE_SECONDS and TIE_METRES), then the lowest action (the lowest row).
     is_goal = keep_all & expansion.tg
-    elapsed = layer.elapsed[None, :] + expansion.per_successor("duration")  # [A, N]
+    elapsed = layer.elapsed[None, :] + expansion.per_successor("duration")  # [R, N]
     goal_time = jnp.where(is_goal, jnp.round(elapsed * (1 / TIE_SECONDS)), jnp.inf)
     node_time = functools.reduce(jnp.minimum, [goal_time[a] for a in rows])
     goal_miss = jnp.where(goal_time == node_time[None, :], jnp.round(jnp.sqrt(
         jnp.square(expansion.ball_x - target[of][None, :, 0]) + jnp.square(expansion.ball_y - target[of][None, :, 1]))
         * (1 / TIE_METRES)), jnp.inf)
     node_miss = functools.reduce(jnp.minimum, [goal_miss[a] for a in rows])
-    node_action = jnp.zeros(slots, jnp.int32)
-    for a in reversed(rows):  # the lowest action that attains both
-        node_action = jnp.where(goal_miss[a] == node_miss, a, node_action)
+    node_row = jnp.zeros(slots, jnp.int32)
+    for r in reversed(rows):  # the lowest row that attains both
+        node_row = jnp.where(goal_miss[r] == node_miss, r, node_row)
     node_kept = functools.reduce(jnp.add, [keep_all[a].astype(jnp.int32) for a in rows])
     node_generated = functools.reduce(jnp.add, [expansion.allowed[a].astype(jnp.int32) for a in rows])
     keep = keep_all
     if options.dedup_cell is not None:
-        flat = lambda v: v.T.reshape(-1)  # [A, N] -> [M], node-major
-        owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [A, N]
+        flat = lambda v: v.T.reshape(-1)  # [R, N] -> [M], node-major
+        owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [R, N]
         duplicate = _duplicates(options, expansion, flat, flat(owner), flat(elapsed), flat(keep))
         # Goals are never expanded, so only the others need it (and the best goal above stays the best).
-        keep = keep & ~(duplicate.reshape(slots, num_actions).T & ~expansion.tg)
+        keep = keep & ~(duplicate.reshape(slots, num_rows).T & ~expansion.tg)
 
     # Each scenario's best goal: its nodes' best goals reduced by time, then miss, then pool order.
     has_goal = node_time < jnp.inf
@@ -265,7 +266,7 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     nearest = timely & (node_miss == per_scenario_min(timely, node_miss, jnp.inf)[of])
     best_node = per_scenario_min(nearest, jnp.arange(slots, dtype=jnp.int32), slots)  # [B]
     found = best_node < slots
-    best_action = node_action[jnp.minimum(best_node, slots - 1)]  # [B]; its slot: best_node (`slots`: none)
+    best_row = node_row[jnp.minimum(best_node, slots - 1)]  # [B]; its slot: best_node (`slots`: none)
 
     # Priorities: depth plus bound; in a scenario's goal layer its other successors come last (kept for the
     # explored tree if room is left: nothing past a goal layer is searched) and its best goal is added after the
@@ -285,31 +286,31 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     selected, pool_dropped = jax.lax.cond(
         jnp.sum(jnp.minimum(kept, limit)) > room,
         lambda: _cap_pool(priority, seconds, chosen, slot_owner, room, batch, levels), lambda: (chosen, no_drops))
-    selected = selected.at[best_action, best_node].set(True, mode="drop")
+    selected = selected.at[best_row, best_node].set(True, mode="drop")
 
     # Compaction: slot j of the next layer takes the (j + 1)-th selected successor in pool order.
-    position = _rank_in_pool_order(selected)  # [A, N]
-    index = (jnp.arange(slots, dtype=jnp.int32)[None, :] * num_actions
-             + jnp.arange(num_actions, dtype=jnp.int32)[:, None])  # [A, N]: the node-major flat index
+    position = _rank_in_pool_order(selected)  # [R, N]
+    index = (jnp.arange(slots, dtype=jnp.int32)[None, :] * num_rows
+             + jnp.arange(num_rows, dtype=jnp.int32)[:, None])  # [R, N]: the node-major flat index
     source = jnp.zeros(pool, jnp.int32).at[jnp.where(selected, position - 1, pool)].set(index, mode="drop")
     filled = jnp.arange(pool) < jnp.sum(selected)
-    src_action, src_node = source % num_actions, source // num_actions
-    gather = lambda fields, fill: jnp.where(filled[:, None], jnp.stack([f[src_action, src_node] for f in fields], -1),
+    src_row, src_node = source % num_rows, source // num_rows
+    gather = lambda fields, fill: jnp.where(filled[:, None], jnp.stack([f[src_row, src_node] for f in fields], -1),
                                             fill)
     e = expansion
+    src_action = src_row if e.action is None else e.action[src_row, src_node]
     # The successors' heading: the parent's rotated by the heading change.
-    turn_c, turn_s = e.per_successor("turn_cos", src_node, src_action), e.per_successor("turn_sin", src_node,
-                                                                                          src_action)
+    turn_c, turn_s = e.per_successor("turn_cos", src_node, src_row), e.per_successor("turn_sin", src_node, src_row)
     parent_c, parent_s = layer.heading[src_node, 0], layer.heading[src_node, 1]
     heading = jnp.where(filled[:, None], jnp.stack([parent_c * turn_c - parent_s * turn_s,
                                                     parent_s * turn_c + parent_c * turn_s], -1), jnp.array([1.0, 0.0]))
     next_layer = Layer(scenario=jnp.where(filled, slot_owner[src_node], NO_SCENARIO),
                        pose=gather((e.x, e.y, e.theta), 0.0), heading=heading,
                        ball=gather((e.ball_x, e.ball_y), 0.0), props=gather((e.ha, e.dr, e.tg), False),
-                       elapsed=jnp.where(filled, elapsed[src_action, src_node], 0.0),
+                       elapsed=jnp.where(filled, elapsed[src_row, src_node], 0.0),
                        parent=jnp.where(filled, src_node, NO_PARENT), action=jnp.where(filled, src_action, NO_ACTION),
                        valid=filled)
-    goal_slot = jnp.where(found, position[best_action, jnp.minimum(best_node, slots - 1)] - 1, 0)
+    goal_slot = jnp.where(found, position[best_row, jnp.minimum(best_node, slots - 1)] - 1, 0)
     # Dropping nodes of a goal layer loses nothing: the answer's depth is this layer's.
     dropped = jax.tree.map(lambda v, none: jnp.where(found, none, v), dropped, no_drops)
     pool_dropped = jax.tree.map(lambda v, none: jnp.where(found, none, v), pool_dropped, no_drops)
