@@ -182,3 +182,20 @@ def test_mjx_rollouts_spread_over_two_devices_are_those_of_one():
 
     done = subprocess.run([sys.executable, "-c", _SPREAD], capture_output=True, text=True, timeout=1200)
     assert done.returncode == 0 and done.stdout.strip().endswith("same"), done.stderr[-2000:]
+
+
+def test_the_two_way_reading_rolls_out_only_the_turns_towards_each_nodes_side(planner):
+    """With the paper set read two-way, a layer rolls out no curve or turn away from its node's side (the rule would
+    mask it): from a robot facing past the ball, four rollouts fewer than the same search with every turn allowed."""
+    config = dataclasses.replace(SMALL, actions="paper", depth=1)
+    two_way = PhysicsPlanner(config, engine=planner.engine)
+    every_turn = PhysicsPlanner(config, engine=planner.engine)
+    every_turn.options = dataclasses.replace(every_turn.options, turn_towards=False)
+    assert two_way.options.turn_towards and len(two_way.effects.names) == 10
+    facing_past = Scenario(robot=(-0.75, 0.0, math.pi / 2), ball=(0.0, 0.0), target=(4.5, 0.0))
+    rollouts_made = []
+    for searcher in (two_way, every_turn):
+        costs = []
+        searcher.plan(facing_past, progress=costs.append)
+        rollouts_made.append(costs[0].rollouts)
+    assert rollouts_made[0] == rollouts_made[1] - 4 > 0, rollouts_made  # one of each of the four mirrored pairs

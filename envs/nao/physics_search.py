@@ -27,6 +27,7 @@ import numpy as np
 from nao_plan import layered
 from nao_plan.effects import EffectModel, primitive
 from nao_plan.envs.nao import constants, motion, rollouts
+from nao_plan.layered.rules import side_of, turns_allowed
 from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
 from nao_plan.planner import PlanBatch
@@ -274,6 +275,7 @@ class _Steps(NamedTuple):
 
     root: object  # problems -> carry
     applicable: object  # (rules, props [N, P]) -> [A, N] bool
+    turns: object  # (rules, layer, targets [N, 2]) -> [A, N] bool: what the two-way reading allows at each slot
     layer: object  # (model, problems, carry, inputs) -> (carry, source node [N], source action [N])
     result: object  # carry -> SearchResult
 
@@ -291,7 +293,10 @@ def _steps(options, depth: int, capacity: int, pool: int) -> _Steps:
 
         _COMPILED[key] = _Steps(
             root=jax.jit(lambda problems: layered.root(problems, options, depth=depth, capacity=capacity, pool=pool)),
-            applicable=jax.jit(layered.applicable), layer=jax.jit(layer),
+            applicable=jax.jit(layered.applicable), turns=jax.jit(lambda rules, layer, targets: turns_allowed(
+                rules, side_of(layer.pose[:, 0], layer.pose[:, 1], layer.heading[:, 0], layer.heading[:, 1],
+                               layer.ball[:, 0], layer.ball[:, 1], targets[:, 0], targets[:, 1], options.tolerances))),
+            layer=jax.jit(layer),
             result=jax.jit(lambda c: layered.result(c, depth)))
     return _COMPILED[key]
 
@@ -347,6 +352,8 @@ def search(engine, model: PhysicsModel, problems: layered.Problem, robots: rollo
         expanding = layer.valid & searching[owner]
         # Only what the preconditions allow is rolled out (the rules would drop the rest).
         applicable = np.asarray(steps.applicable(model.rules, layer.props)) & expanding[None, :]
+        if options.turn_towards:  # a turn away from the slot's side would be masked: it is not rolled out either
+            applicable &= np.asarray(steps.turns(model.rules, layer, targets[owner]))
         rolled = _rollout_layer(engine, layer, robots, applicable, targets[owner], names, kinds, radius,
                                 follow_misses, reach)
         pairs = rolled.pairs

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
-from nao_plan.layered.rules import Rules, towards_side
+from nao_plan.layered.rules import Rules, side_of
 from nao_plan.layered.types import BIG, NO_ACTION, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
 
@@ -143,11 +143,8 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
     # A model whose walks leave the ball where it is: their successors reuse the node's ball terms.
     to_target = None if model.walks_move_ball else propositions.ball_to_target(
         nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
-    side = None
-    if options.turn_towards:
-        _, ux, uy = propositions.ball_to_target(nodes.ball_x, nodes.ball_y, nodes.target_x, nodes.target_y)
-        side = towards_side(nodes.x, nodes.y, nodes.cos, nodes.sin, nodes.ball_x, nodes.ball_y, ux, uy,
-                            options.tolerances)
+    side = side_of(nodes.x, nodes.y, nodes.cos, nodes.sin, nodes.ball_x, nodes.ball_y, nodes.target_x,
+                   nodes.target_y, options.tolerances) if options.turn_towards else None
     pairs = model.rules.two_way_rows if options.turn_towards else ()
     paired = any(a != b for a, b in pairs)  # else a row per action
     on_left = None if side is None else side > 0

@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from nao_plan import propositions
 from nao_plan.effects import EffectModel
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import Bound, Reach, make_bound
@@ -77,6 +78,18 @@ def towards_side(x, y, c, s, bx, by, ux, uy, tol):
     outside = kx * kx + ky * ky > tol.kick_disc ** 2
     cross = jnp.where(outside, c * ky - s * kx, c * uy - s * ux)
     return jnp.where(cross >= 0, 1, -1).astype(jnp.int32)
+
+
+def side_of(x, y, c, s, bx, by, tx, ty, tol):
+    """`towards_side` of robots at (x, y) heading (c, s), their balls at (bx, by) and targets at (tx, ty)."""
+    _, ux, uy = propositions.ball_to_target(bx, by, tx, ty)
+    return towards_side(x, y, c, s, bx, by, ux, uy, tol)
+
+
+def turns_allowed(rules: Rules, side) -> jax.Array:
+    """[A, N] bool: what the two-way reading allows at nodes of `side` [N]: every action that does not turn, and
+    those that turn towards the side."""
+    return (rules.turn_side[:, None] == 0) | (rules.turn_side[:, None] == side[None, :])
 
 
 def applicable(rules: Rules, props) -> jax.Array:
