@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
-from nao_plan.layered.rules import Rules, side_of
+from nao_plan.layered.rules import Rules, side_of, turns_towards
 from nao_plan.layered.types import BIG, NO_ACTION, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
 
@@ -31,8 +31,8 @@ class Expansion(NamedTuple):
     x: jax.Array
     y: jax.Array
     theta: jax.Array
-    turn_cos: jax.Array  # [A, N] or [A]: the heading change's cosine
-    turn_sin: jax.Array  # [A, N] or [A]
+    turn_cos: jax.Array  # [R, N] or [R]: the heading change's cosine
+    turn_sin: jax.Array  # [R, N] or [R]
     ball_x: jax.Array
     ball_y: jax.Array
     ha: jax.Array  # bool, HaBall
@@ -43,7 +43,7 @@ class Expansion(NamedTuple):
     # float32: elapsed plus the bound on the seconds to go (`bound.seconds_to_go`), for a model with the tabulated
     # bound; else None (the capacity then keeps in pool order and an answer is proven by its actions alone)
     seconds: jax.Array | None
-    duration: jax.Array  # [A, N] or [A] s
+    duration: jax.Array  # [R, N] or [R] s
     rank: jax.Array | None  # float32: depth plus the beam's estimate (`SearchOptions.beam`), else None
     # int32 [R, N]: the action of each successor where a row holds a mirrored pair (`Rules.two_way_rows`); None where
     # row r is action r
@@ -93,7 +93,7 @@ def _judge(rules: Rules, options: SearchOptions, nodes: Nodes, expanding, obstac
     new_props = propositions.evaluate(succ.x, succ.y, cos, sin, succ.ball_x, succ.ball_y, tx, ty, tol, to_target)
     allowed = expanding & succ.done
     if side is not None:  # the two-way reading: a turning action only towards the node's side, else masked
-        allowed &= (act["turn_side"] == 0) | (act["turn_side"] == side)
+        allowed &= turns_towards(act["turn_side"], side)
     for p, (old, new) in enumerate(zip((nodes.ha, nodes.dr, nodes.tg), new_props)):
         allowed &= ~act[f"pre_mask{p}"] | (old == act[f"pre_value{p}"])
         code = act[f"eff_code{p}"]

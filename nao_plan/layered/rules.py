@@ -45,7 +45,8 @@ def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None,
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
                  turn_side=jnp.asarray(turn_sides(effects), jnp.int32),
                  bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds, cost),
-                 pace=jnp.asarray(heuristic.pace(effects)), two_way_rows=two_way_rows(effects.names, turn_sides(effects)))
+                 pace=jnp.asarray(heuristic.pace(effects)),
+                 two_way_rows=two_way_rows(effects.names, turn_sides(effects)))
 
 
 def turn_sides(effects: EffectModel) -> np.ndarray:
@@ -86,10 +87,15 @@ def side_of(x, y, c, s, bx, by, tx, ty, tol):
     return towards_side(x, y, c, s, bx, by, ux, uy, tol)
 
 
+def turns_towards(turn_side, side):
+    """What the two-way reading allows (broadcast): an action of `turn_side` (`Rules.turn_side`) at a node of `side`:
+    every action that does not turn, and those that turn towards the side."""
+    return (turn_side == 0) | (turn_side == side)
+
+
 def turns_allowed(rules: Rules, side) -> jax.Array:
-    """[A, N] bool: what the two-way reading allows at nodes of `side` [N]: every action that does not turn, and
-    those that turn towards the side."""
-    return (rules.turn_side[:, None] == 0) | (rules.turn_side[:, None] == side[None, :])
+    """[A, N] bool: `turns_towards` of every action at nodes of `side` [N]."""
+    return turns_towards(rules.turn_side[:, None], side[None, :])
 
 
 def applicable(rules: Rules, props) -> jax.Array:

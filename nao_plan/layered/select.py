@@ -8,8 +8,8 @@ order; and at most `pool` for the whole batch.  What is dropped is recorded by i
 among those of that bound, its least seconds: an answer is proven when nothing dropped could have been shorter or
 faster.  "Pool order" is node-major (slot, then row: a row's actions are in the order of the rows at every node),
 which keeps each scenario's successors together, as its slots are.  The work on all M = N * R successors is a few
-elementwise passes: what is reduced per scenario is reduced over each slot's rows first, ranks in pool order come from a
-prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
+elementwise passes: what is reduced per scenario is reduced over each slot's rows first, ranks in pool order come
+from a prefix sum over the slots, and the rare cases (a scenario over its capacity, the pool overflowing) run in
 `lax.cond` branches only when they occur.
 """
 
