@@ -32,7 +32,8 @@ class Rules:
     pace: jax.Array  # [3] the beam's estimate's speeds (`heuristic.pace`)
     # Static: the rows of the two-way expansion (`SearchOptions.turn_towards`), each the action it applies at a node
     # whose side is left and the one at a node whose side is right (`two_way_rows`).  At any node one action of a
-    # mirrored pair applies, so the pair as one row is the work of one action: 6 rows for the paper set's 10.
+    # mirrored pair applies, so the pair as one row is judged and selected over as one action (its successors are
+    # computed for both, then picked): 6 rows for the paper set's 10.
     two_way_rows: tuple = dataclasses.field(default=(), metadata=dict(static=True))
 
 
