@@ -84,12 +84,20 @@ def test_a_batch_of_plans_replays_as_each_plan_alone():
 
 @pytest.mark.slow
 def test_a_batch_of_plans_replays_in_mjx_as_in_the_c_engine():
-    """The open-loop batch in MJX (what a sweep's `physics_check = "mjx"` runs on an accelerator) against the C
-    engine's: the same outcomes and steps (MJX's float32 contacts part the paths by centimetres: 0.15 m at most
-    after six steps in a run on this project's CPU, 2026-12-21; six minutes there, compiles included)."""
-    scenarios = [BEHIND_THE_BALL, Scenario(robot=(-0.9, -0.7, 0.6), ball=(0.2, 0.1), target=(4.0, 1.5))]
+    """The open-loop batch in MJX (what a sweep's `physics_check = "mjx"` runs on an accelerator: each robot's whole
+    plan on the device) against the C engine's step by step: the same outcomes and steps, the walks' poses within
+    centimetres.  MJX's float32 contacts part the paths (4 cm after two 1 s straights in a run on this project's
+    CPU, 2026-12-22, where another compiled MJX program gave 1.4 cm), and a kick's foot follows the ball's side,
+    so a kick's approach and the robot's pose after it may differ more (0.4 m and 2 s in that run) while its outcome
+    holds.  The MJX replay took 2 minutes there, compiles included (the step-by-step one 6)."""
+    scenarios = [BEHIND_THE_BALL, Scenario(robot=(-0.9, -0.7, 0.6), ball=(0.2, 0.1), target=(4.0, 1.5)),
+                 Scenario(robot=(-9.0, 0.0, 3.0), ball=(0.0, 0.0), target=(4.5, 0.0))]
     plans = calibrated_planner().plan(scenarios)
     by_c, by_mjx = replay_batch(scenarios, plans, "c"), replay_batch(scenarios, plans, "mjx")
     assert by_mjx.outcome.tolist() == by_c.outcome.tolist() and by_mjx.steps.tolist() == by_c.steps.tolist()
-    done = ~np.isnan(by_c.poses[..., 0])
-    assert np.abs(by_mjx.poses[..., :2] - by_c.poses[..., :2])[done].max() <= 0.3
+    assert by_mjx.kicked_to_target.tolist() == by_c.kicked_to_target.tolist()
+    assert (np.isnan(by_mjx.time_to_kick) == np.isnan(by_c.time_to_kick)).all()
+    walked = (plans.actions >= 0) & (np.arange(plans.actions.shape[1]) < plans.depth[:, None] - 1)
+    walked &= ~np.isnan(by_c.poses[..., 0])
+    assert walked.any()
+    assert np.abs(by_mjx.poses[..., :2] - by_c.poses[..., :2])[walked].max() <= 0.15

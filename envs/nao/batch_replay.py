@@ -1,20 +1,29 @@
-"""A batch of plans run open loop in physics at once: every robot's step k rolled out together, in MuJoCo's C engine
-across the cores or in MJX on an accelerator (`rollouts`), what `execute.replay` does for one plan in the C engine.
+"""A batch of plans run open loop in physics at once, what `execute.replay` does for one plan in the C engine: in
+MuJoCo's C engine across the cores or in MJX (`rollouts`).
 
-A sweep's physics check of thousands of plans: the walks of a step run as one batch per quantum, the kicks as one
-(`physics_search.roll_walks`, `roll_kicks`, as the physics-built search rolls its layers out).  Open loop: no monitor
-and no re-plan, so its outcomes say how often a plan holds as planned, not how often the monitored robot scores.
+A sweep's physics check of thousands of plans.  In the C engine every robot's step k is rolled out together, the
+walks of a step as one batch per quantum, the kicks as one (`physics_search.roll_walks`, `roll_kicks`, as the
+physics-built search rolls its layers out), the host stepping the kicks tick by tick.  In MJX each robot runs its
+whole plan on the device, one scan per block of ticks whatever step each robot is at (its step, its kick's watch
+and its outcome in the scan's carry), where the host's kicks, a call a tick for up to 20 s of ticks, repeated for
+every step at which some plan kicks, kept a replay of 849 plans on an H200 past 230 s (2026-12-21,
+experiments/results/batch_replay/).
+Open loop: no monitor and no re-plan, so its outcomes say how often a plan holds as planned, not how often the
+monitored robot scores.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from nao_plan.effects import primitive
-from nao_plan.envs.nao import physics_search, rollouts
+from nao_plan.envs.nao import constants, kick_watch, motion, physics_search, rollouts
 from nao_plan.planner import PlanBatch
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import as_batch
@@ -35,31 +44,148 @@ class BatchReplay:
     steps: np.ndarray  # [R] int: the steps done
 
 
-def _put(tree, rows, values):
-    """A copy of the batch `tree` with rows `rows` replaced by `values`."""
-
-    def one(whole, part):
-        whole = np.array(whole, copy=True)
-        whole[rows] = part
-        return whole
-
-    return jax.tree.map(one, tree, values)
+# Ticks a call of the MJX replay's scan runs (1 s): the host asks between calls whether any robot still runs.
+BLOCK_TICKS = 50
 
 
-def _one_shape(count: int) -> int | None:
-    """MJX's batch for a replay of `count` plans: on an accelerator the whole replay's (padded) width, one shape
-    per run length, as its walks and its kicks' ticks shrink while plans end and each new shape compiles in
-    10-30 s; on a CPU None (each call as wide as it needs: there a call costs its width)."""
-    devices = jax.local_devices()
-    if devices[0].platform == "cpu":
-        return None
-    return -(-max(count, 1) // len(devices)) * len(devices)
+class _Plan(NamedTuple):
+    """One robot's plan as its device run reads it."""
+
+    actions: jax.Array  # [D, 4] each step's action (`motion.primitive_action`; a kick with its foot)
+    ticks: jax.Array  # [D] int32: a walk's quantum in ticks (a kick: 0, it ends as its watch says)
+    kicks: jax.Array  # [D] bool
+    length: jax.Array  # [] int32: the steps to run (0: no plan)
+    target: jax.Array  # [2]
+
+
+class _Run(NamedTuple):
+    """One robot's open-loop run of its plan on the device: the carry of the scan over its ticks."""
+
+    data: object  # MJX data
+    motion: motion.MotionState
+    gyro: jax.Array  # [3] the reading the next tick's control gets
+    ball: jax.Array  # [2] the ball after the last tick
+    step: jax.Array  # [] int32: the plan's step under way
+    ticks: jax.Array  # [] int32: ticks into it
+    clock: jax.Array  # [] int32: ticks from the start to the step's start
+    watch: kick_watch.KickWatch  # the step's, if it is a kick
+    running: jax.Array  # [] bool
+    outcome: jax.Array  # [] int32: an index into OUTCOMES
+    kicked: jax.Array  # [] bool: as `BatchReplay.kicked_to_target`
+    kick_end: jax.Array  # [] int32: ticks from the start until the last kick ended (-1: none ended)
+    poses: jax.Array  # [D, 3] as `BatchReplay.poses`
+    balls: jax.Array  # [D, 2]
+    steps: jax.Array  # [] int32: the steps done
+
+
+def _ball_speed(engine: rollouts.MjxEngine, data):
+    a = engine.addresses
+    return jnp.linalg.norm(data.qvel[a.ball_qvel:a.ball_qvel + 2])
+
+
+def _start(engine: rollouts.MjxEngine, physics, state, gyro, plan: _Plan, found, depth: int) -> _Run:
+    data = engine.data_of(physics)
+    a = engine.addresses
+    zero = jnp.int32(0)
+    return _Run(data=data, motion=state, gyro=gyro, ball=data.qpos[a.ball_qpos:a.ball_qpos + 2], step=zero,
+                ticks=zero, clock=zero, watch=kick_watch.start(_ball_speed(engine, data), jnp),
+                running=found & (plan.length > 0),
+                outcome=jnp.where(found, OUTCOMES.index("missed"), OUTCOMES.index("no_plan")).astype(jnp.int32),
+                kicked=jnp.array(False), kick_end=jnp.int32(-1), poses=jnp.full((depth, 3), jnp.nan),
+                balls=jnp.full((depth, 2), jnp.nan), steps=zero)
+
+
+def _tick(engine: rollouts.MjxEngine, radius: float, plan: _Plan, run: _Run) -> _Run:
+    """One tick of one robot's plan; a robot that no longer runs stays as it was."""
+    k = jnp.minimum(run.step, plan.ticks.shape[0] - 1)
+    kick = plan.kicks[k]
+    # A kick is asked for until it begins, then the robot stands while it kicks and the ball rolls (`roll_kicks`).
+    asking = ~kick | (run.watch.phase == kick_watch.APPROACHING)
+    action = jnp.where(asking, plan.actions[k], 0.0)
+    data, state, gyro, seen = engine.control_tick(run.data, run.motion, run.gyro, action, plan.target)
+    watch, verdict = kick_watch.watch(run.watch, run.ball, seen.ball, seen.kicking, plan.target, radius,
+                                      follow_misses=True, xp=jnp)
+    ticks = run.ticks + 1
+    failed = seen.fallen | (kick & verdict.late)
+    over = ~failed & jnp.where(kick, verdict.settled, ticks >= plan.ticks[k])
+    scored = watch.closest <= radius
+    ball_after = jnp.where(kick & scored, watch.nearest, seen.ball)  # a goal: where it passed nearest the target
+    step_ticks = jnp.where(kick, watch.elapsed, ticks)
+    kick_over = over & kick
+    outcome = jnp.where(failed, jnp.where(seen.fallen, OUTCOMES.index("fell"), OUTCOMES.index("late")),
+                        jnp.where(kick_over, jnp.where(scored, OUTCOMES.index("scored"), OUTCOMES.index("missed")),
+                                  run.outcome))
+    step = jnp.where(over, run.step + 1, run.step)
+    new = _Run(data=data, motion=state, gyro=gyro, ball=seen.ball, step=step, ticks=jnp.where(over, 0, ticks),
+               clock=jnp.where(over, run.clock + step_ticks, run.clock),
+               watch=jax.tree.map(lambda fresh, old: jnp.where(over, fresh, old),
+                                  kick_watch.start(_ball_speed(engine, data), jnp), watch),
+               running=~failed & (step < plan.length), outcome=outcome.astype(jnp.int32),
+               kicked=jnp.where(kick_over & (run.step == plan.length - 1), scored, run.kicked),
+               kick_end=jnp.where(kick_over, run.clock + watch.ended, run.kick_end),
+               poses=jnp.where(over, run.poses.at[k].set(seen.torso), run.poses),
+               balls=jnp.where(over, run.balls.at[k].set(ball_after), run.balls),
+               steps=jnp.where(over, step, run.steps))
+    return jax.tree.map(lambda n, o: jnp.where(run.running, n, o), new, run)
+
+
+def _device_plans(batch, plans: PlanBatch) -> _Plan:
+    """The plans as their device runs read them (numpy, [R, ...])."""
+    count, depth = plans.actions.shape
+    actions, ticks = np.zeros((count, depth, 4), np.float32), np.zeros((count, depth), np.int32)
+    kicks = np.zeros((count, depth), bool)
+    for r, k in zip(*np.nonzero(plans.actions >= 0)):
+        name = plans.action_names[plans.actions[r, k]]
+        kicks[r, k] = primitive(name).kind == "kick"
+        actions[r, k] = motion.primitive_action(name, PlanBatch.FOOT_NAMES[plans.feet[r, k]] if kicks[r, k] else None)
+        ticks[r, k] = 0 if kicks[r, k] else round(primitive(name).duration / constants.CONTROL_DT)
+    length = np.where(plans.found, plans.depth, 0).astype(np.int32)
+    return _Plan(actions=actions, ticks=ticks, kicks=kicks, length=length, target=np.asarray(batch.target, np.float32))
+
+
+@functools.cache
+def _default_mjx() -> rollouts.MjxEngine:
+    """The engine of `replay_batch(..., 'mjx')`: one a process, so that its programs compile once (a sweep's
+    variants each replay their sample)."""
+    return rollouts.MjxEngine()
+
+
+@functools.lru_cache(maxsize=8)  # a few engines' programs (each holds its engine), each compiled once per shape
+def _programs(engine: rollouts.MjxEngine, radius: float, depth: int):
+    """The jitted start and block of ticks of a batch of robots' runs."""
+    one_start = lambda physics, state, gyro, plan, found: _start(engine, physics, state, gyro, plan, found, depth)
+    one_block = lambda plan, run: jax.lax.scan(lambda r, _: (_tick(engine, radius, plan, r), None), run, None,
+                                               length=BLOCK_TICKS)[0]
+    return jax.jit(jax.vmap(one_start)), jax.jit(jax.vmap(one_block))
+
+
+def _replay_on_device(engine: rollouts.MjxEngine, batch, plans: PlanBatch, radius: float) -> BatchReplay:
+    """Each robot's whole plan run on MJX's devices, `BLOCK_TICKS` ticks a call, until no robot runs."""
+    count, depth = plans.actions.shape
+    robots = engine.standing(batch.robot, batch.ball)
+    size = engine.padded_size(count)
+    start, block = _programs(engine, radius, depth)
+    parts = []
+    for first in range(0, count, size):  # more than one part only where the engine's batch is fixed
+        rows = slice(first, min(first + size, count))
+        plan = engine.spread(rollouts.take(_device_plans(batch, plans), rows), size)
+        part = rollouts.take(robots, rows)
+        run = start(*engine.spread((part.physics, part.motion, part.gyro), size), plan,
+                    engine.spread(plans.found[rows], size))
+        while jax.device_get(run.running).any():
+            run = block(plan, run)
+        done = jax.device_get((run.outcome, run.kicked, run.kick_end, run.poses, run.balls, run.steps))
+        parts.append(rollouts.take(done, slice(0, rows.stop - rows.start)))
+    outcome, kicked, kick_end, poses, balls, steps = rollouts.concatenate(parts)
+    return BatchReplay(outcome=np.array(OUTCOMES)[outcome], kicked_to_target=kicked.astype(bool),
+                       time_to_kick=np.where(kick_end >= 0, kick_end * constants.CONTROL_DT, np.nan),
+                       poses=poses.astype(np.float64), balls=balls.astype(np.float64), steps=steps.astype(int))
 
 
 def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | rollouts.MjxEngine = "c",
                  tolerances: Tolerances | None = None) -> BatchReplay:
     """Run each of `plans` (a `PlanBatch`, row r the plan of `scenarios[r]`) from its scenario's start, open loop;
-    `engine`: 'c' (MuJoCo's C engine on every core), 'mjx' (MJX on JAX's default device) or a `rollouts` engine;
+    `engine`: 'c' (MuJoCo's C engine on every core), 'mjx' (MJX on JAX's devices) or a `rollouts` engine;
     `tolerances.target_radius` (default: the execution's) is the target's."""
     from nao_plan.envs.nao.execute import EXECUTION_CONFIG
 
@@ -70,13 +196,16 @@ def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | r
     if isinstance(engine, str):
         if engine not in ("c", "mjx"):
             raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
-        made = rollouts.CEngine() if engine == "c" else rollouts.MjxEngine(batch=_one_shape(len(batch)))
+        if engine == "mjx":
+            return replay_batch(batch, plans, _default_mjx(), tolerances)
+        made = rollouts.CEngine()
         try:
             return replay_batch(batch, plans, made, tolerances)
         finally:
-            if isinstance(made, rollouts.CEngine):  # its threads
-                made.close()
+            made.close()  # its threads
     radius = (EXECUTION_CONFIG.tolerances if tolerances is None else tolerances).target_radius
+    if isinstance(engine, rollouts.MjxEngine):
+        return _replay_on_device(engine, batch, plans, radius)
     count, depth = len(batch), plans.actions.shape[1]
     names, kinds = plans.action_names, [primitive(n).kind for n in plans.action_names]
     outcome = np.where(plans.found, "missed", "no_plan").astype(object)
@@ -115,7 +244,7 @@ def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | r
                 rolled = physics_search.roll_walks(engine, start, [names[a] for a in plans.actions[rows, k]])
                 outcome[rows[rolled.fell]] = "fell"
                 done = ~rolled.fell
-            robots = _put(robots, rows, rolled.robots)
+            robots = rollouts.put(robots, rows, rolled.robots)
             clock[rows] += rolled.seconds
             poses[rows[done], k], balls[rows[done], k] = rolled.torso[done], rolled.ball[done]
             steps[rows[done]] = k + 1

@@ -26,22 +26,14 @@ import numpy as np
 
 from nao_plan import layered
 from nao_plan.effects import EffectModel, primitive
-from nao_plan.envs.nao import constants, motion, rollouts
+from nao_plan.envs.nao import constants, kick_watch, motion, rollouts
+from nao_plan.envs.nao.kick_watch import PUSH_SPEED
 from nao_plan.layered.rules import side_of, turns_allowed
 from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
 from nao_plan.planner import PlanBatch
 
 REACH_SIGMAS = 4.0  # the bound's premises: a walking primitive does at most its calibrated mean and this many sigmas
-# m: a rolling ball whose line passes this much farther from the target than its radius misses it (the ball rolls
-# straight; the margin covers what bends its path), so it need not be followed to rest when misses are of no use.
-_MISS_MARGIN = 0.25
-# m/s: a walk during which the ball gains more speed than this within a tick pushed it (a free ball only slows down).
-# It gives no successor: in the domain only a kick moves the ball (the schema's walks leave it where it lies), and
-# where a pushed ball goes hangs on millimetres of contact, so a plan built on a push does not come out the same
-# when it runs again.
-PUSH_SPEED = 0.05
-
 
 @pytree_dataclass
 class PhysicsModel:
@@ -130,66 +122,43 @@ def roll_kicks(engine, robots: rollouts.Robots, targets, radius: float, follow_m
     cannot be a goal). An approach that pushes the ball (`PUSH_SPEED`) chases it: that kick is not done (unless
     not `stop_on_push`: then only `pushed` says so, and it goes on).  `feet` [R]: each kick's foot ('left',
     'right', or None: the one on the ball's side; default None for all)."""
-    dt = constants.CONTROL_DT
     count = len(robots)
-    approach_ticks, roll_ticks = round(motion.APPROACH_SECONDS / dt), round(motion.ROLL_SECONDS / dt)
     targets = np.asarray(targets, float)
     ask = np.stack([motion.primitive_action("kick", foot) for foot in ([None] * count if feet is None else feet)])
     rest = np.zeros(4, np.float32)
-    phase = np.zeros(count, int)  # 0: walking up to the ball, 1: kicking, 2: the ball rolls
-    elapsed, ended = np.zeros(count, int), np.zeros(count, int)
+    watched = kick_watch.start(np.linalg.norm(engine.ball_velocity(robots), axis=-1))
     done, fell, pushed = np.zeros(count, bool), np.zeros(count, bool), np.zeros(count, bool)
-    ball_speed = np.linalg.norm(engine.ball_velocity(robots), axis=-1)
-    closest, nearest = np.full(count, np.inf), np.zeros((count, 2))
     torso, ball = np.zeros((count, 3)), engine.read(robots).ball
     trajectories = [[] for _ in range(count)]
     active, group = np.arange(count), robots
     finished, parts, ticks = [], [], 0
     while active.size:
         previous = ball[active]
-        group, tick = engine.tick(group, np.where((phase[active] == 0)[:, None], ask[active], rest), targets[active])
+        walking_up = watched.phase[active] == kick_watch.APPROACHING
+        group, tick = engine.tick(group, np.where(walking_up[:, None], ask[active], rest), targets[active])
         ticks += active.size
-        elapsed[active] += 1
-        torso[active], ball[active] = tick.torso, tick.ball
         for j, i in enumerate(active):
-            if phase[i] < 2:
+            if watched.phase[i] < kick_watch.ROLLING:
                 trajectories[i].append(tick.torso[j])
-        distance = np.linalg.norm(tick.ball - targets[active], axis=1)
-        moving = phase[active] >= 1
-        better = moving & (distance < closest[active])
-        closest[active[better]], nearest[active[better]] = distance[better], tick.ball[better]
-        began = (phase[active] == 0) & tick.kicking
-        kick_ended = (phase[active] == 1) & ~tick.kicking
-        ended[active[kick_ended]] = elapsed[active[kick_ended]]
-        phase[active[began]], phase[active[kick_ended]] = 1, 2
-        speed = np.linalg.norm(tick.ball - previous, axis=1) / dt
-        pushing = (phase[active] == 0) & (speed - ball_speed[active] > PUSH_SPEED)
-        ball_speed[active] = speed
-        pushed[active] |= pushing
-        passed = distance > closest[active] + motion.CLOSEST_PASSED
-        rolling = phase[active] == 2
-        settled = rolling & ((speed < motion.REST_SPEED) | (elapsed[active] - ended[active] >= roll_ticks)
-                             | (passed & ((closest[active] <= radius) | (not follow_misses))))
-        if not follow_misses:  # a ball rolling on a line that misses the target is not followed further
-            heading = (tick.ball - previous) / np.maximum(speed[:, None] * dt, 1e-9)
-            to_target = targets[active] - tick.ball
-            aside = np.abs(heading[:, 0] * to_target[:, 1] - heading[:, 1] * to_target[:, 0])
-            away = (heading * to_target).sum(1) < 0
-            settled |= rolling & (closest[active] > radius) & ((aside > radius + _MISS_MARGIN) | away)
-        late = (phase[active] == 0) & (elapsed[active] >= approach_ticks)
+        torso[active], ball[active] = tick.torso, tick.ball
+        now, verdict = kick_watch.watch(rollouts.take(watched, active), previous, tick.ball, tick.kicking,
+                                        targets[active], radius, follow_misses)
+        watched = rollouts.put(watched, active, now)
+        pushed[active] |= verdict.pushing
         fell[active] |= tick.fallen
-        stop = settled | late | (pushing & stop_on_push) | tick.fallen
-        done[active[settled & ~tick.fallen]] = True
+        stop = verdict.settled | verdict.late | (verdict.pushing & stop_on_push) | tick.fallen
+        done[active[verdict.settled & ~tick.fallen]] = True
         if stop.any():
             finished.append(active[stop])
             parts.append(rollouts.take(group, np.flatnonzero(stop)))
             active, group = active[~stop], rollouts.take(group, np.flatnonzero(~stop))
     robots_after = rollouts.take(rollouts.concatenate(parts), np.argsort(np.concatenate(finished)))
-    reached = closest <= radius
-    ball = np.where(reached[:, None], nearest, ball)
+    reached = watched.closest <= radius
+    ball = np.where(reached[:, None], watched.nearest, ball)
     path = np.stack([_path(t, len(t)) if t else np.zeros((PATH_SAMPLES, 2)) for t in trajectories])
     return Rolled(robots=robots_after, torso=torso, ball=ball, done=done, fell=fell, pushed=pushed,
-                  duration=ended * dt, seconds=elapsed * dt, path=path, ticks=ticks)
+                  duration=watched.ended * constants.CONTROL_DT, seconds=watched.elapsed * constants.CONTROL_DT,
+                  path=path, ticks=ticks)
 
 
 class LayerCost(NamedTuple):

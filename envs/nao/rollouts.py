@@ -62,6 +62,17 @@ def take(tree, rows):
     return jax.tree.map(lambda v: v[rows], tree)
 
 
+def put(tree, rows, values):
+    """A copy of the batch `tree` with its rows `rows` replaced by `values`."""
+
+    def one(whole, part):
+        whole = np.array(whole, copy=True)
+        whole[rows] = part
+        return whole
+
+    return jax.tree.map(one, tree, values)
+
+
 def concatenate(trees):
     """Batches joined along their leading axis."""
     return jax.tree.map(lambda *v: np.concatenate(v), *trees)
@@ -224,54 +235,77 @@ class MjxEngine(_Engine):
         self._mjx = mjx
         self.mx = mjx.put_model(self.model)
         self._template = mjx.put_data(self.model, nao_model.standing_data(self.model))
-        self._runs = {}  # (ticks, aiming) -> the compiled run
+        self._runs = {}  # ticks -> the compiled run
 
-    def _one(self, physics, state: motion.MotionState, action, gyro, target, ticks: int, aiming: bool):
+    def data_of(self, physics):
+        """One robot's MJX data from its `mjSTATE_FULLPHYSICS` row (traced; the rest as the standing robot's: a
+        tick starts its solver cold and computes everything else from the state)."""
+        return self._template.replace(time=physics[0], qpos=physics[self._qpos], qvel=physics[self._qvel])
+
+    @staticmethod
+    def physics_of(data):
+        """The `mjSTATE_FULLPHYSICS` row of one robot's MJX data (traced)."""
+        return jnp.concatenate([jnp.reshape(data.time, (1,)), data.qpos, data.qvel])
+
+    def control_tick(self, data, state: motion.MotionState, gyro, action, target):
+        """One control tick of one robot (traced, for a caller's `vmap` and `scan`): the motion controller with
+        `action` [4], its kicks aimed at the field point `target` [2] (nan: none, `motion.NO_AIM`), then the tick's
+        substeps.  Returns the data, the motion state and the gyro reading after it, and what it shows (`Tick`)."""
         a = self.addresses
-        data = self._template.replace(time=physics[0], qpos=physics[self._qpos], qvel=physics[self._qvel])
+        x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
+        ball, torso = data.qpos[a.ball_qpos:a.ball_qpos + 2], jnp.stack([x, y, yaw])
+        state, targets = motion.control(self.walk_params, self.kick_params, state, action,
+                                        motion.ball_in_robot_frame(torso, ball), motion.aim(torso, ball, target), gyro)
+        # A cold start, as every runner's tick (`base`).
+        data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets),
+                            qacc_warmstart=jnp.zeros_like(data.qacc_warmstart))
 
+        def substep(_, inner):
+            data, total = inner
+            data = self._mjx.step(self.mx, data)
+            return data, total + data.sensordata[a.gyro]
+
+        data, total = jax.lax.fori_loop(0, a.substeps, substep, (data, jnp.zeros(3)))
+        x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
+        seen = Tick(torso=jnp.stack([x, y, yaw]), ball=data.qpos[a.ball_qpos:a.ball_qpos + 2],
+                    fallen=base.fallen(data.qpos, jnp), kicking=state.kicking)
+        return data, state, total / a.substeps, seen
+
+    def _one(self, physics, state: motion.MotionState, action, gyro, target, ticks: int):
         def one_tick(carry, _):
-            data, state, gyro = carry
-            x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
-            ball, torso = data.qpos[a.ball_qpos:a.ball_qpos + 2], jnp.stack([x, y, yaw])
-            aim = motion.aim(torso, ball, target) if aiming else motion.NO_AIM
-            state, targets = motion.control(self.walk_params, self.kick_params, state, action,
-                                            motion.ball_in_robot_frame(torso, ball), aim, gyro)
-            # A cold start, as every runner's tick (`base`).
-            data = data.replace(ctrl=data.ctrl.at[jnp.asarray(a.legs)].set(targets),
-                                qacc_warmstart=jnp.zeros_like(data.qacc_warmstart))
+            data, state, gyro, seen = self.control_tick(*carry, action, target)
+            return (data, state, gyro), seen
 
-            def substep(_, inner):
-                data, total = inner
-                data = self._mjx.step(self.mx, data)
-                return data, total + data.sensordata[a.gyro]
+        (data, state, gyro), trace = jax.lax.scan(one_tick, (self.data_of(physics), state, gyro), None, length=ticks)
+        return self.physics_of(data), state, gyro, trace
 
-            data, total = jax.lax.fori_loop(0, a.substeps, substep, (data, jnp.zeros(3)))
-            x, y, yaw, _, _ = base.torso_pose(data.qpos, jnp)
-            seen = Tick(torso=jnp.stack([x, y, yaw]), ball=data.qpos[a.ball_qpos:a.ball_qpos + 2],
-                        fallen=base.fallen(data.qpos, jnp), kicking=state.kicking)
-            return (data, state, total / a.substeps), seen
+    def padded_size(self, count: int) -> int:
+        """How many robots a call for `count` runs: a power of two of at least the platform's smallest, a multiple
+        of the devices; or, with a fixed `batch`, a multiple of it."""
+        if self.batch is not None:
+            return -(-count // self.batch) * self.batch
+        shares = len(self.devices)
+        return -(-_padded(count, self._smallest) // shares) * shares
 
-        (data, state, gyro), trace = jax.lax.scan(one_tick, (data, state, gyro), None, length=ticks)
-        physics = jnp.concatenate([jnp.reshape(data.time, (1,)), data.qpos, data.qvel])
-        return physics, state, gyro, trace
+    def spread(self, tree, size: int):
+        """A batch `tree` (numpy, float64 as float32) padded to `size` rows with copies of its first and put on
+        the engine's devices, each holding its share of the rows."""
+        tree = jax.tree.map(lambda v: v.astype(np.float32) if v.dtype == np.float64 else v, _pad(tree, size))
+        return jax.device_put(tree, self._spread)
 
     def run(self, robots: Robots, actions, ticks: int, targets=None) -> tuple[Robots, Tick]:
-        aiming = targets is not None
-        if (ticks, aiming) not in self._runs:
-            self._runs[ticks, aiming] = jax.jit(jax.vmap(lambda p, s, u, g, t: self._one(p, s, u, g, t, ticks,
-                                                                                           aiming)))
-        count, shares = len(robots), len(self.devices)
-        size = -(-_padded(count, self._smallest) // shares) * shares if self.batch is None else self.batch
+        if ticks not in self._runs:
+            self._runs[ticks] = jax.jit(jax.vmap(lambda p, s, u, g, t: self._one(p, s, u, g, t, ticks)))
+        count = len(robots)
+        size = self.padded_size(count) if self.batch is None else self.batch
         actions = np.asarray(actions, np.float32)
-        targets = np.zeros((count, 2), np.float32) if targets is None else np.asarray(targets, np.float32)
+        targets = np.full((count, 2), motion.NO_AIM, np.float32) if targets is None else np.asarray(targets, np.float32)
         parts = []
         for start in range(0, count, size):
             rows = slice(start, min(start + size, count))
-            padded = _pad(take(robots, rows), size)
-            inputs = jax.device_put((padded.physics.astype(np.float32), padded.motion, _pad(actions[rows], size),
-                                     padded.gyro.astype(np.float32), _pad(targets[rows], size)), self._spread)
-            parts.append(jax.device_get(self._runs[ticks, aiming](*inputs)) + (rows.stop - rows.start,))
+            part = take(robots, rows)
+            inputs = self.spread((part.physics, part.motion, actions[rows], part.gyro, targets[rows]), size)
+            parts.append(jax.device_get(self._runs[ticks](*inputs)) + (rows.stop - rows.start,))
         physics, state, gyro, trace = _joined(parts)
         robots = Robots(physics=np.asarray(physics, np.float64), motion=state, gyro=np.asarray(gyro, np.float64))
         # The trace is [R, T, ...] from the vmap; [T, R, ...] as the interface has it.
