@@ -5,9 +5,9 @@ tables, at the default settings.
 For each case: the share of random scenarios proven (`planned` or `no_plan`, not `truncated`), the batch
 throughput, and one plan's latency over different scenarios (p50 / p95), after compile.
 
-    python experiments/proven_answers.py [--n 2000] [--seed 3] [--latency 200]
+    python experiments/proven_answers.py [--n 2000] [--seed 3] [--latency 200] [--actions paper] [--tables nao]
 
-Writes experiments/results/proven_answers/<device>.md and .json.
+Writes experiments/results/proven_answers/<device>.md and .json (<device>_<actions>_<tables>.* for some cases).
 """
 
 from __future__ import annotations
@@ -34,12 +34,15 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=2000, help="random scenarios per case")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--latency", type=int, default=200, help="scenarios planned one at a time per case")
+    ap.add_argument("--actions", nargs="+", choices=("paper", "full"), default=("paper", "full"))
+    ap.add_argument("--tables", nargs="+", choices=("analytic", "nao"), default=("analytic", "nao"))
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
-    tables = {"analytic": "analytic", "nao (calibrated)": "nao"}
+    tables = {label: effects for label, effects in (("analytic", "analytic"), ("nao (calibrated)", "nao"))
+              if effects in args.tables}
     rows = []
-    for actions in ("paper", "full"):
+    for actions in args.actions:
         for table, effects in tables.items():
             for table_bound in (False, True):
                 config = PlannerConfig(actions=actions, table_bound=table_bound)
@@ -72,6 +75,8 @@ def main() -> None:
             "capacity 256, pool 32) but actions and table_bound"}
     OUT.mkdir(parents=True, exist_ok=True)
     name = jax.devices()[0].device_kind.replace(" ", "_").lower()
+    if (tuple(args.actions), tuple(args.tables)) != (("paper", "full"), ("analytic", "nao")):
+        name = "_".join([name, *args.actions, *args.tables])
     (OUT / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     lines = [f"{args.n} random scenarios (seed {args.seed}, `random_scenarios` defaults), `PlannerConfig` defaults "
              f"but the action set and the tabulated bound; {meta['date']}, {meta['machine']}, JAX devices "

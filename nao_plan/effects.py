@@ -423,6 +423,12 @@ class EffectModel:
         else its one mean (R = 1)."""
         return self.mean[:, None] if self.after is None else np.swapaxes(self.after.mean, 0, 1)
 
+    def turn_sides(self) -> np.ndarray:
+        """[A] int: which way each action turns, +1 a curve or turn to the left (its mean heading change > 0), -1 to
+        the right, 0 any other action (what the two-way reading, `TURNING_TOWARDS`, constrains)."""
+        turning = np.array([k in ("curve", "turn") for k in self.kinds])
+        return np.where(turning, np.sign(self.mean[:, 2]), 0).astype(np.int32)
+
     def predecessors(self) -> tuple[str, ...]:
         """The rows of `after` a file names: every walking primitive, then `STANDING` (a kick's row is standing's)."""
         return tuple(n for n, k in zip(self.names, self.kinds) if k != "kick") + (STANDING,)

@@ -273,7 +273,8 @@ class Planner:
         self.schema = schema_lib.get(config.schema)
         self.options = search_options(config)
         # Raises on a schema without a row for one of the table's kinds.
-        self.model = layered.make_model(self.effects, self.schema, config.tolerances if config.table_bound else None)
+        self.model = layered.make_model(self.effects, self.schema, config.tolerances if config.table_bound else None,
+                                        turn_towards=self.options.turn_towards)
         log_survival = log_survival_rates(self.effects)
         shared = config.pool
         # Slots per scenario of each pass: the shared pool first, then room for the whole capacity.

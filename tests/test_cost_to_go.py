@@ -9,6 +9,7 @@ import pytest
 
 from nao_plan import Reference, Tolerances, propositions
 from nao_plan.layered import cost_to_go, seconds_to_go
+from nao_plan.layered.rules import side_of, turns_towards
 from nao_plan.envs.nao.execute import EXECUTION_CONFIG
 from conftest import near_kick_scenarios, planner
 
@@ -35,8 +36,9 @@ def _lookup_rows(table, row, robot, ball, target):
 @pytest.mark.parametrize("actions,table,tolerances", CASES, ids=[f"{a}-{t}" for a, t, _ in CASES])
 def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(actions, table, tolerances):
     """At random continuous poses (near the ball, where the table is finest) and their successors by every walking
-    primitive after every predecessor (each a row of the table): the consistency that value iteration over widened
-    cells guarantees, and admissibility rests on."""
+    primitive after every predecessor (each a row of the table) that the reading applies there (the paper set's
+    two-way reading: a turn only towards the pose's side): the consistency that value iteration over widened cells
+    guarantees, and admissibility rests on."""
     chosen = planner(table, actions=actions, tolerances=tolerances)
     cost = chosen.model.rules.bound.cost
     rng = np.random.default_rng(7)
@@ -47,6 +49,10 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     effects = chosen.effects
     to_row = np.asarray(cost.row_of_action)
     rows = {r: _lookup(cost, robot, ball, target, r) for r in range(cost.steps.shape[0])}
+    side = np.asarray(side_of(*(jnp.asarray(v, jnp.float32) for v in (
+        robot[:, 0], robot[:, 1], np.cos(robot[:, 2]), np.sin(robot[:, 2]), ball[:, 0], ball[:, 1], target[:, 0],
+        target[:, 1])), tolerances))
+    sides = effects.turn_sides()
     checked = 0
     for a, kind in enumerate(effects.kinds):
         if kind == "kick":
@@ -58,6 +64,8 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
             after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
             next_steps, next_seconds = _lookup(cost, after, ball, target, int(to_row[a]))
             on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
+            if chosen.options.turn_towards:
+                on_grid &= np.asarray(turns_towards(sides[a], side))
             assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), (effects.names[a], row)
             assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), (
                 effects.names[a], row)
@@ -98,3 +106,15 @@ def test_neither_table_exceeds_the_reference(actions, table, tolerances, depth):
             assert to_go[i] <= want.duration + 1e-5, (i, to_go[i], want.duration, want.actions)
             tight += steps[i] == want.depth
     assert solved >= 10 and tight >= 5, (solved, tight)
+
+
+def test_the_two_way_reading_tightens_the_table_where_a_turn_would_turn_away():
+    """The paper set read two-way counts a curve or turn only from cells where some pose may be asked to turn that
+    way: its table is nowhere below the one that lets every walk turn anywhere, and above it somewhere."""
+    chosen = planner("analytic", actions="paper")
+    assert chosen.options.turn_towards
+    two_way = chosen.model.rules.bound.cost
+    anywhere = cost_to_go.of_table(chosen.effects, chosen.config.tolerances)
+    assert (np.asarray(two_way.steps) >= np.asarray(anywhere.steps)).all()
+    assert (np.asarray(two_way.seconds) >= np.asarray(anywhere.seconds) - 1e-6).all()
+    assert (np.asarray(two_way.steps) > np.asarray(anywhere.steps)).any()

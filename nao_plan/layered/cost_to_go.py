@@ -80,10 +80,11 @@ def _widen(values, window: int, width: int):
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
 
 
-def _iterate(walks: tuple, goal, grid_arrays, shape, cap: int):
+def _iterate(walks: tuple, goal, allowed, grid_arrays, shape, cap: int):
     """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
     lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
-    `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R]."""
+    `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R];
+    `allowed` [W, M]: where each walk may start."""
     nh, n, _ = shape
     u, v, c, s, extent, h, kick_centre, kick_disc, longest, top_speed = grid_arrays
     bins = jnp.arange(nh, dtype=jnp.int32)[:, None, None]
@@ -103,7 +104,7 @@ def _iterate(walks: tuple, goal, grid_arrays, shape, cap: int):
     def bellman(values):
         steps, seconds = values  # [R, M]
         best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
-        for (window, width, to_row, duration), pairs in walks:
+        for w, ((window, width, to_row, duration), pairs) in enumerate(walks):
             wide_steps = _widen(steps[to_row].reshape(shape), window, width)
             wide_seconds = _widen(seconds[to_row].reshape(shape), window, width)
 
@@ -111,8 +112,10 @@ def _iterate(walks: tuple, goal, grid_arrays, shape, cap: int):
                 row, dx, dy, lo, reach = pair
                 index, inside, off_steps, off_seconds = successor(dx, dy, lo, reach, window)
                 at_steps, at_seconds = wide_steps[index], wide_seconds[index]
-                new_steps = 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps))
-                new_seconds = duration + jnp.where(inside, at_seconds, jnp.minimum(at_seconds, off_seconds))
+                new_steps = jnp.where(allowed[w], 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps)),
+                                      jnp.inf)
+                new_seconds = jnp.where(allowed[w], duration + jnp.where(inside, at_seconds,
+                                                                         jnp.minimum(at_seconds, off_seconds)), jnp.inf)
                 return (best[0].at[row].min(new_steps), best[1].at[row].min(new_seconds)), None
 
             (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), pairs)
@@ -130,13 +133,30 @@ def _iterate(walks: tuple, goal, grid_arrays, shape, cap: int):
     return steps, seconds
 
 
+def _sides_possible(u, v, c, s, half_diagonal, half_bin, tol: Tolerances):
+    """Whether some pose of each cell (centre (u, v), heading (c, s); [H, X, X]) may be asked to turn left, and
+    whether right (`rules.towards_side` in the kick frame: the ball at the origin, the target along +u), with the
+    cell's half-diagonal and half heading bin as slack."""
+    kx, ky = -tol.kick_centre - u, -v  # from the pose to the centre of the disc of kick poses
+    distance = np.hypot(kx, ky)
+    margin = half_diagonal + (distance + half_diagonal) * half_bin + _EPS  # how far the cross product may move
+    cross = c * ky - s * kx
+    outside_left, outside_right = cross + margin >= 0, cross - margin < 0
+    inside_left, inside_right = -s + half_bin + _EPS >= 0, -s - half_bin - _EPS < 0  # towards the kick direction
+    may_be_outside, may_be_inside = distance + half_diagonal > tol.kick_disc, distance - half_diagonal <= tol.kick_disc
+    left = (may_be_outside & outside_left) | (may_be_inside & inside_left)
+    right = (may_be_outside & outside_right) | (may_be_inside & inside_right)
+    return left, right
+
+
 def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float, tolerances: Tolerances,
-          grid: Grid = Grid(), successor_rows=None) -> CostToGo:
+          grid: Grid = Grid(), successor_rows=None, turn_sides=None) -> CostToGo:
     """The tables for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
     at the start; walk w after a node of row r, R rows: one per predecessor with sequels, else one) and `durations`
     [W] s, walk w leading to row `successor_rows[w]` (default all 0), and a kick of at least `kick_seconds` that
     needs the ball in the zone of `tolerances` and the heading aligned: [R, H, X, X], a row's value the bound from a
-    node of that row."""
+    node of that row.  `turn_sides` [W] (`EffectModel.turn_sides`; None: every walk anywhere): the two-way reading,
+    a walk that turns to a side counted only from cells where some pose may be asked to turn that way."""
     tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
     dh = 2 * math.pi / nh
     cap = MAX_DEPTH + 1  # "more than the deepest search"
@@ -149,6 +169,7 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     half_diagonal, half_bin = h / math.sqrt(2) + _EPS, dh / 2 + _EPS + geometry.ATAN2_ERROR
     spread = half_diagonal + (np.hypot(u, v) + half_diagonal) * half_bin
     ahead, left = -(c * u + s * v), s * u - c * v
+    may_turn = _sides_possible(u, v, c, s, half_diagonal, half_bin, tol)
     goal = ((ahead >= tol.kick_near - spread) & (ahead <= tol.kick_far + spread)
             & (np.abs(left) <= tol.kick_half_width + spread) & (np.abs(phi)[:, None, None] <= tol.heading + half_bin))
 
@@ -175,12 +196,17 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
         for w in range(len(walks)))
     grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(grid.extent), float(h), float(tol.kick_centre),
                    float(tol.kick_disc), longest, top_speed)
+    sides = np.zeros(len(walks), int) if turn_sides is None else np.asarray(turn_sides, int)
+    allowed = np.stack([np.broadcast_to(True if side == 0 else may_turn[0 if side > 0 else 1], goal.shape).ravel()
+                        for side in sides])
     goal = jnp.asarray(np.broadcast_to(goal.ravel(), (rows, goal.size)))
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
     statics, pairs = tuple(w for w, _ in per_walk), tuple(p for _, p in per_walk)
-    run = lambda pairs, goal: _iterate(tuple(zip(statics, pairs)), goal, grid_arrays, (nh, n, n), cap)
-    steps, seconds = jax.jit(run).lower(pairs, goal).compile({"xla_backend_optimization_level": 3})(pairs, goal)
+    run = lambda pairs, goal, allowed: _iterate(tuple(zip(statics, pairs)), goal, allowed, grid_arrays, (nh, n, n), cap)
+    allowed = jnp.asarray(allowed)
+    steps, seconds = jax.jit(run).lower(pairs, goal, allowed).compile({"xla_backend_optimization_level": 3})(
+        pairs, goal, allowed)
     steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
     return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
@@ -188,11 +214,13 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
                     extent=float(grid.extent), tolerances=tolerances)
 
 
-def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) -> CostToGo | None:
+def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), turn_towards: bool = False
+             ) -> CostToGo | None:
     """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
-    predecessor) and its shortest kick (None if it has no walk), cached in the process and in `cache_dir()`: planners
-    of one table and tolerances share it (seconds to build; with sequels 7 s for the paper set and 46 s for the full
-    set on a 2-core CPU)."""
+    predecessor) and its shortest kick (None if it has no walk), read two-way if `turn_towards`
+    (`SearchOptions.turn_towards`), cached in the process and in `cache_dir()`: planners of one table, tolerances
+    and reading share it (seconds to build; with sequels 7 s for the paper set and 46 s for the full set on a 2-core
+    CPU)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
@@ -201,7 +229,9 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid()) 
     kicks = effects.duration[~walking] if effects.after is None else effects.after.duration[:, ~walking]
     # A node's row: without sequels the one row; with them its action's (`EffectModel.row`: a kick's is standing's).
     rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
-    table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), float(kicks.min()), tolerances, grid)
+    sides = effects.turn_sides()[walking] if turn_towards else np.zeros(int(walking.sum()), np.int32)
+    table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), sides.tobytes(), float(kicks.min()),
+                    tolerances, grid)
     return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
 
 
@@ -214,12 +244,13 @@ def cache_dir() -> Path | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(data: bytes, shape, successor_rows: bytes, kick_seconds: float, tolerances: Tolerances,
-            grid: Grid) -> CostToGo:
+def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_seconds: float,
+            tolerances: Tolerances, grid: Grid) -> CostToGo:
     walks = np.frombuffer(data, np.float64).reshape(shape)  # [W, R, 4]: displacements and durations
-    rows = np.frombuffer(successor_rows, np.int32)
+    rows, sides = np.frombuffer(successor_rows, np.int32), np.frombuffer(turn_sides, np.int32)
     # The key holds this module's source: a table built by other code is never read back.
-    key = hashlib.sha256(b"".join([data, successor_rows, repr((shape, kick_seconds, tolerances, grid)).encode(),
+    key = hashlib.sha256(b"".join([data, successor_rows, turn_sides,
+                                   repr((shape, kick_seconds, tolerances, grid)).encode(),
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
     folder = cache_dir()
     path = None if folder is None else folder / f"cost_to_go_{key}.npz"
@@ -231,7 +262,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, kick_seconds: float, tole
                                 extent=float(grid.extent), tolerances=tolerances)
         except (OSError, KeyError, ValueError):
             pass  # unreadable (a partial copy, say): built again and rewritten below
-    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid, rows)
+    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid, rows, sides)
     if path is not None:
         try:
             folder.mkdir(parents=True, exist_ok=True)

@@ -44,23 +44,17 @@ def make_rules(effects: EffectModel, schema: Schema, reach: Reach | None = None,
     compiled = schema.compile(effects)  # raises on a schema without a row for one of the kinds
     return Rules(pre_mask=jnp.asarray(compiled.pre_mask), pre_value=jnp.asarray(compiled.pre_value),
                  eff_code=jnp.asarray(compiled.eff_code), is_kick=jnp.asarray([k == "kick" for k in effects.kinds]),
-                 turn_side=jnp.asarray(turn_sides(effects), jnp.int32),
+                 turn_side=jnp.asarray(effects.turn_sides()),
                  bound=make_bound(Reach.of_table(effects) if reach is None else reach, schema, effects.kinds, cost),
                  pace=jnp.asarray(heuristic.pace(effects)),
-                 two_way_rows=two_way_rows(effects.names, turn_sides(effects)))
-
-
-def turn_sides(effects: EffectModel) -> np.ndarray:
-    """[A] which way each action turns (`Rules.turn_side`): the sign of a curve's or a turn's mean heading change."""
-    turning = np.array([k in ("curve", "turn") for k in effects.kinds])
-    return np.where(turning, np.sign(effects.mean[:, 2]), 0).astype(np.int32)
+                 two_way_rows=two_way_rows(effects.names, effects.turn_sides()))
 
 
 def two_way_rows(names, sides) -> tuple[tuple[int, int], ...]:
-    """`Rules.two_way_rows` of actions `names` turning to `sides` ([A], `turn_sides`): each left-turning action with
-    the right-turning one of the mirrored name ('right' for 'left'), every other action alone, in the order of each
-    row's lower action; every action alone where that order would change a node's order of actions (a tie between
-    successors goes to the lower action)."""
+    """`Rules.two_way_rows` of actions `names` turning to `sides` ([A], `EffectModel.turn_sides`): each left-turning
+    action with the right-turning one of the mirrored name ('right' for 'left'), every other action alone, in the
+    order of each row's lower action; every action alone where that order would change a node's order of actions (a
+    tie between successors goes to the lower action)."""
     index = {name: a for a, name in enumerate(names)}
     mirror = {a: index[name.replace("left", "right")] for a, name in enumerate(names)
               if sides[a] == 1 and sides[index.get(name.replace("left", "right"), a)] == -1}

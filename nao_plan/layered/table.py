@@ -92,9 +92,11 @@ class TableModel:
                           done=jnp.ones_like(nodes.ha), duration=act["duration"], path_x=px, path_y=py)
 
 
-def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None) -> TableModel:
+def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None,
+               turn_towards: bool = False) -> TableModel:
     """The table model of an effect table under a schema, built once per table and schema; with the `tolerances`
-    it will be searched with, its bound has the table of `cost_to_go` too (built once per table and tolerances)."""
+    it will be searched with, its bound has the table of `cost_to_go` too (built once per table, tolerances and
+    reading: `turn_towards`, `SearchOptions.turn_towards`)."""
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     cos_sin = lambda angle: f32(np.stack([np.cos(angle), np.sin(angle)], -1))
     # [A, (P,) ...]: action-major, as the search scans the actions.
@@ -102,7 +104,7 @@ def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | No
     mean, duration, kick, kick_cov = (np.asarray(getattr(source, f)) for f in ("mean", "duration", "kick", "kick_cov"))
     if effects.after is not None:
         mean, duration, kick, kick_cov = (np.swapaxes(v, 0, 1) for v in (mean, duration, kick, kick_cov))
-    cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances)
+    cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances, turn_towards=turn_towards)
     return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(mean),
                       turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(kick[..., 1]), duration=f32(duration),
                       kick_distance=f32(kick[..., 0]), kick_sd=f32(np.sqrt(kick_cov[..., 1, 1])),
