@@ -131,16 +131,18 @@ def _tick(engine: rollouts.MjxEngine, radius: float, plan: _Plan, run: _Run) -> 
 
 def _device_plans(batch, plans: PlanBatch) -> _Plan:
     """The plans as their device runs read them (numpy, [R, ...])."""
-    count, depth = plans.actions.shape
-    actions, ticks = np.zeros((count, depth, 4), np.float32), np.zeros((count, depth), np.int32)
-    kicks = np.zeros((count, depth), bool)
-    for r, k in zip(*np.nonzero(plans.actions >= 0)):
-        name = plans.action_names[plans.actions[r, k]]
-        kicks[r, k] = primitive(name).kind == "kick"
-        actions[r, k] = motion.primitive_action(name, PlanBatch.FOOT_NAMES[plans.feet[r, k]] if kicks[r, k] else None)
-        ticks[r, k] = 0 if kicks[r, k] else round(primitive(name).duration / constants.CONTROL_DT)
-    length = np.where(plans.found, plans.depth, 0).astype(np.int32)
-    return _Plan(actions=actions, ticks=ticks, kicks=kicks, length=length, target=np.asarray(batch.target, np.float32))
+    kinds = [primitive(n).kind for n in plans.action_names]
+    # [A, F, 4]: each action's motion action with each foot a plan may name (`PlanBatch.FOOT_NAMES`; a walk's is one)
+    by_foot = np.stack([[motion.primitive_action(n, foot if kind == "kick" else None) for foot in PlanBatch.FOOT_NAMES]
+                        for n, kind in zip(plans.action_names, kinds)])
+    walk_ticks = np.array([0 if kind == "kick" else round(primitive(n).duration / constants.CONTROL_DT)
+                           for n, kind in zip(plans.action_names, kinds)], np.int32)
+    acting = plans.actions >= 0
+    action = np.where(acting, plans.actions, 0)
+    return _Plan(actions=by_foot[action, plans.feet], ticks=np.where(acting, walk_ticks[action], 0).astype(np.int32),
+                 kicks=acting & np.array([k == "kick" for k in kinds])[action],
+                 length=np.where(plans.found, plans.depth, 0).astype(np.int32),
+                 target=np.asarray(batch.target, np.float32))
 
 
 @functools.cache
