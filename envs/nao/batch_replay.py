@@ -206,7 +206,7 @@ def replay_batch(scenarios, plans: PlanBatch, engine: str | rollouts.CEngine | r
         finally:
             made.close()  # its threads
     radius = (EXECUTION_CONFIG.tolerances if tolerances is None else tolerances).target_radius
-    if isinstance(engine, rollouts.MjxEngine):
+    if hasattr(engine, "control_tick"):  # an engine that traces a tick (MJX's) runs each plan whole on its devices
         return _replay_on_device(engine, batch, plans, radius)
     count, depth = len(batch), plans.actions.shape[1]
     names, kinds = plans.action_names, [primitive(n).kind for n in plans.action_names]
