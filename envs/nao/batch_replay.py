@@ -167,10 +167,11 @@ def _replay_on_device(engine: rollouts.MjxEngine, batch, plans: PlanBatch, radiu
     robots = engine.standing(batch.robot, batch.ball)
     size = engine.padded_size(count)
     start, block = _programs(engine, radius, depth)
+    device_plans = _device_plans(batch, plans)
     parts = []
     for first in range(0, count, size):  # more than one part only where the engine's batch is fixed
         rows = slice(first, min(first + size, count))
-        plan = engine.spread(rollouts.take(_device_plans(batch, plans), rows), size)
+        plan = engine.spread(rollouts.take(device_plans, rows), size)
         part = rollouts.take(robots, rows)
         run = start(*engine.spread((part.physics, part.motion, part.gyro), size), plan,
                     engine.spread(plans.found[rows], size))
