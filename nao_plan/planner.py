@@ -52,8 +52,11 @@ class PlannerConfig:
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
-    # whole capacity, so the answers are those of `capacity` alone.  None: that room for all in one pass, as a
-    # single scenario always has (it shares with nobody, and one pass keeps its latency predictable).
+    # whole capacity, so a proven answer's length and time are those of `capacity` alone; where the capacity alone
+    # truncates, the pool's dropping of nodes that cannot lead to a shorter or faster plan can leave a later layer
+    # room for a better answer (then proven: 1-4 of 10 000 random scenarios with 64 slots, none with 32 or 128,
+    # `experiments/benchmark_pools.py`, 2026-12-22).  None: that room for all in one pass, as a single scenario
+    # always has (it shares with nobody, and one pass keeps its latency predictable).
     pool: int | None = 32
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
