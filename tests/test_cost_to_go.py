@@ -1,5 +1,5 @@
 """The tabulated bound (`nao_plan.layered.cost_to_go`) holds for every pose, not only the cells' centres: a kick pose
-needs one action, one walk lowers the table by at most one action and its duration, and on scenarios the recursive
+needs one action and at most the kick after its row, one walk lowers the table by at most one action and its duration, and on scenarios the recursive
 reference solves neither table exceeds what the reference finds."""
 
 import jax
@@ -77,8 +77,18 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     phi = rng.uniform(-tolerances.heading, tolerances.heading, n)
     kick_pose = np.stack([-(np.cos(phi) * ahead - np.sin(phi) * left), -(np.sin(phi) * ahead + np.cos(phi) * left),
                           phi], 1)
+    # Its seconds: at most the kick after the node's row (with sequels a kick's approach depends on the walk before
+    # it), which the table counts: above the shortest kick from the row of the slowest.
+    kicking = np.array([k == "kick" for k in effects.kinds])
+    kick_after = (effects.duration[kicking].min(keepdims=True) if effects.after is None
+                  else effects.after.duration[:, kicking].min(1))
     for row in rows:
-        assert np.all(_lookup(cost, kick_pose, ball, target, row)[0] == 1)
+        steps, seconds = _lookup(cost, kick_pose, ball, target, row)
+        assert np.all(steps == 1)
+        assert np.all(seconds <= kick_after[row] + 1e-5), (row, seconds.max(), kick_after[row])
+    if effects.after is not None:
+        slowest = int(np.argmax(kick_after))
+        assert _lookup(cost, kick_pose, ball, target, slowest)[1].max() > float(cost.kick_seconds) + 0.1
 
 
 @pytest.mark.parametrize("actions,table,tolerances,depth", [c + (d,) for c, d in zip(CASES, (5, 3))],

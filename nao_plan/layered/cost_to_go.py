@@ -80,11 +80,12 @@ def _widen(values, window: int, width: int):
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
 
 
-def _iterate(walks: tuple, goal, allowed, grid_arrays, shape, cap: int):
+def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: int):
     """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
     lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
     `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R];
-    `allowed` [W, M]: where each walk may start."""
+    `allowed` [W, M]: where each walk may start; `kick_extra` [R]: the seconds a kick from a node of each row takes
+    beyond the shortest kick (a goal cell's seconds: that kick, or walking on to a quicker one)."""
     nh, n, _ = shape
     u, v, c, s, extent, h, kick_centre, kick_disc, longest, top_speed = grid_arrays
     bins = jnp.arange(nh, dtype=jnp.int32)[:, None, None]
@@ -119,7 +120,8 @@ def _iterate(walks: tuple, goal, allowed, grid_arrays, shape, cap: int):
                 return (best[0].at[row].min(new_steps), best[1].at[row].min(new_seconds)), None
 
             (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), pairs)
-        return jnp.where(goal, 0.0, jnp.minimum(best_steps, cap)), jnp.where(goal, 0.0, best_seconds)
+        return (jnp.where(goal, 0.0, jnp.minimum(best_steps, cap)),
+                jnp.where(goal, jnp.minimum(kick_extra[:, None], best_seconds), best_seconds))
 
     def body(carry):
         values, _, rounds = carry
@@ -149,13 +151,14 @@ def _sides_possible(u, v, c, s, half_diagonal, half_bin, tol: Tolerances):
     return left, right
 
 
-def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float, tolerances: Tolerances,
+def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolerances: Tolerances,
           grid: Grid = Grid(), successor_rows=None, turn_sides=None) -> CostToGo:
     """The tables for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
     at the start; walk w after a node of row r, R rows: one per predecessor with sequels, else one) and `durations`
-    [W] s, walk w leading to row `successor_rows[w]` (default all 0), and a kick of at least `kick_seconds` that
-    needs the ball in the zone of `tolerances` and the heading aligned: [R, H, X, X], a row's value the bound from a
-    node of that row.  `turn_sides` [W] (`EffectModel.turn_sides`; None: every walk anywhere): the two-way reading,
+    [W] s, walk w leading to row `successor_rows[w]` (default all 0), and a kick of at least `kick_seconds` s from a
+    node of each row ([R], or one for all: with sequels a kick's approach depends on the walk before it) that needs
+    the ball in the zone of `tolerances` and the heading aligned: [R, H, X, X], a row's value the bound from a node
+    of that row.  `turn_sides` [W] (`EffectModel.turn_sides`; None: every walk anywhere): the two-way reading,
     a walk that turns to a side counted only from cells where some pose may be asked to turn that way."""
     tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
     dh = 2 * math.pi / nh
@@ -203,21 +206,25 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds: float,
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
     statics, pairs = tuple(w for w, _ in per_walk), tuple(p for _, p in per_walk)
-    run = lambda pairs, goal, allowed: _iterate(tuple(zip(statics, pairs)), goal, allowed, grid_arrays, (nh, n, n), cap)
+    # The table's seconds hold a kick's beyond the shortest, which the lookup adds (off the grid: the kick alone).
+    kicks = np.broadcast_to(np.asarray(kick_seconds, np.float64), (rows,))
+    kick_extra = f32(kicks - kicks.min())
+    run = lambda pairs, goal, allowed, kick_extra: _iterate(tuple(zip(statics, pairs)), goal, allowed, kick_extra,
+                                                            grid_arrays, (nh, n, n), cap)
     allowed = jnp.asarray(allowed)
-    steps, seconds = jax.jit(run).lower(pairs, goal, allowed).compile({"xla_backend_optimization_level": 3})(
-        pairs, goal, allowed)
+    steps, seconds = jax.jit(run).lower(pairs, goal, allowed, kick_extra).compile(
+        {"xla_backend_optimization_level": 3})(pairs, goal, allowed, kick_extra)
     steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
     return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
-                    kick_seconds=jnp.float32(kick_seconds - _EPS), row_of_action=jnp.zeros(0, jnp.int32),
+                    kick_seconds=jnp.float32(kicks.min() - _EPS), row_of_action=jnp.zeros(0, jnp.int32),
                     extent=float(grid.extent), tolerances=tolerances)
 
 
 def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), turn_towards: bool = False
              ) -> CostToGo | None:
     """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
-    predecessor) and its shortest kick (None if it has no walk), read two-way if `turn_towards`
+    predecessor) and its shortest kick after each (None if it has no walk), read two-way if `turn_towards`
     (`SearchOptions.turn_towards`), cached in the process and in `cache_dir()`: planners of one table, tolerances
     and reading share it (seconds to build; with sequels 7 s for the paper set and 46 s for the full set on a 2-core
     CPU)."""
@@ -226,12 +233,14 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), 
         return None
     means = effects.means()[walking]  # [W, R, 3]
     walks = np.concatenate([means, np.broadcast_to(effects.duration[walking, None, None], means.shape[:2] + (1,))], 2)
-    kicks = effects.duration[~walking] if effects.after is None else effects.after.duration[:, ~walking]
+    # The shortest kick from a node of each row: [R] (one row without sequels).
+    kicks = (effects.duration[~walking].min(keepdims=True) if effects.after is None
+             else effects.after.duration[:, ~walking].min(1))
     # A node's row: without sequels the one row; with them its action's (`EffectModel.row`: a kick's is standing's).
     rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
     sides = effects.turn_sides()[walking] if turn_towards else np.zeros(int(walking.sum()), np.int32)
-    table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), sides.tobytes(), float(kicks.min()),
-                    tolerances, grid)
+    table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), sides.tobytes(),
+                    np.asarray(kicks, np.float64).tobytes(), tolerances, grid)
     return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
 
 
@@ -244,13 +253,14 @@ def cache_dir() -> Path | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_seconds: float,
+def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_seconds: bytes,
             tolerances: Tolerances, grid: Grid) -> CostToGo:
     walks = np.frombuffer(data, np.float64).reshape(shape)  # [W, R, 4]: displacements and durations
     rows, sides = np.frombuffer(successor_rows, np.int32), np.frombuffer(turn_sides, np.int32)
+    kicks = np.frombuffer(kick_seconds, np.float64)  # [R] or [1]
     # The key holds this module's source: a table built by other code is never read back.
-    key = hashlib.sha256(b"".join([data, successor_rows, turn_sides,
-                                   repr((shape, kick_seconds, tolerances, grid)).encode(),
+    key = hashlib.sha256(b"".join([data, successor_rows, turn_sides, kick_seconds,
+                                   repr((shape, tolerances, grid)).encode(),
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
     folder = cache_dir()
     path = None if folder is None else folder / f"cost_to_go_{key}.npz"
@@ -262,7 +272,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
                                 extent=float(grid.extent), tolerances=tolerances)
         except (OSError, KeyError, ValueError):
             pass  # unreadable (a partial copy, say): built again and rewritten below
-    table = build(walks[..., :3], walks[:, 0, 3], kick_seconds, tolerances, grid, rows, sides)
+    table = build(walks[..., :3], walks[:, 0, 3], kicks, tolerances, grid, rows, sides)
     if path is not None:
         try:
             folder.mkdir(parents=True, exist_ok=True)
