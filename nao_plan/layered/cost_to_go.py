@@ -10,7 +10,8 @@ every cell its poses may reach: the successor of the centre, widened by the cell
 primitive's chord times the cell's half-width in heading (the chord turns with the start heading).  A table with
 `Sequels` gives a walk one displacement per predecessor: the iteration then runs over (row, cell), a row per
 predecessor (the action that led to the node; standing), a walk taking a cell of row r by its displacement after r
-to its own row, and the search looks a successor up in the row of the action that made it.  The value of a
+to its own row, and the search looks a successor up in the row of the action that made it; a kick pose's seconds
+are then the kick's after that row (or walking on to a quicker kick), not the shortest kick's.  The value of a
 cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds the
 truth.
 
@@ -63,7 +64,9 @@ class CostToGo:
     and heading tolerance (static: a search with other tolerances must not use it)."""
 
     steps: jax.Array  # [R, H, X, X] int8: R rows, H heading bins from -pi, X cells from -extent (u, then v)
-    seconds: jax.Array  # [R, H, X, X] float32: a lower bound on the walking time to a kick pose
+    # [R, H, X, X] float32: a lower bound on the walking time to a kick pose plus the kick's beyond the shortest
+    # (with sequels a kick's approach depends on the walk before it; the lookup adds `kick_seconds`)
+    seconds: jax.Array
     kick_seconds: jax.Array  # [] the shortest kick
     # [A] int32: the row of a node that an action led to (with sequels, the action's own; a kick's and standing's
     # the last row); without sequels one row, 0
