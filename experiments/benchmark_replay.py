@@ -37,6 +37,7 @@ def main() -> None:
         return out, time.perf_counter() - start
 
     first, compiled = timed("mjx", len(rows))
+    print(f"MJX, first call (compiles included): {compiled:.1f} s", flush=True)
     again, warm = timed("mjx", len(rows))
     by_c, c_seconds = timed("c", min(c_plans, len(rows)))
     m = len(by_c.outcome)
