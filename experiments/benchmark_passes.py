@@ -39,7 +39,7 @@ def main() -> None:
     size = planner.chunk_size(n, second=True)
     (wide, _), second = timed(again, NO_PREVIOUS, planner.pools[1], None, second=True)
     rule = Planner.chunk_size
-    Planner.chunk_size = lambda self, b, second=False: min(self.config.chunk, 64) if second else rule(self, b)
+    Planner.chunk_size = lambda self, b, second=False: min(self.chunk, 64) if second else rule(self, b)
     planner.warm_up(n)
     (narrow, _), second_64 = timed(again, NO_PREVIOUS, planner.pools[1], None, second=True)
     same = all(np.array_equal(getattr(wide, f), getattr(narrow, f)) for f in wide._array_fields())

@@ -56,7 +56,7 @@ def main() -> None:
     ap.add_argument("--peer-batch", type=int, default=10000, help="scenarios the peer plans with this project's bounds")
     ap.add_argument("--peer-simple", type=int, default=1000,
                     help="scenarios the peer plans with the simple bound (the full set costs it seconds a scenario)")
-    ap.add_argument("--chunk", type=int, default=PlannerConfig.chunk, help="scenarios per device and call")
+    ap.add_argument("--chunk", type=int, help="scenarios per device and call (default: the planner's, by platform)")
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
                     help="the effect table (default: the planner's)")
     ap.add_argument("--actions", default=PlannerConfig.actions, choices=tuple(nao_plan.ACTION_SETS),
@@ -66,9 +66,9 @@ def main() -> None:
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": args.actions, "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
-                                                      "pool": PlannerConfig.pool, "chunk": args.chunk,
-                                                      "effects": args.effects}}
+                                                      "pool": PlannerConfig.pool, "effects": args.effects}}
     planner = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions))
+    results["config"]["chunk"] = args.chunk if args.chunk is not None else planner.chunk
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
     # One plan, after compile: a scenario whose optimal plan is deep (the paper's 10 s horizon, paper actions).
@@ -95,7 +95,7 @@ def main() -> None:
     runs = [(b, every) for b in batches] + ([(max(batches), first)] if len(every) > 1 else [])
     for b, devices in runs:
         part = scenarios.slice(0, b)
-        bench = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, chunk=min(b, args.chunk)),
+        bench = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, chunk=args.chunk),
                                  devices=devices)
         bench.warm_up(b)
         seconds = float(np.min(timed(functools.partial(bench.plan, part), 3 if b >= 1000 else 20)))

@@ -6,8 +6,10 @@ For each case: the share of random scenarios proven (`planned` or `no_plan`, not
 throughput, and one plan's latency over different scenarios (p50 / p95), after compile.
 
     python experiments/proven_answers.py [--n 2000] [--seed 3] [--latency 200] [--actions paper] [--tables nao]
+                                         [--capacity 1024]
 
-Writes experiments/results/proven_answers/<device>.md and .json (<device>_<actions>_<tables>.* for some cases).
+Writes experiments/results/proven_answers/<device>.md and .json (<device>_<actions>_<tables>[_capacity<C>].* for
+some cases).
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def main() -> None:
     ap.add_argument("--latency", type=int, default=200, help="scenarios planned one at a time per case")
     ap.add_argument("--actions", nargs="+", choices=("paper", "full"), default=("paper", "full"))
     ap.add_argument("--tables", nargs="+", choices=("analytic", "nao"), default=("analytic", "nao"))
+    ap.add_argument("--capacity", type=int, default=PlannerConfig.capacity,
+                    help="nodes kept per layer and scenario (default: the planner's)")
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
@@ -45,7 +49,7 @@ def main() -> None:
     for actions in args.actions:
         for table, effects in tables.items():
             for table_bound in (False, True):
-                config = PlannerConfig(actions=actions, table_bound=table_bound)
+                config = PlannerConfig(actions=actions, table_bound=table_bound, capacity=args.capacity)
                 start = time.perf_counter()
                 planner = nao_plan.Planner(effects, config)
                 planner.warm_up(args.n)
@@ -71,15 +75,17 @@ def main() -> None:
                 print(json.dumps(row), flush=True)
     meta = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "devices": [str(d) for d in jax.devices()],
             "date": time.strftime("%Y-%m-%d"), "n": args.n, "seed": args.seed,
-            "distribution": "nao_plan.random_scenarios defaults", "config": "PlannerConfig defaults (depth 10, "
-            "capacity 256, pool 32) but actions and table_bound"}
+            "distribution": "nao_plan.random_scenarios defaults", "config": f"PlannerConfig defaults (depth "
+            f"{PlannerConfig.depth}, pool {PlannerConfig.pool}) but actions, table_bound and capacity {args.capacity}"}
     OUT.mkdir(parents=True, exist_ok=True)
     name = jax.devices()[0].device_kind.replace(" ", "_").lower()
     if (tuple(args.actions), tuple(args.tables)) != (("paper", "full"), ("analytic", "nao")):
         name = "_".join([name, *args.actions, *args.tables])
+    if args.capacity != PlannerConfig.capacity:
+        name += f"_capacity{args.capacity}"
     (OUT / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     lines = [f"{args.n} random scenarios (seed {args.seed}, `random_scenarios` defaults), `PlannerConfig` defaults "
-             f"but the action set and the tabulated bound; {meta['date']}, {meta['machine']}, JAX devices "
+             f"but the action set, the tabulated bound and capacity {args.capacity}; {meta['date']}, {meta['machine']}, JAX devices "
              f"{', '.join(meta['devices'])}.  Ratios are against the same case without the table, this run.", "",
              "| actions | table | tabulated bound | proven | planned / no_plan / truncated | scenarios/s | one plan "
              "p50 / p95 ms | nodes generated | build + compile s |", "|---|---|---|---|---|---|---|---|---|"]

@@ -33,6 +33,11 @@ MAX_CAPACITY = 1 << 16
 # shape, which `warm_up` compiles, rather than one per power of two of however many were cut.  More where a first
 # pass's call holds the slots of more (`Planner.chunk_size`): a GPU's call costs its launches whatever its size.
 SECOND_PASS_CHUNK = 64
+# `PlannerConfig.chunk`'s default by platform: on a CPU 1 024 (a batch of 10 000 then spreads over two cores'
+# devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
+# 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
+CHUNKS = {"cpu": 1024}
+ACCELERATOR_CHUNK = 1 << 16
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
@@ -56,8 +61,10 @@ class PlannerConfig:
     # truncates, the pool's dropping of nodes that cannot lead to a shorter or faster plan can leave a later layer
     # room for a better answer (then proven: 1-4 of 10 000 random scenarios with 64 slots, none with 32 or 128,
     # `experiments/benchmark_pools.py`, 2026-12-22).  None: that room for all in one pass, as a single scenario
-    # always has (it shares with nobody, and one pass keeps its latency predictable).
-    pool: int | None = 32
+    # always has (it shares with nobody, and one pass keeps its latency predictable).  128: the paper set's random
+    # scenarios all fit in one pass, 1.30x the batches of 32 on an H100 and 1.40x on an H200, within the noise of
+    # 32 on a 2-core CPU (2026-12-22; the README's "Planner on a GPU").
+    pool: int | None = 128
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
     # times as long (`effects.vary`): a sweep over the primitives themselves.  None: the actions as named.
@@ -71,8 +78,10 @@ class PlannerConfig:
     graphplan_bound: bool = True
     table_bound: bool = True  # the tabulated cost-to-go (`nao_plan.layered.cost_to_go`); see `nao_plan.SearchOptions`
     dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
-    # scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device
-    chunk: int = 1024
+    # Scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device.  None:
+    # `CHUNKS` by the devices' platform (a GPU's call costs its launches whatever its size, a CPU's grows with it),
+    # halved until a call fits the device's memory.
+    chunk: int | None = None
 
     def __post_init__(self):
         def integer(name, lo, hi):
@@ -88,7 +97,8 @@ class PlannerConfig:
                 raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
-        integer("chunk", 1, 1 << 20)
+        if self.chunk is not None:
+            integer("chunk", 1, 1 << 20)
         if self.pool is not None:
             integer("pool", 1, MAX_CAPACITY)
         if self.dedup_cell is not None:
@@ -298,6 +308,9 @@ class Planner:
         self._single = _compiled("single", self.devices[:1], config.capacity, *static)
         self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
         self._checked_shapes: set[tuple] = set()  # (tree, pool, scenarios a call) of the passes that passed
+        self.chunk = config.chunk if config.chunk is not None else default_chunk(
+            self.devices[0].platform, _device_memory(self.devices[0]),
+            lambda chunk: self.memory_estimate(chunk * self.pools[0]))
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
@@ -335,11 +348,11 @@ class Planner:
     def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
         """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: the batch is cut
         into chunks of a power of two (at most `chunk`, so that few shapes compile; the second pass's are
-        `chunk_size`'s), one on each device per call.  The chunk's size does not depend on the devices, so
-        neither does any answer: a chunk is searched by the same program with the same neighbours in its pool
-        on one device or many (among plans of equal time the search keeps the first in the pool's order, and
-        that order's arithmetic is the program's).  A batch of fewer than `chunk` scenarios therefore runs on one
-        device.  A single scenario: one scenario on the first device."""
+        `chunk_size`'s), one on each device per call.  The chunk's size does not depend on how many devices there
+        are (only, by default, on their platform), so neither does any answer: a chunk is searched by the same
+        program with the same neighbours in its pool on one device or many (among plans of equal time the search
+        keeps the first in the pool's order, and that order's arithmetic is the program's).  A batch of fewer than
+        `chunk` scenarios therefore runs on one device.  A single scenario: one scenario on the first device."""
         if batch_size == 1:
             return self._single, 1
         return self._batched[pool], self.chunk_size(batch_size, second) * len(self.devices)
@@ -347,11 +360,10 @@ class Planner:
     def chunk_size(self, batch_size: int, second: bool = False) -> int:
         """The scenarios a device searches per call in a batch of `batch_size` (of its second pass: `second`, as
         many as fill the node slots of a whole first-pass call, a power of two, at least `SECOND_PASS_CHUNK`)."""
-        c = self.config
         if not second:
-            return min(c.chunk, 1 << (batch_size - 1).bit_length())
-        filling = max(1, c.chunk * self.pools[0] // self.pools[-1])
-        return min(c.chunk, max(SECOND_PASS_CHUNK, 1 << (filling.bit_length() - 1)))
+            return min(self.chunk, 1 << (batch_size - 1).bit_length())
+        filling = max(1, self.chunk * self.pools[0] // self.pools[-1])
+        return min(self.chunk, max(SECOND_PASS_CHUNK, 1 << (filling.bit_length() - 1)))
 
     def memory_estimate(self, slots: int) -> int:
         """Bytes a compiled search of `slots` node slots in all (scenarios times slots per scenario) needs."""
@@ -398,7 +410,7 @@ class Planner:
                 f"capacity: a search of {size} scenarios at a time with {pool} node slots each needs about "
                 f"{total / 2 ** 30:.1f} GiB; {'this host' if cpu else 'the device'} has {have / 2 ** 30:.1f} GiB "
                 f"(a search may take {MEMORY_SHARE:.0%}): lower capacity ({self.config.capacity}), pool "
-                f"({self.config.pool}), chunk ({self.config.chunk}) or depth ({self.config.depth})")
+                f"({self.config.pool}), chunk ({self.chunk}) or depth ({self.config.depth})")
 
     def _arguments(self, batch: ScenarioBatch, previous: int, single: bool) -> tuple:
         if single:
@@ -523,6 +535,18 @@ def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, o
         return jax.jit(run)
     mesh = Mesh(np.array(devices), ("chunk",))
     return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk")), out_specs=P("chunk"), check_vma=False))
+
+
+def default_chunk(platform: str, memory: int | None, call_bytes: Callable[[int], int]) -> int:
+    """`PlannerConfig.chunk`'s default: `CHUNKS` for the devices' `platform`, else `ACCELERATOR_CHUNK`, halved while
+    a call of that many scenarios (`call_bytes(chunk)` bytes) would take more than `MEMORY_SHARE` of a device's
+    `memory` (None: unknown).  A CPU's stays as it is (its devices share the host's memory, which `_check_memory`
+    guards)."""
+    chunk = CHUNKS.get(platform, ACCELERATOR_CHUNK)
+    if platform != "cpu" and memory is not None:
+        while chunk > 1 and call_bytes(chunk) > MEMORY_SHARE * memory:
+            chunk //= 2
+    return chunk
 
 
 def _device_memory(device) -> int | None:

@@ -52,8 +52,9 @@ the outcome in physics as `physics_check` runs it, whether the kick sent the bal
 kick, the re-plans) and its figures in the summary.
 
 A chunk's rows depend on its scenarios and the configuration alone, not on the devices or processes that plan it
-(the planner cuts a batch into chunks of a size that is the same on one device or many, `Planner._call`): a sweep
-resumed, or spread over processes and devices, gives the rows of one uninterrupted process.
+(the planner cuts a batch into chunks of a size that is the same on one device or many, `Planner._call`; where the
+configuration leaves that size to the planner, it is the devices' platform's, which each chunk file records): a
+sweep resumed, or spread over processes and devices of one platform, gives the rows of one uninterrupted process.
 """
 
 from __future__ import annotations
@@ -366,7 +367,8 @@ def check_memory(config: SweepConfig) -> None:
 
 
 def chunk_table(scenarios, plans: PlanBatch, first: int, key: str, planned: dict):
-    """One chunk's rows as an Arrow table; its metadata: the sweep's key and `planned` (process, devices, seconds)."""
+    """One chunk's rows as an Arrow table; its metadata: the sweep's key and `planned` (process, devices, seconds,
+    the planner's scenarios a call)."""
     import pyarrow as pa
 
     found = plans.found
@@ -478,7 +480,8 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
             first_plans = plans if i == 0 else first_plans
             clock = time.perf_counter()
             table = chunk_table(part, plans, first, config.key(),
-                                {"process": process_index, "devices": devices, "seconds": seconds})
+                                {"process": process_index, "devices": devices, "seconds": seconds,
+                                 "chunk": planner.chunk})
             _write_atomic(_chunk_path(out, variant, i), lambda p: pq.write_table(table, p))
             phases["write"] += time.perf_counter() - clock
             if progress:
@@ -659,7 +662,8 @@ def _planning(out, config: SweepConfig, variant: Variant) -> dict:
     for i in owned_chunks(config):
         planned = json.loads(pq.read_schema(_chunk_path(Path(out), variant, i)).metadata[b"planned"])
         p = processes.setdefault(str(planned["process"]), {"chunks": 0, "scenarios": 0, "seconds": 0.0,
-                                                          "devices": planned["devices"]})
+                                                          "devices": planned["devices"],
+                                                          "chunk": planned.get("chunk")})
         p["chunks"] += 1
         p["scenarios"] += chunk_rows(config, i)
         p["seconds"] += planned["seconds"]

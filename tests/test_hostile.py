@@ -153,7 +153,8 @@ bad_integer = st.one_of(st.integers(max_value=0), st.integers(min_value=1 << 21)
 bad_positive = st.one_of(st.floats(max_value=0.0), non_finite, st.booleans(), st.none(), st.text(max_size=3),
                          st.complex_numbers(min_magnitude=1e-3, allow_nan=False, allow_infinity=False))
 SETTINGS = {
-    "PlannerConfig": (nao_plan.PlannerConfig, {"depth": bad_integer, "capacity": bad_integer, "chunk": bad_integer,
+    "PlannerConfig": (nao_plan.PlannerConfig, {"depth": bad_integer, "capacity": bad_integer,
+                                               "chunk": bad_integer.filter(lambda v: v is not None),
                                                "pool": bad_integer.filter(lambda v: v is not None),
                                                "actions": st.sampled_from(["bogus", ("straight", "jump"), 7, ""]),
                                                "schema": st.sampled_from(["bogus", 3, ""]),

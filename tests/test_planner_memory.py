@@ -36,7 +36,7 @@ def test_a_search_too_big_for_the_memory_is_refused_before_it_runs(monkeypatch):
             call()
     assert not traced
     small = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="paper"))
-    small._check_memory(10, 32, second=False)  # the defaults fit
+    small._check_memory(10, small.pools[0], second=False)  # the defaults fit
 
 
 def test_a_compile_past_the_memory_maps_linux_allows_is_refused_before_it_runs(monkeypatch):

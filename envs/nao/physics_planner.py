@@ -49,6 +49,7 @@ class PhysicsPlanner:
         if isinstance(engine, str) and engine not in ("c", "mjx"):
             raise ValueError(f"engine: must be 'c', 'mjx' or a rollout engine (got {engine!r})")
         self.config = config
+        self.chunk = config.chunk if config.chunk is not None else PHYSICS_CONFIG.chunk  # None: the default's
         self.schema = schema_lib.get(config.schema)
         # Its capacities cut deep into every layer: a beam, guided by the estimate of the actions still needed.
         self.options = dataclasses.replace(search_options(config), beam=True)
@@ -78,11 +79,11 @@ class PhysicsPlanner:
 
     def plan_batch(self, scenarios, progress=None) -> PlanBatch:
         """Plan every scenario, each from its robot standing at its pose (as `execute` starts it), in calls of
-        `config.chunk` scenarios; `progress(physics_search.LayerCost)` after each layer of each call."""
+        `chunk` scenarios; `progress(physics_search.LayerCost)` after each layer of each call."""
         batch = self.check(scenarios)
         parts = []
-        for start in range(0, len(batch), self.config.chunk):
-            part = batch.slice(start, start + self.config.chunk)
+        for start in range(0, len(batch), self.chunk):
+            part = batch.slice(start, start + self.chunk)
             robots = self.engine.standing(part.robot, part.ball)
             parts.append(self._search(part, robots, progress))
         return PlanBatch.concatenate(parts)
