@@ -16,7 +16,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import CURVE_RADII, DEFAULT_TABLE, EffectModel, table_or_file
-from nao_plan.planner import ACCELERATOR_CHUNK, CHUNKS, Plan, Planner, PlannerConfig, use_cpu_cores
+from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -486,7 +486,7 @@ def parser() -> argparse.ArgumentParser:
                    "sample runs: each plan with the monitor in MuJoCo's C engine, re-planning (monitor, the default), "
                    "or open loop as one batch in the C engine (c) or in MJX (mjx, for an accelerator)")
     s.add_argument("--chunk", type=int, help=f"scenarios per device and compiled call, in [1, 2**20] (default "
-                   f"{CHUNKS['cpu']} on a CPU, {ACCELERATOR_CHUNK} on a GPU or TPU, "
+                   f"{CPU_CHUNK} on a CPU, {ACCELERATOR_CHUNK} on a GPU or TPU, "
                    f"less where that does not fit its memory)")
     s.add_argument("--processes", type=int, default=1, help="processes of a jax.distributed run, each planning "
                    "every P-th chunk on its own devices (default 1)")

@@ -36,8 +36,7 @@ SECOND_PASS_CHUNK = 64
 # `PlannerConfig.chunk`'s default by platform: on a CPU 1 024 (a batch of 10 000 then spreads over two cores'
 # devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
 # 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
-CHUNKS = {"cpu": 1024}
-ACCELERATOR_CHUNK = 1 << 16
+CPU_CHUNK, ACCELERATOR_CHUNK = 1024, 1 << 16
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
@@ -79,7 +78,7 @@ class PlannerConfig:
     table_bound: bool = True  # the tabulated cost-to-go (`nao_plan.layered.cost_to_go`); see `nao_plan.SearchOptions`
     dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
     # Scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device.  None:
-    # `CHUNKS` by the devices' platform (a GPU's call costs its launches whatever its size, a CPU's grows with it),
+    # `CPU_CHUNK` or `ACCELERATOR_CHUNK` by the devices' platform (a GPU's call costs its launches whatever its size, a CPU's grows with it),
     # halved until a call fits the device's memory.
     chunk: int | None = None
 
@@ -538,11 +537,11 @@ def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, o
 
 
 def default_chunk(platform: str, memory: int | None, call_bytes: Callable[[int], int]) -> int:
-    """`PlannerConfig.chunk`'s default: `CHUNKS` for the devices' `platform`, else `ACCELERATOR_CHUNK`, halved while
-    a call of that many scenarios (`call_bytes(chunk)` bytes) would take more than `MEMORY_SHARE` of a device's
-    `memory` (None: unknown).  A CPU's stays as it is (its devices share the host's memory, which `_check_memory`
-    guards)."""
-    chunk = CHUNKS.get(platform, ACCELERATOR_CHUNK)
+    """`PlannerConfig.chunk`'s default: `CPU_CHUNK` where the devices' `platform` is a CPU (whose devices share the
+    host's memory, which `_check_memory` guards), else `ACCELERATOR_CHUNK` halved while a call of that many
+    scenarios (`call_bytes(chunk)` bytes) would take more than `MEMORY_SHARE` of a device's `memory` (None:
+    unknown)."""
+    chunk = CPU_CHUNK if platform == "cpu" else ACCELERATOR_CHUNK
     if platform != "cpu" and memory is not None:
         while chunk > 1 and call_bytes(chunk) > MEMORY_SHARE * memory:
             chunk //= 2

@@ -91,7 +91,7 @@ def test_the_second_pass_calls_hold_a_first_pass_calls_slots():
     """The second pass (room for the capacity) runs as many scenarios a call as fill the node slots of a first-pass
     call, a power of two, at least `SECOND_PASS_CHUNK` and at most the chunk; the test above shows its answers."""
     tight = planner(**TIGHT)  # 2 slots a scenario first, then 16
-    assert tight.config.chunk is None and tight.chunk == nao_plan.planner.CHUNKS["cpu"]  # the default on a CPU
+    assert tight.config.chunk is None and tight.chunk == nao_plan.planner.CPU_CHUNK  # the default on a CPU
     assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 1024 * 2 // 16
     assert tight.chunk_size(3) == 4 and tight.chunk_size(3, second=True) == 128  # whatever the batch: one shape
     wide = dataclasses.replace(tight.config, chunk=1 << 16, pool=32, capacity=256)
@@ -103,14 +103,14 @@ def test_the_second_pass_calls_hold_a_first_pass_calls_slots():
 
 def test_the_default_chunk_fills_an_accelerator_within_its_memory():
     """An accelerator's calls hold `ACCELERATOR_CHUNK` scenarios, halved until one fits its memory's share; a CPU's
-    `CHUNKS["cpu"]`, whatever its memory."""
+    `CPU_CHUNK`, whatever its memory."""
     default_chunk, big = nao_plan.planner.default_chunk, nao_plan.planner.ACCELERATOR_CHUNK
     per_scenario = lambda chunk: chunk * 10_000  # bytes a call of `chunk` scenarios takes
     assert default_chunk("gpu", 80 << 30, per_scenario) == big
     assert default_chunk("gpu", None, per_scenario) == big
     assert default_chunk("gpu", 100_000_000, per_scenario) == 4096  # 4 096 * 10 000 <= 0.8e8 < 8 192 * 10 000
     assert default_chunk("tpu", 1, per_scenario) == 1
-    assert default_chunk("cpu", 1, per_scenario) == nao_plan.planner.CHUNKS["cpu"]
+    assert default_chunk("cpu", 1, per_scenario) == nao_plan.planner.CPU_CHUNK
 
 
 @pytest.mark.parametrize("dedup_cell", [None, (1e-3, 1e-3)])

@@ -131,16 +131,16 @@ def _tick(engine: rollouts.MjxEngine, radius: float, plan: _Plan, run: _Run) -> 
 
 def _device_plans(batch, plans: PlanBatch) -> _Plan:
     """The plans as their device runs read them (numpy, [R, ...])."""
-    kinds = [primitive(n).kind for n in plans.action_names]
+    is_kick = np.array([primitive(n).kind == "kick" for n in plans.action_names])  # [A]
     # [A, F, 4]: each action's motion action with each foot a plan may name (`PlanBatch.FOOT_NAMES`; a walk's is one)
-    by_foot = np.stack([[motion.primitive_action(n, foot if kind == "kick" else None) for foot in PlanBatch.FOOT_NAMES]
-                        for n, kind in zip(plans.action_names, kinds)])
-    walk_ticks = np.array([0 if kind == "kick" else round(primitive(n).duration / constants.CONTROL_DT)
-                           for n, kind in zip(plans.action_names, kinds)], np.int32)
+    by_foot = np.stack([[motion.primitive_action(n, foot if kick else None) for foot in PlanBatch.FOOT_NAMES]
+                        for n, kick in zip(plans.action_names, is_kick)])
+    walk_ticks = np.array([0 if kick else round(primitive(n).duration / constants.CONTROL_DT)
+                           for n, kick in zip(plans.action_names, is_kick)], np.int32)
     acting = plans.actions >= 0
     action = np.where(acting, plans.actions, 0)
     return _Plan(actions=by_foot[action, plans.feet], ticks=np.where(acting, walk_ticks[action], 0).astype(np.int32),
-                 kicks=acting & np.array([k == "kick" for k in kinds])[action],
+                 kicks=acting & is_kick[action],
                  length=np.where(plans.found, plans.depth, 0).astype(np.int32),
                  target=np.asarray(batch.target, np.float32))
 
