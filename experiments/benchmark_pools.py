@@ -70,9 +70,10 @@ def main() -> None:
     base = pools[0]
     md = [f"# The shared pool's size, A/B ({meta['date']}, {meta['machine']}, jax {meta['jax']})", "",
           f"`python experiments/benchmark_pools.py --n {args.n} --pools {args.pools} --seeds {args.seeds} --reps "
-          f"{args.reps}`: the default configuration (`nao`, `paper`, capacity 256) but the pool; whole batches of "
-          f"{args.n} random scenarios, the pools interleaved; the median of {args.reps} timings each.", "",
-          "| seed | pool | scenarios/s (median) | against pool " + str(base) + " | same answers as the capacity alone |",
+          f"{args.reps}`: the default configuration (`nao`, `paper`, capacity {PlannerConfig.capacity}) but the "
+          f"pool; whole batches of {args.n} random scenarios, the pools interleaved; the median of {args.reps} "
+          f"timings each.", "",
+          f"| seed | pool | scenarios/s (median) | against pool {base} | same answers as the capacity alone |",
           "|---|---|---|---|---|"]
     for r in rows:
         ref = next(x for x in rows if x["seed"] == r["seed"] and x["pool"] == base)["median_per_s"]

@@ -54,24 +54,27 @@ def main() -> None:
             continue
         same = bool(np.all((at[k].status[mine] == PlanBatch.PLANNED) & (at[k].depth[mine] == k)
                            & np.isclose(at[k].duration[mine], full.duration[mine], atol=1e-3)))
-        rows.append({"length": k, "scenarios": int(mine.sum()), "nodes_at_limit_10": float(full.nodes_generated[mine].mean()),
+        rows.append({"length": k, "scenarios": int(mine.sum()),
+                     "nodes_at_limit_10": float(full.nodes_generated[mine].mean()),
                      "nodes_at_own_length": float(at[k].nodes_generated[mine].mean()), "same_answer": same})
-    by_status = {name: {"scenarios": int((full.status == s).sum()),
-                        "nodes": float(full.nodes_generated[full.status == s].mean()) if (full.status == s).any() else 0}
+    by_status = {name: {"scenarios": int((full.status == s).sum()), "nodes": float(
+        full.nodes_generated[full.status == s].mean()) if (full.status == s).any() else 0}
                  for s, name in enumerate(PlanBatch.STATUS_NAMES)}
     summary = {"n": args.n, "seed": args.seed, "actions": args.actions, "by_status": by_status,
                "planned_nodes_at_own_length_share": float(sum(r["nodes_at_own_length"] * r["scenarios"] for r in rows)
                                                           / max(full.nodes_generated[planned].sum(), 1)),
                "planned_share_of_all_nodes": float(full.nodes_generated[planned].sum() / full.nodes_generated.sum()),
                "deepening_share": float(deepening.sum() / full.nodes_generated.sum()),
-               "date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, {jax.device_count()} JAX device(s)",
+               "date": time.strftime("%Y-%m-%d"),
+               "machine": f"{platform.machine()}, {jax.device_count()} JAX device(s)",
                "seconds": round(time.perf_counter() - started, 1)}
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"{args.actions}.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
     s = summary
     md = [f"# The layered search's nodes past the optimal length ({s['date']}, {s['machine']})", "",
           f"`python experiments/nodes_past_optimum.py --n {s['n']} --seed {s['seed']} --actions {s['actions']}` "
-          f"({s['seconds']:.0f} s; `nao` table, capacity 256, the defaults otherwise). At depth 10: "
+          f"({s['seconds']:.0f} s; `nao` table, capacity {PlannerConfig.capacity}, the defaults otherwise). "
+          f"At depth 10: "
           + ", ".join(f"{v['scenarios']} {k} ({v['nodes']:.0f} nodes generated each)" for k, v in by_status.items())
           + ".", "",
           "| plan length | scenarios | nodes per scenario, limit 10 | at the limit of its own length | same answer |",

@@ -1,6 +1,6 @@
 """The tabulated bound (`nao_plan.layered.cost_to_go`) holds for every pose, not only the cells' centres: a kick pose
-needs one action and at most the kick after its row, one walk lowers the table by at most one action and its duration, and on scenarios the recursive
-reference solves neither table exceeds what the reference finds."""
+needs one action and at most the kick after its row, one walk lowers the table by at most one action and its
+duration, and on scenarios the recursive reference solves neither table exceeds what the reference finds."""
 
 import jax
 import jax.numpy as jnp
