@@ -7,6 +7,7 @@
 Prints one line; the GPU runs' lines are kept in experiments/results/benchmark_planner/second_pass_chunk_*.log.
 """
 
+import dataclasses
 import sys
 import time
 
@@ -15,7 +16,7 @@ import numpy as np
 
 import nao_plan
 from nao_plan import PlannerConfig
-from nao_plan.planner import NO_PREVIOUS, Planner
+from nao_plan.planner import NO_PREVIOUS
 
 
 def main() -> None:
@@ -30,18 +31,18 @@ def main() -> None:
         out = planner._plan_at(*args, **kwargs)
         return out, time.perf_counter() - start
 
-    (_, cut), first = timed(batch, NO_PREVIOUS, planner.pools[0], None)
+    passes = planner.passes(n)
+    (_, cut), first = timed(batch, NO_PREVIOUS, passes[0], None)
     head = f"{n} scenarios, chunk {chunk}, pool {pool}: first pass {first:.3f} s ({n / first:.0f}/s), {cut.sum()} cut"
     if not cut.any() or len(planner.pools) == 1:
         print(head + "; no second pass")
         return
     again = batch.take(np.flatnonzero(cut))
-    size = planner.chunk_size(n, second=True)
-    (wide, _), second = timed(again, NO_PREVIOUS, planner.pools[1], None, second=True)
-    rule = Planner.chunk_size
-    Planner.chunk_size = lambda self, b, second=False: min(self.chunk, 64) if second else rule(self, b)
-    planner.warm_up(n)
-    (narrow, _), second_64 = timed(again, NO_PREVIOUS, planner.pools[1], None, second=True)
+    size = passes[1].scenarios
+    (wide, _), second = timed(again, NO_PREVIOUS, passes[1], None)
+    calls_of_64 = dataclasses.replace(passes[1], scenarios=min(planner.chunk, 64), rows=min(planner.chunk, 64))
+    timed(again.slice(0, 1), NO_PREVIOUS, calls_of_64, None)  # its compile
+    (narrow, _), second_64 = timed(again, NO_PREVIOUS, calls_of_64, None)
     same = all(np.array_equal(getattr(wide, f), getattr(narrow, f)) for f in wide._array_fields())
     print(f"{head}; second pass in calls of {size}: {second:.3f} s, of 64: {second_64:.3f} s; same answers: {same}; "
           f"whole batch {n / (first + second):.0f}/s against {n / (first + second_64):.0f}/s")

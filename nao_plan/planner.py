@@ -29,6 +29,7 @@ from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
 
 MAX_CAPACITY = 1 << 16
+WIDENING = 4  # each search again of a truncated answer keeps this many times the nodes of the last (`widen_to`)
 # Scenarios per call of the second pass (those the shared pool cut) at least, always as many padded: one compiled
 # shape, which `warm_up` compiles, rather than one per power of two of however many were cut.  More where a first
 # pass's call holds the slots of more (`Planner.chunk_size`): a GPU's call costs its launches whatever its size.
@@ -64,6 +65,13 @@ class PlannerConfig:
     # scenarios all fit in one pass, 1.30x the batches of 32 on an H100 and 1.40x on an H200, within the noise of
     # 32 on a 2-core CPU (2026-12-22; the README's "Planner on a GPU").
     pool: int | None = 128
+    # A scenario whose answer the capacity truncated is searched again with `WIDENING` times the capacity, and again
+    # wider, up to this many nodes a layer, until its answer is proven (`planned` or `no_plan`); what is still
+    # truncated at this capacity is returned so.  None, or a capacity at or above it: no widening, an answer of
+    # `capacity` alone (a single plan's time then bounded by one search of that capacity).  16 384: 99.7 % of random scenarios proven with the full
+    # set, from 59.9 % at 256 (1 000 scenarios, the nao table; the paper set 96.0 % at 256, 99.7 % at 1 024, all at
+    # 4 096 of 4 000; 2026-12-22, this project's CPU).
+    widen_to: int | None = 16384
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
     # times as long (`effects.vary`): a sweep over the primitives themselves.  None: the actions as named.
@@ -100,6 +108,8 @@ class PlannerConfig:
             integer("chunk", 1, 1 << 20)
         if self.pool is not None:
             integer("pool", 1, MAX_CAPACITY)
+        if self.widen_to is not None:
+            integer("widen_to", 1, MAX_CAPACITY)
         if self.dedup_cell is not None:
             cell = tuple(self.dedup_cell)
             if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
@@ -270,6 +280,20 @@ class PlanBatch:
         return PlanBatch(self.action_names, **fields)
 
 
+@dataclasses.dataclass(frozen=True)
+class Pass:
+    """One pass of a search over a batch: its compiled program (`single`: the one-scenario program; else the
+    batch's), that program's node slots per scenario and scenarios per device and call, how many of those are the
+    batch's (`rows`; the rest padding, solved at the start, which takes no room), and the capacity each is
+    searched with (an argument of the program, not its shape)."""
+
+    single: bool
+    slots: int
+    scenarios: int
+    rows: int
+    capacity: int
+
+
 class Planner:
     """A configuration and an effect table, checked once; compiled searches cached per batch size."""
 
@@ -289,9 +313,10 @@ class Planner:
                                         turn_towards=self.options.turn_towards)
         log_survival = log_survival_rates(self.effects)
         shared = config.pool
-        # Slots per scenario of each pass: the shared pool first, then room for the whole capacity.
+        # Slots per scenario of the first pass: the shared pool, else room for the whole capacity.
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
+        self.capacities = widening(config.capacity, config.widen_to)
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
@@ -301,26 +326,32 @@ class Planner:
         self._spread = NamedSharding(mesh, P("chunk"))
         self._arrays = (self.model, log_survival)
         self._arrays_everywhere = jax.device_put(self._arrays, NamedSharding(mesh, P()))
-        static = (config.depth, config.capacity, self.options)
-        self._batched = {n: _compiled("batch", self.devices, n, *static) for n in self.pools}
-        # A single scenario runs on the first device alone.
-        self._single = _compiled("single", self.devices[:1], config.capacity, *static)
-        self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
-        self._checked_shapes: set[tuple] = set()  # (tree, pool, scenarios a call) of the passes that passed
         self.chunk = config.chunk if config.chunk is not None else default_chunk(
             self.devices[0].platform, _device_memory(self.devices[0]),
             lambda chunk: self.memory_estimate(chunk * self.pools[0]))
+        # The passes after a batch's first (the pool's cuts with room for the capacity, then the truncated answers
+        # wider) share one program: as many scenarios a call as the second pass holds, with room for the widest
+        # capacity's search in one call.
+        room = self.chunk_size(1, second=True)
+        self._room = (room, max(self.pools[-1], -(-self.capacities[-1] // room)))
+        static = (config.depth, self.options)
+        self._batched = {slots: _compiled("batch", self.devices, slots, *static)
+                         for slots in (self.pools[0], self._room[1])}
+        # A single scenario runs on the first device alone, a program for each capacity (its pool).
+        self._singles = {c: _compiled("single", self.devices[:1], c, *static) for c in self.capacities}
+        self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
+        self._checked_shapes: set[tuple] = set()  # (tree, single, slots, scenarios a call) of the passes that passed
 
     def warm_up(self, batch_size: int = 1) -> None:
         """Compile every pass for batches of `batch_size`, so that no later call of that size stops to compile
-        (the wide pass otherwise compiles the first time a scenario needs it)."""
+        (the wider passes otherwise compile the first time a scenario needs them)."""
         if not (isinstance(batch_size, (int, np.integer)) and not isinstance(batch_size, bool) and batch_size >= 1):
             raise ValueError(f"batch_size: must be an integer >= 1 (got {batch_size!r})")
         probe = as_batch(Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0)))
         self._check_passes(batch_size)
-        for k, pool in enumerate(self._passes(batch_size)):
-            fn, size = self._call(batch_size, pool, second=k > 0)
-            jax.block_until_ready(fn(*self._arguments(probe.pad_to(size), NO_PREVIOUS, single=batch_size == 1)))
+        for step in {(p.single, p.slots, p.scenarios): p for p in self.passes(batch_size)}.values():
+            jax.block_until_ready(self._program(step)(*self._arguments(
+                probe.pad_to(self._devices(step) * step.scenarios), NO_PREVIOUS, step)))
 
     def check(self, scenarios) -> ScenarioBatch:
         batch = as_batch(scenarios)
@@ -344,21 +375,29 @@ class Planner:
         return layered.Problem(robot=f32(batch.robot), ball=f32(batch.ball), target=f32(batch.target),
                                obstacles=f32(batch.obstacles), previous=np.full(len(batch.robot), previous, np.int32))
 
-    def _call(self, batch_size: int, pool: int, second: bool) -> tuple[Callable, int]:
-        """The compiled pass for a batch of `batch_size` and the scenarios of each of its calls: the batch is cut
-        into chunks of a power of two (at most `chunk`, so that few shapes compile; the second pass's are
-        `chunk_size`'s), one on each device per call.  The chunk's size does not depend on how many devices there
-        are (only, by default, on their platform), so neither does any answer: a chunk is searched by the same
-        program with the same neighbours in its pool on one device or many (among plans of equal time the search
-        keeps the first in the pool's order, and that order's arithmetic is the program's).  A batch of fewer than
-        `chunk` scenarios therefore runs on one device.  A single scenario: one scenario on the first device."""
+    def passes(self, batch_size: int) -> tuple[Pass, ...]:
+        """The passes of a batch of `batch_size`, in order: the first over every scenario; for a batch with a
+        shared pool, its cuts again with room for the capacity; then, for each wider capacity (`widen_to`), the
+        answers still truncated.  A batch is cut into chunks of a power of two (at most `chunk`, so that few shapes
+        compile), one on each device per call.  The chunk's size does not depend on how many devices there are
+        (only, by default, on their platform), so neither does any answer: a chunk is searched by the same program
+        with the same neighbours in its pool on one device or many (among plans of equal time the search keeps the
+        first in the pool's order, and that order's arithmetic is the program's).  A batch of fewer than `chunk`
+        scenarios therefore runs on one device.  A single scenario shares no pool: one scenario on the first
+        device, a program for each capacity."""
         if batch_size == 1:
-            return self._single, 1
-        return self._batched[pool], self.chunk_size(batch_size, second) * len(self.devices)
+            return tuple(Pass(True, c, 1, 1, c) for c in self.capacities)
+        size = self.chunk_size(batch_size)
+        room, slots = self._room
+        # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
+        again = [Pass(False, slots, room, min(room, room * slots // c), c) for c in self.capacities]
+        return (Pass(False, self.pools[0], size, size, self.config.capacity),) + tuple(
+            again if len(self.pools) > 1 else again[1:])
 
     def chunk_size(self, batch_size: int, second: bool = False) -> int:
-        """The scenarios a device searches per call in a batch of `batch_size` (of its second pass: `second`, as
-        many as fill the node slots of a whole first-pass call, a power of two, at least `SECOND_PASS_CHUNK`)."""
+        """The scenarios a device searches per call in a batch of `batch_size` (of the passes after the first:
+        `second`, as many as fill the node slots of a whole first-pass call, a power of two, at least
+        `SECOND_PASS_CHUNK`, whatever the batch: one compiled shape)."""
         if not second:
             return min(self.chunk, 1 << (batch_size - 1).bit_length())
         filling = max(1, self.chunk * self.pools[0] // self.pools[-1])
@@ -369,21 +408,26 @@ class Planner:
         per_slot = SLOT_BYTES + CHILD_BYTES * self.effects.num_actions + LAYER_BYTES * (self.config.depth + 1)
         return slots * per_slot + sum(np.asarray(a).nbytes for a in jax.tree.leaves(self._arrays))
 
+    def _devices(self, step: Pass) -> int:
+        return 1 if step.single else len(self.devices)
+
+    def _program(self, step: Pass) -> Callable:
+        return self._singles[step.slots] if step.single else self._batched[step.slots]
+
     def _check_passes(self, batch_size: int, tree: bool = False) -> None:
         """Refuse, before anything is compiled or allocated, the passes of a batch of `batch_size` (with `tree`:
         the explored tree of one scenario) where a search would not fit the devices' memory, or where compiling
         them would take a CPU's process past the memory maps Linux allows it.  Once per shape of a pass: both
         depend on the shape alone, and a plan's call then pays for neither."""
-        passes = (self.config.capacity,) if tree else self._passes(batch_size)
-        new = {}  # (tree, pool, scenarios a call) -> the pass
-        for k, pool in enumerate(passes):
-            shape = (tree, pool, self._call(batch_size, pool, second=k > 0)[1])
-            if shape not in self._checked_shapes:
-                new[shape] = (pool, k > 0)
+        capacity = self.config.capacity
+        passes = (Pass(True, capacity, 1, 1, capacity),) if tree else self.passes(batch_size)
+        new = {(tree, p.single, p.slots, p.scenarios): p for p in passes} if tree else {
+            (tree, p.single, p.slots, p.scenarios * self._devices(p)): p for p in passes}
+        new = {shape: p for shape, p in new.items() if shape not in self._checked_shapes}
         if not new:
             return
-        for pool, second in new.values():
-            self._check_memory(batch_size, pool, second)
+        for step in new.values():
+            self._check_memory(step)
         if self.devices[0].platform == "cpu":
             maps = memory_maps()
             if maps is not None and maps[0] + MAPS_PER_SEARCH * len(new) > maps[1]:
@@ -394,11 +438,10 @@ class Planner:
                     f"call jax.clear_caches(), or raise vm.max_map_count")
         self._checked_shapes |= new.keys()
 
-    def _check_memory(self, batch_size: int, pool: int, second: bool) -> None:
+    def _check_memory(self, step: Pass) -> None:
         """Refuse, before anything is allocated, a pass whose search would not fit the devices' memory."""
-        _, size = self._call(batch_size, pool, second)
-        devices = 1 if batch_size == 1 else len(self.devices)
-        need = self.memory_estimate(size // devices * pool)
+        devices = self._devices(step)
+        need = self.memory_estimate(step.scenarios * step.slots)
         cpu = self.devices[0].platform == "cpu"
         have = _device_memory(self.devices[0])
         if have is None:
@@ -406,37 +449,47 @@ class Planner:
         total = need * devices if cpu else need  # a CPU's devices share the host's memory
         if total > MEMORY_SHARE * have:
             raise ValueError(
-                f"capacity: a search of {size} scenarios at a time with {pool} node slots each needs about "
-                f"{total / 2 ** 30:.1f} GiB; {'this host' if cpu else 'the device'} has {have / 2 ** 30:.1f} GiB "
-                f"(a search may take {MEMORY_SHARE:.0%}): lower capacity ({self.config.capacity}), pool "
-                f"({self.config.pool}), chunk ({self.chunk}) or depth ({self.config.depth})")
+                f"capacity: a search of {step.scenarios * devices} scenarios at a time with {step.slots} node slots "
+                f"each needs about {total / 2 ** 30:.1f} GiB; {'this host' if cpu else 'the device'} has "
+                f"{have / 2 ** 30:.1f} GiB (a search may take {MEMORY_SHARE:.0%}): lower capacity "
+                f"({self.config.capacity}), widen_to ({self.config.widen_to}), pool ({self.config.pool}), chunk "
+                f"({self.chunk}) or depth ({self.config.depth})")
 
-    def _arguments(self, batch: ScenarioBatch, previous: int, single: bool) -> tuple:
-        if single:
-            return self._arrays, self.problems(batch, previous)
-        return self._arrays_everywhere, jax.device_put(self.problems(batch, previous), self._spread)
+    def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass) -> tuple:
+        capacity = np.int32(step.capacity)
+        if step.single:
+            return self._arrays, self.problems(batch, previous), capacity
+        return self._arrays_everywhere, jax.device_put(self.problems(batch, previous), self._spread), capacity
 
-    def _plan_at(self, batch: ScenarioBatch, previous: int, pool: int, progress, second: bool = False
-                 ) -> tuple[PlanBatch, np.ndarray]:
-        """One pass over `batch` with `pool` slots per scenario, in calls: the plans, and [B] whether the pool
-        may have cut each answer.  `progress(n)` gets the settled answers of each call.  The next call is
-        launched before the last one's answers are read, so that the devices do not wait for the host."""
-        fn, size = self._call(len(batch), pool, second)
+    def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress) -> tuple[PlanBatch, np.ndarray]:
+        """One pass over `batch`, in calls: the plans, and [B] whether the pool may have cut each answer.
+        `progress(n)` gets the answers of each call that no later pass searches again.  The next call is launched
+        before the last one's answers are read, so that the devices do not wait for the host."""
+        fn, devices = self._program(step), self._devices(step)
+        per_call = step.rows * devices
+        last = step.capacity == self.capacities[-1]
         parts, cut, running = [], [], collections.deque()
 
         def finish():
-            part, result = running.popleft()
+            part, real, result = running.popleft()
             out, pool_cut = jax.device_get(result)
-            arrays = {k: np.asarray(v)[:len(part)] for k, v in out.items()}
-            parts.append(PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
-                                   feet=np.zeros(arrays["actions"].shape, np.int8), **arrays))
-            cut.append(np.asarray(pool_cut)[:len(part)])
+            arrays = {k: np.asarray(v)[real] for k, v in out.items()}
+            plans = PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
+                              feet=np.zeros(arrays["actions"].shape, np.int8), **arrays)
+            parts.append(plans)
+            cut.append(np.asarray(pool_cut)[real])
             if progress is not None:
-                progress(int((~cut[-1]).sum()))
+                progress(int((~cut[-1] & ((plans.status != PlanBatch.TRUNCATED) | last)).sum()))
 
-        for start in range(0, len(batch), size):
-            part = batch.slice(start, start + size)
-            running.append((part, fn(*self._arguments(part.pad_to(size), previous, single=size == 1))))
+        for start in range(0, len(batch), per_call):
+            part = batch.slice(start, start + per_call)
+            # Device d's scenarios of the call: the part's rows d * rows ... (d + 1) * rows - 1, then padding (the
+            # index len(part): a scenario solved at the start).
+            index = np.arange(devices)[:, None] * step.rows + np.arange(step.scenarios)[None, :]
+            index = np.where((np.arange(step.scenarios)[None, :] < step.rows) & (index < len(part)), index,
+                             len(part)).reshape(-1)
+            call = part.pad_to(len(part) + 1).take(index)
+            running.append((part, np.flatnonzero(index < len(part)), fn(*self._arguments(call, previous, step))))
             if len(running) > 1:
                 finish()
         while running:
@@ -447,22 +500,22 @@ class Planner:
                    previous: str | None = None) -> PlanBatch:
         """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled; `previous`:
         the primitive every robot is doing as its plan starts (None: standing), whose sequel the first step is
-        where the effect table has `Sequels`."""
+        where the effect table has `Sequels`.  A scenario searched again (`PlannerConfig.pool`, `widen_to`) has
+        the answer of its last search, its nodes counted there."""
         index = self.previous_index(previous)
         batch = self.check(scenarios)
-        passes = self._passes(len(batch))
+        passes = self.passes(len(batch))
         self._check_passes(len(batch))
         plans, cut = self._plan_at(batch, index, passes[0], progress)
-        if len(passes) > 1 and cut.any():
-            again = np.flatnonzero(cut)
-            # With room for every scenario's capacity nothing is cut.
-            wider, _ = self._plan_at(batch.take(again), index, passes[1], progress, second=True)
-            plans = plans.replace_rows(again, wider)
+        for step in passes[1:]:
+            # The pool's cuts with room for the capacity first (where the first pass shared a pool); then what
+            # is still truncated, each time wider.
+            again = np.flatnonzero(cut if step.capacity == passes[0].capacity else
+                                   plans.status == PlanBatch.TRUNCATED)
+            if again.size:
+                wider, cut = self._plan_at(batch.take(again), index, step, progress)
+                plans = plans.replace_rows(again, wider)
         return plans
-
-    def _passes(self, batch_size: int) -> tuple[int, ...]:
-        """Slots per scenario of each pass: a single scenario shares no pool."""
-        return self.pools[-1:] if batch_size == 1 else self.pools
 
     def plan(self, scenario, previous: str | None = None):
         """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them (`previous`: see `plan_batch`)."""
@@ -471,7 +524,8 @@ class Planner:
         return self.plan_batch(scenario, previous=previous)
 
     def explore(self, scenario: Scenario, previous: str | None = None) -> layered.SearchResult:
-        """The whole search of one scenario, explored tree included (for plots and inspection)."""
+        """The whole search of one scenario at the configured capacity (not widened), explored tree included (for
+        plots and inspection)."""
         index = self.previous_index(previous)
         batch = self.check(scenario)
         if len(batch) != 1:  # the tree of one search; a batch's would answer for its first scenario only
@@ -481,6 +535,15 @@ class Planner:
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
         return dataclasses.replace(answers, tree=result.tree)
+
+
+def widening(capacity: int, widen_to: int | None) -> tuple[int, ...]:
+    """The capacities an answer is searched with until proven: `capacity`, then `WIDENING` times the last, the
+    last `widen_to` (None: `capacity` alone)."""
+    capacities = [capacity]
+    while widen_to is not None and capacities[-1] < widen_to:
+        capacities.append(min(capacities[-1] * WIDENING, widen_to))
+    return tuple(capacities)
 
 
 def search_options(config: PlannerConfig) -> layered.SearchOptions:
@@ -508,32 +571,36 @@ def plan_arrays(result: layered.SearchResult, log_survival) -> dict:
                 nodes_generated=result.nodes_generated)
 
 
-def _plans(arrays, problems, *, depth: int, capacity: int, pool: int, options: layered.SearchOptions):
-    """The plans of a batch (`pool` node slots per scenario) as arrays, and [B] whether the pool may have cut each
-    answer; `arrays`: the table model and the log survival rate of each action.  The tree stays on the device."""
+def _plans(arrays, problems, capacity, *, depth: int, slots: int, options: layered.SearchOptions):
+    """The plans of a batch (`slots` node slots per scenario, each keeping at most `capacity` nodes a layer, a
+    traced int32) as arrays, and [B] whether the pool may have cut each answer; `arrays`: the table model and the
+    log survival rate of each action.  The tree stays on the device."""
     model, log_survival = arrays
-    result = layered.search(model, problems, depth=depth, capacity=capacity, pool=pool * problems.robot.shape[0],
+    result = layered.search(model, problems, depth=depth, capacity=capacity, pool=slots * problems.robot.shape[0],
                             options=options)
     return plan_arrays(result, log_survival), ~result.pool_exact
 
 
-# Four entries per configuration (a planner's two batch pools, its single plan and its tree), so the searches of
-# the last four configurations are kept.  Not more: each compiled search holds memory maps (`MAPS_PER_SEARCH`), and
-# a sweep over many variants must free each variant's programs once its planner is dropped.
-@functools.lru_cache(maxsize=16)
-def _compiled(kind: str, devices: tuple, pool: int, depth: int, capacity: int, options: layered.SearchOptions):
-    """The compiled search of a configuration, shared by every planner of it (whatever its effect table: the
-    table's numbers are arguments), so that a second planner of a configuration compiles nothing.  `kind`:
-    'batch' (one chunk on each of `devices`, `pool` slots per scenario), 'single' (one scenario) or 'tree' (the
-    whole `SearchResult`, for `explore`)."""
+# Up to seven entries per configuration (a planner's two batch programs, a single plan's for each capacity of
+# `widening` and its tree), so the searches of the last four or so configurations are kept.  Not more: each compiled
+# search holds memory maps (`MAPS_PER_SEARCH`), and a sweep over many variants must free each variant's programs
+# once its planner is dropped.
+@functools.lru_cache(maxsize=32)
+def _compiled(kind: str, devices: tuple, slots: int, depth: int, options: layered.SearchOptions):
+    """The compiled search of a configuration, shared by every planner of it (whatever its effect table and
+    capacity: the table's numbers and the capacity are arguments), so that a second planner of a configuration
+    compiles nothing.  `kind`: 'batch' (one chunk on each of `devices`, `slots` node slots per scenario), 'single'
+    (one scenario, `slots` slots) or 'tree' (the whole `SearchResult` at capacity `slots`, its pool static, for
+    `explore`)."""
     if kind == "tree":
-        return jax.jit(functools.partial(layered.search, depth=depth, capacity=capacity, options=options),
+        return jax.jit(functools.partial(layered.search, depth=depth, capacity=slots, options=options),
                        static_argnames="pool")
-    run = functools.partial(_plans, depth=depth, capacity=capacity, pool=pool, options=options)
+    run = functools.partial(_plans, depth=depth, slots=slots, options=options)
     if kind == "single":
         return jax.jit(run)
     mesh = Mesh(np.array(devices), ("chunk",))
-    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk")), out_specs=P("chunk"), check_vma=False))
+    return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk"), P()), out_specs=P("chunk"),
+                                 check_vma=False))
 
 
 def default_chunk(platform: str, memory: int | None, call_bytes: Callable[[int], int]) -> int:

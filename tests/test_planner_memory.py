@@ -16,9 +16,10 @@ def test_the_estimate_is_xlas_count_of_the_compiled_search():
     planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="full", depth=6, capacity=32, pool=32),
                                devices=jax.devices()[:1])
     size, pool = 8, 32
-    fn = planner_module._compiled("batch", planner.devices, pool, 6, 32, planner.options)
+    fn = planner_module._compiled("batch", planner.devices, pool, 6, planner.options)
     batch = as_batch([Scenario(robot=(0.0, 0.0, 0.0), ball=(0.25, 0.0), target=(4.0, 0.0))] * size)
-    compiled = fn.lower(*planner._arguments(batch, planner_module.NO_PREVIOUS, single=False)).compile()
+    first = planner_module.Pass(single=False, slots=pool, scenarios=size, rows=size, capacity=32)
+    compiled = fn.lower(*planner._arguments(batch, planner_module.NO_PREVIOUS, first)).compile()
     xla = compiled.memory_analysis()
     measured = xla.temp_size_in_bytes + xla.argument_size_in_bytes + xla.output_size_in_bytes
     assert 0.8 < planner.memory_estimate(size * pool) / measured < 1.25
@@ -36,7 +37,7 @@ def test_a_search_too_big_for_the_memory_is_refused_before_it_runs(monkeypatch):
             call()
     assert not traced
     small = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="paper"))
-    small._check_memory(10, small.pools[0], second=False)  # the defaults fit
+    small._check_memory(small.passes(10)[0])  # the defaults' first pass fits
 
 
 def test_a_compile_past_the_memory_maps_linux_allows_is_refused_before_it_runs(monkeypatch):

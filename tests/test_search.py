@@ -136,7 +136,7 @@ def test_depth_cap():
 
 def test_capacity_overflow_is_reported_not_silent():
     scenarios = near_ball_scenarios(31, BATCH)
-    small = exact_planner(capacity=2).plan(scenarios)
+    small = exact_planner(capacity=2, widen_to=None).plan(scenarios)
     large = exact_planner().plan(scenarios)
     assert (small.status == small.TRUNCATED).any()
     exact = small.status != small.TRUNCATED
@@ -146,6 +146,34 @@ def test_capacity_overflow_is_reported_not_silent():
     # And where it is truncated, the large search has a plan at least as short (a truncated answer is no better).
     cut = ~exact & large.found & small.found
     assert (small.depth[cut] >= large.depth[cut]).all()
+
+
+def test_a_truncated_answer_is_searched_again_wider_until_proven():
+    """`widen_to`: what capacity 2 truncates is searched again with 8, then 32 (`WIDENING` 4); each answer is that
+    of the first capacity of the ladder that proves it alone (or of the widest), a single plan's is the batch's, and
+    the progress counts each scenario once."""
+    scenarios = near_ball_scenarios(31, BATCH)
+    ladder = (2, 8, 32)
+    alone = {c: exact_planner(capacity=c, widen_to=None).plan(scenarios) for c in ladder}
+    widened = exact_planner(capacity=2, widen_to=32)
+    assert widened.capacities == ladder
+    counted = []
+    plans = widened.plan_batch(scenarios, progress=counted.append)
+    assert sum(counted) == BATCH
+    truncated = lambda p: p.status == p.TRUNCATED
+    assert truncated(plans).sum() < truncated(alone[2]).sum()
+    settled = np.zeros(BATCH, bool)
+    for c in ladder:
+        now = ~settled & (~truncated(alone[c]) | (c == ladder[-1]))
+        for field in ("status", "depth", "duration", "actions"):
+            np.testing.assert_array_equal(getattr(plans, field)[now], getattr(alone[c], field)[now], err_msg=f"{c}")
+        settled |= now
+    for i in np.flatnonzero(truncated(alone[2]))[:3]:
+        one = widened.plan(scenarios[i])
+        assert (one.status, one.actions, one.duration) == (plans[i].status, plans[i].actions, plans[i].duration), i
+    with pytest.raises(ValueError, match=r"widen_to: must be an integer in \[1, 65536\] \(got 0\)"):
+        PlannerConfig(widen_to=0)
+    assert exact_planner(capacity=64, widen_to=32).capacities == (64,)  # a capacity at or above it: not widened
 
 
 def test_obstacles_are_avoided_and_checked_against_the_reference():

@@ -65,8 +65,8 @@ def test_batch_chunks_give_the_same_plans():
     np.testing.assert_array_equal(whole.status, chunked.status)
 
 
-# A tiny pool and capacity, so that both limits bind in a batch of random scenarios (depth 10).
-TIGHT = dict(depth=10, capacity=16, pool=2)
+# A tiny pool and capacity, so that both limits bind in a batch of random scenarios (depth 10); not widened.
+TIGHT = dict(depth=10, capacity=16, pool=2, widen_to=None)
 
 
 def _tight_search(scenarios):
@@ -126,23 +126,26 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     # A configuration of its own, three actions (it compiles faster).
-    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, actions=("straight", "turn_left",
-                                                                                              "kick")))
-    compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()}, "single": fresh._single._cache_size()}
+    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, actions=(
+        "straight", "turn_left", "kick")))
+    compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()},
+                        **{("single", c): f._cache_size() for c, f in fresh._singles.items()}}
     for size in (1, 4):
         fresh.warm_up(size)
         sizes = compiled()
         scenarios = near_ball_scenarios(71, size)
         fresh.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
         assert compiled() == sizes, size
-    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one; a single scenario its own.
-    assert compiled() == {8: 1, 64: 1, "single": 1}
+    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one (room for 64, whichever capacity); a
+    # single scenario a program for each capacity.
+    every = {8: 1, 64: 1, ("single", 64): 1, ("single", 256): 1}
+    assert compiled() == every
     # A second planner of the configuration compiles nothing, whatever its effect table's numbers (the nao table's
     # marginal means: a table without sequels, its kicks along the heading, as the analytic one's).
     marginal = dataclasses.replace(nao_plan.effects.named_table("nao"), after=None, kick_aim="heading")
     twin = nao_plan.Planner(marginal, fresh.config)
     twin.plan(near_ball_scenarios(72, 4))
-    assert compiled() == {8: 1, 64: 1, "single": 1}
+    assert compiled() == every
 
 
 _TWO_DEVICES = """

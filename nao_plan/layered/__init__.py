@@ -27,8 +27,8 @@ The stages, one file each: `types` (problem, layer, successors, tree, result), `
 A successor model gives `action_inputs()` (a pytree with a leading axis of actions, scanned over) and
 `successors(layer, target, inputs, kick, options)` (a `Successors` of one action for every node), holds its
 `rules`, and says whether its walks may move the ball (`walks_move_ball`), as mctx's search takes a
-`recurrent_fn`.  `search` is a pure function: jit it (with `depth`, `capacity`, `pool` and `options` static) where
-you call it.
+`recurrent_fn`.  `search` is a pure function: jit it (with `depth`, `pool` and `options` static, and `capacity`
+static or an array argument) where you call it.
 """
 
 from nao_plan.layered.bound import Bound, Reach, actions_to_go, make_bound, seconds_to_go

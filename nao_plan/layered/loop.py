@@ -41,10 +41,10 @@ class Carry(NamedTuple):
     deepest: jax.Array  # [B] int32: the deepest layer holding a node of the scenario
 
 
-def _check(batch: int, depth: int, capacity: int, pool: int) -> None:
+def _check(batch: int, depth: int, capacity, pool: int) -> None:
     if not 1 <= depth <= MAX_DEPTH:
         raise ValueError(f"depth: must be in [1, {MAX_DEPTH}] (got {depth})")
-    if capacity < 1:
+    if not isinstance(capacity, jax.Array) and capacity < 1:  # a traced capacity is the caller's to check
         raise ValueError(f"capacity: must be >= 1 (got {capacity})")
     if pool < batch:
         raise ValueError(f"pool: must be >= the batch size {batch}, one slot per scenario's start (got {pool})")
@@ -70,7 +70,7 @@ def _root_layer(problems: Problem, options: SearchOptions, pool: int) -> Layer:
                  action=jnp.full(pool, NO_ACTION, jnp.int32), valid=jnp.arange(pool) < batch)
 
 
-def root(problems: Problem, options: SearchOptions, *, depth: int, capacity: int, pool: int) -> Carry:
+def root(problems: Problem, options: SearchOptions, *, depth: int, capacity, pool: int) -> Carry:
     """The loop's state before the first layer: each scenario's start, and the tree's empty layers."""
     batch = problems.robot.shape[0]
     _check(batch, depth, capacity, pool)
@@ -87,7 +87,7 @@ def root(problems: Problem, options: SearchOptions, *, depth: int, capacity: int
 
 
 def expand_and_select(model, options: SearchOptions, problems: Problem, layer: Layer, searching, d, inputs, *,
-                      depth: int, capacity: int, pool: int) -> Selection:
+                      depth: int, capacity, pool: int) -> Selection:
     """Layer d + 1 (`pool` slots) from layer d: every action of `model` applied to every node of a scenario still
     `searching` ([B]), then the selection; `inputs`: the model's per-action inputs (leading axis A)."""
     batch = problems.robot.shape[0]
@@ -157,14 +157,17 @@ def result(carry: Carry, depth: int) -> SearchResult:
                         nodes_expanded=carry.expanded, nodes_generated=carry.generated)
 
 
-def search(model, problems: Problem, *, depth: int, capacity: int, pool: int | None = None,
+def search(model, problems: Problem, *, depth: int, capacity: int | jax.Array, pool: int | None = None,
            options: SearchOptions = SearchOptions()) -> SearchResult:
     """Plan a batch of scenarios (every array of `problems` has a leading axis B) with a traceable successor model
     (`model.action_inputs()` and `model.successors`, e.g. the table model of `nao_plan.layered.make_model`).
 
-    `depth`, `capacity`, `pool` and `options` are static.  Each layer keeps at
-    most `capacity` nodes of a scenario and `pool` nodes of the whole batch
-    (default B * capacity: the capacity alone limits).  The batch shares one pool
+    `depth`, `pool` and `options` are static.  Each layer keeps at most
+    `capacity` nodes of a scenario and `pool` nodes of the whole batch (default
+    B * capacity: the capacity alone limits).  `capacity` is no shape: an int,
+    or an int32 array ([] or [B], each scenario's own) that may be traced, so
+    one compiled search serves every capacity its pool holds (then `pool` is
+    required).  The batch shares one pool
     because searches differ in width: a layer's work is the pool's, so a shared
     pool of a few dozen slots per scenario does the work of the nodes that exist,
     where a fixed `capacity` per scenario would pay for its widest search in
@@ -176,6 +179,8 @@ def search(model, problems: Problem, *, depth: int, capacity: int, pool: int | N
     its goal layer and the loop when none is still searching.
     """
     batch = problems.robot.shape[0]
+    if pool is None and isinstance(capacity, jax.Array):
+        raise ValueError("pool: must be given where capacity is an array (the pool is the search's shape)")
     pool = batch * capacity if pool is None else pool
     inputs = model.action_inputs()
     layer_step = functools.partial(expand_and_select, model, options, problems, inputs=inputs, depth=depth,
