@@ -8,7 +8,7 @@ For each: the share of answers proven (`planned` or `no_plan`, not `truncated`),
 
     python experiments/widening.py [--n 2000] [--seed 3] [--latency 200] [--reps 3] [--actions paper full]
 
-Writes experiments/results/widening/<device>.md and .json.
+Writes experiments/results/widening/<device>_<actions>.md and .json.
 """
 
 from __future__ import annotations
@@ -89,7 +89,8 @@ def main() -> None:
     meta = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "device": device.device_kind,
             "devices": len(jax.devices()), "jax": jax.__version__, "date": time.strftime("%Y-%m-%d"), "n": args.n,
             "seed": args.seed, "effects": args.effects, "reps": args.reps, "latency": args.latency}
-    name = "cpu" if device.platform == "cpu" else re.sub(r"[^a-z0-9]+", "_", device.device_kind.lower()).strip("_")
+    name = "_".join(["cpu" if device.platform == "cpu" else re.sub(r"[^a-z0-9]+", "_", device.device_kind.lower())
+                     .strip("_"), *args.actions])
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     lines = [f"# Widening truncated answers ({meta['date']}, {meta['device']} x{meta['devices']}, jax {meta['jax']})",

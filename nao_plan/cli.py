@@ -16,7 +16,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import CURVE_RADII, DEFAULT_TABLE, EffectModel, table_or_file
-from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, Plan, Planner, PlannerConfig, use_cpu_cores
+from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, WIDENING, Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -92,6 +92,9 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
         + ", 16 with the physics model)")
     p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
                    f"default {PlannerConfig.pool})")
+    p.add_argument("--widen-to", type=_widen_to, help=f"search a truncated answer again with {WIDENING}x the capacity, "
+                   f"up to this many nodes a layer, until it is proven; 'none': never (table model; default "
+                   f"{PlannerConfig.widen_to})")
     p.add_argument("--effects", default=DEFAULT_TABLE,
                    help="an effect table: 'nao' (the default: calibrated in physics for the shipped NAO, each "
                    "primitive after each predecessor), 'analytic' (the unicycle table), or a JSON file; the physics "
@@ -104,6 +107,25 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
                        help="the physics model's rollouts: MuJoCo's C engine on every core, or MJX (default c)")
 
 
+def _widen_to(text: str):
+    """`--widen-to`: an integer, or 'none' (kept as the word, so that a flag not given stays None)."""
+    if text.lower() == "none":
+        return "none"
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer or 'none' (got {text!r})") from None
+
+
+def _planner_fields(args) -> dict:
+    """The planner's fields the flags give (none for a flag not given)."""
+    given = {k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk", "widen_to") + VARIATION_KEYS
+             if getattr(args, k, None) is not None}
+    if given.get("widen_to") == "none":
+        given["widen_to"] = None
+    return given
+
+
 def _effects(args) -> EffectModel:
     return table_or_file(args.effects, "--effects")
 
@@ -111,9 +133,7 @@ def _effects(args) -> EffectModel:
 def _planner(args, table_config: PlannerConfig = PlannerConfig()):
     """The planner the arguments ask for: the table `Planner` (`table_config` where the arguments say nothing), or
     the physics one (`nao_plan.envs`)."""
-    given = dict(depth=args.depth, schema=args.schema)
-    given.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk") + VARIATION_KEYS
-                  if getattr(args, k, None) is not None})
+    given = dict(depth=args.depth, schema=args.schema, **_planner_fields(args))
     if getattr(args, "model", "table") == "physics":
         from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
 
@@ -163,8 +183,8 @@ def cmd_plan(args) -> int:
 
 # The flags that say what to sweep: a configuration file says it instead, so none of them may come with one.
 SWEEP_FLAGS = ("--n", "--seed", "--rows-per-chunk", "--physics-sample", "--physics-check", "--chunk", "--depth",
-               "--actions", "--curve-radii", "--quantum", "--schema", "--capacity", "--pool", "--effects", "--model",
-               "--engine")
+               "--actions", "--curve-radii", "--quantum", "--schema", "--capacity", "--pool", "--widen-to", "--effects",
+               "--model", "--engine")
 
 
 def _sweep_config(args):
@@ -177,9 +197,7 @@ def _sweep_config(args):
             raise ValueError(f"{given[0]}: the configuration file {args.config} says what to sweep; give either it "
                              "or the flags")
         return SweepConfig.load(args.config)
-    planner = dict(depth=args.depth, schema=args.schema)
-    planner.update({k: getattr(args, k) for k in ("actions", "capacity", "pool", "chunk") + VARIATION_KEYS
-                    if getattr(args, k) is not None})
+    planner = dict(depth=args.depth, schema=args.schema, **_planner_fields(args))
     return SweepConfig(n=args.n, seed=args.seed, effects=args.effects, model=args.model, engine=args.engine,
                        rows_per_chunk=args.rows_per_chunk, physics_sample=args.physics_sample,
                        physics_check=args.physics_check, planner=tuple(sorted(planner.items())))

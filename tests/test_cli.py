@@ -17,6 +17,13 @@ def test_plan_table(capsys):
     assert cli.main(["plan", "--robot", "-2.05,0,0", "--ball", "0,0", "--target", "5,0", "--depth", "5",
                      "--effects", "analytic"]) == 0
     assert "| 4 | kick |" in capsys.readouterr().out
+    # Capacity 2 truncates this answer; widened (the default) it is proven, and `none` reaches the planner as None.
+    args = ["plan", "--robot", "6.29,5.23,1.76", "--ball", "5.24,5.78", "--target", "1.6,2.43", "--depth", "6",
+            "--effects", "analytic", "--capacity", "2", "--json"]
+    assert cli.main(args) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "planned"
+    assert cli.main(args + ["--widen-to", "none"]) == 0
+    assert json.loads(capsys.readouterr().out)["status"] == "truncated"
 
 
 def test_plan_with_the_calibrated_table(capsys):
@@ -49,6 +56,11 @@ def test_bad_input_is_one_line_and_exit_2(capsys):
     assert exit_info.value.code == 2
     assert cli.main(["plan", "--robot", "0,0,0", "--ball", "1,0", "--target", "3,0", "--depth", "99"]) == 2
     assert "depth: must be an integer in [1, 24]" in capsys.readouterr().err
+    assert cli.main(["plan", "--robot", "0,0,0", "--ball", "1,0", "--target", "3,0", "--widen-to", "0"]) == 2
+    assert "widen_to: must be an integer in [1, 65536] (got 0)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # neither an integer nor 'none': argparse's own one line
+        cli.main(["plan", "--robot", "0,0,0", "--ball", "1,0", "--target", "3,0", "--widen-to", "wide"])
+    assert "--widen-to: must be an integer or 'none' (got 'wide')" in capsys.readouterr().err
 
 
 def test_sweep_writes_a_summary(tmp_path, capsys):
@@ -154,6 +166,8 @@ def test_plan_in_physics(capsys):
     assert 0.25 < out["steps"][0]["pose"][0] + 0.75 < 0.5  # a second's walk from standing in physics
     assert cli.main(args + ["--pool", "4"]) == 2
     assert "pool: must be None or >= capacity" in capsys.readouterr().err
+    assert cli.main(args + ["--widen-to", "32"]) == 2
+    assert "widen_to: must be None or <= capacity (8) for the physics planner" in capsys.readouterr().err
 
 
 def test_execute_runs_the_plan_in_physics_and_render_draws_it_again(tmp_path, capsys):

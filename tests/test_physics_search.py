@@ -151,6 +151,8 @@ def test_a_walk_that_pushes_the_ball_gives_no_successor(planner):
 def test_bad_input_is_refused_before_anything_runs():
     with pytest.raises(ValueError, match="pool: must be None or >= capacity"):
         PhysicsPlanner(dataclasses.replace(SMALL, pool=2))
+    with pytest.raises(ValueError, match=r"widen_to: must be None or <= capacity \(8\) for the physics planner"):
+        PhysicsPlanner(dataclasses.replace(SMALL, widen_to=32))
     with pytest.raises(ValueError, match="engine: must be"):
         PhysicsPlanner(SMALL, engine="warp")
     moonwalk = dataclasses.replace(analytic_effects(("straight", "kick")), names=("moonwalk", "kick"))

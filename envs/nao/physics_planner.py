@@ -20,7 +20,7 @@ from nao_plan import layered
 from nao_plan import schema as schema_lib
 from nao_plan.effects import EffectModel, check_primitives, table_for
 from nao_plan.envs.nao import physics_search, rollouts
-from nao_plan.planner import Plan, PlanBatch, PlannerConfig, log_survival_rates, plan_arrays, search_options
+from nao_plan.planner import WIDENING, Plan, PlanBatch, PlannerConfig, log_survival_rates, plan_arrays, search_options
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
 
@@ -28,8 +28,8 @@ from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
 # 16 nodes per layer and scenario (each costs a rollout of every action: on a 2-core CPU a layer of 16 x 16 one-second
 # rollouts takes about 3 s), the kick zone from 0.15 m (a nearer ball touches the feet on the approach, see
 # `execute.EXECUTION_CONFIG`), depth 10, one scenario per batch call.
-PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=None, tolerances=Tolerances(kick_near=0.15),
-                               chunk=64)
+PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=None, widen_to=None,
+                               tolerances=Tolerances(kick_near=0.15), chunk=64)
 _plan_arrays = jax.jit(plan_arrays)  # one compile, where its operations one by one compile dozens
 
 
@@ -44,6 +44,10 @@ class PhysicsPlanner:
         if config.pool is not None and config.pool < config.capacity:
             raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
                              f"gives every scenario room for its capacity (got {config.pool})")
+        if config.widen_to is not None and config.widen_to > config.capacity:
+            raise ValueError(f"widen_to: must be None or <= capacity ({config.capacity}) for the physics planner, "
+                             f"whose beam truncates every answer (widening would roll out each layer again "
+                             f"{WIDENING}x as wide) (got {config.widen_to})")
         self.effects = table_for(effects, config.action_names())
         check_primitives(self.effects.names, "actions")  # the motion controller runs what `primitive` knows
         if isinstance(engine, str) and engine not in ("c", "mjx"):
