@@ -47,8 +47,7 @@ def main() -> None:
     ap.add_argument("--actions", nargs="+", choices=("paper", "full"), default=("paper", "full"))
     ap.add_argument("--effects", default="nao", choices=nao_plan.effects.TABLES)
     args = ap.parse_args()
-    if jax.devices()[0].platform == "cpu":
-        nao_plan.use_cpu_cores()
+    nao_plan.use_cpu_cores()  # a CPU's batch on every core (on an accelerator only the host's CPU devices)
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
     rows = []
     for actions in args.actions:

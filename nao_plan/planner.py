@@ -30,10 +30,14 @@ from nao_plan.scenario import Field, Scenario, ScenarioBatch, as_batch, validate
 
 MAX_CAPACITY = 1 << 16
 WIDENING = 4  # each search again of a truncated answer keeps this many times the nodes of the last (`widen_to`)
-# Scenarios per call of the second pass (those the shared pool cut) at least, always as many padded: one compiled
-# shape, which `warm_up` compiles, rather than one per power of two of however many were cut.  More where a first
-# pass's call holds the slots of more (`Planner.chunk_size`): a GPU's call costs its launches whatever its size.
+# Scenarios per call of the passes after a batch's first (the shared pool's cuts, the truncated answers widened) at
+# least, always as many padded: one compiled shape, which `warm_up` compiles, rather than one per power of two of
+# however many there are.  More where a first pass's call holds the slots of more (`Planner.chunk_size`): a GPU's
+# call costs its launches whatever its size (calls of 64 made a GPU's second pass 20-50x slower, 2026-12-21).
 SECOND_PASS_CHUNK = 64
+# Those calls hold this share of a first-pass call's node slots: they mostly search few scenarios, and a call pays
+# for its slots whatever it holds.
+ROOM_SHARE = 1 / 4
 # `PlannerConfig.chunk`'s default by platform: on a CPU 1 024 (a batch of 10 000 then spreads over two cores'
 # devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
 # 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
@@ -396,11 +400,11 @@ class Planner:
 
     def chunk_size(self, batch_size: int, second: bool = False) -> int:
         """The scenarios a device searches per call in a batch of `batch_size` (of the passes after the first:
-        `second`, as many as fill the node slots of a whole first-pass call, a power of two, at least
-        `SECOND_PASS_CHUNK`, whatever the batch: one compiled shape)."""
+        `second`, as many as fill `ROOM_SHARE` of a first-pass call's node slots with room for the capacity, a
+        power of two, at least `SECOND_PASS_CHUNK`, whatever the batch: one compiled shape)."""
         if not second:
             return min(self.chunk, 1 << (batch_size - 1).bit_length())
-        filling = max(1, self.chunk * self.pools[0] // self.pools[-1])
+        filling = max(1, int(self.chunk * self.pools[0] * ROOM_SHARE) // self.pools[-1])
         return min(self.chunk, max(SECOND_PASS_CHUNK, 1 << (filling.bit_length() - 1)))
 
     def memory_estimate(self, slots: int) -> int:

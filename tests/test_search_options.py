@@ -88,17 +88,18 @@ def test_a_small_shared_pool_changes_no_answer():
 
 
 def test_the_second_pass_calls_hold_a_first_pass_calls_slots():
-    """The second pass (room for the capacity) runs as many scenarios a call as fill the node slots of a first-pass
-    call, a power of two, at least `SECOND_PASS_CHUNK` and at most the chunk; the test above shows its answers."""
+    """The passes after the first (room for the capacity) run as many scenarios a call as fill a quarter of the node
+    slots of a first-pass call, a power of two, at least `SECOND_PASS_CHUNK` and at most the chunk; the test above
+    shows its answers."""
     tight = planner(**TIGHT)  # 2 slots a scenario first, then 16
     assert tight.config.chunk is None and tight.chunk == nao_plan.planner.CPU_CHUNK  # the default on a CPU
-    assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 1024 * 2 // 16
-    assert tight.chunk_size(3) == 4 and tight.chunk_size(3, second=True) == 128  # whatever the batch: one shape
+    assert nao_plan.planner.SECOND_PASS_CHUNK == 64 and nao_plan.planner.ROOM_SHARE == 1 / 4
+    assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 64  # 1024 * 2 / 16 / 4: the floor
+    assert tight.chunk_size(3) == 4 and tight.chunk_size(3, second=True) == 64  # whatever the batch: one shape
     wide = dataclasses.replace(tight.config, chunk=1 << 16, pool=32, capacity=256)
-    assert nao_plan.Planner(tight.effects, wide).chunk_size(10 ** 6, second=True) == 8192
+    assert nao_plan.Planner(tight.effects, wide).chunk_size(10 ** 6, second=True) == 2048
     few = dataclasses.replace(tight.config, chunk=48)
     assert nao_plan.Planner(tight.effects, few).chunk_size(100, second=True) == 48  # the floor, within the chunk
-    assert nao_plan.planner.SECOND_PASS_CHUNK == 64
 
 
 def test_the_default_chunk_fills_an_accelerator_within_its_memory():
