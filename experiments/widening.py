@@ -98,8 +98,8 @@ def main() -> None:
              f"defaults), the `{args.effects}` table, `PlannerConfig` defaults but the action set and `widen_to`; "
              f"{meta['machine']}. Scenarios/s: the median of {args.reps} timings of the whole batch, the two planners "
              f"alternating; one plan: {args.latency} scenarios, the two alternating.", "",
-             "| actions | widen_to (capacities) | proven | planned / no_plan / truncated | scenarios/s | one plan p50 / "
-             "p95 / p99 / max ms | warm-up s |", "|---|---|---|---|---|---|---|"]
+             "| actions | widen_to (capacities) | proven | planned / no_plan / truncated | scenarios/s | "
+             "one plan p50 / p95 / p99 / max ms | warm-up s |", "|---|---|---|---|---|---|---|"]
     for row in rows:
         s, ms = row["status"], row["one_plan_ms"]
         base = next(r for r in rows if r["actions"] == row["actions"] and r["widen_to"] == NARROW)
@@ -113,8 +113,8 @@ def main() -> None:
         if "changed" in row:
             c = row["changed"]
             lines.append(f"- {row['actions']}: {c['answers']} of {args.n}; {c['newly_found']} found a plan where none "
-                         f"was; of those with a plan before and after, {c['shorter']} shorter, {c['faster_s_mean']:.3f} s "
-                         f"faster on average")
+                         f"was; of those with a plan before and after, {c['shorter']} shorter, "
+                         f"{c['faster_s_mean']:.3f} s faster on average")
     (OUT / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -72,9 +72,9 @@ class PlannerConfig:
     # A scenario whose answer the capacity truncated is searched again with `WIDENING` times the capacity, and again
     # wider, up to this many nodes a layer, until its answer is proven (`planned` or `no_plan`); what is still
     # truncated at this capacity is returned so.  None, or a capacity at or above it: no widening, an answer of
-    # `capacity` alone (a single plan's time then bounded by one search of that capacity).  16 384: 99.7 % of random scenarios proven with the full
-    # set, from 59.9 % at 256 (1 000 scenarios, the nao table; the paper set 96.0 % at 256, 99.7 % at 1 024, all at
-    # 4 096 of 4 000; 2026-12-22, this project's CPU).
+    # `capacity` alone (a single plan's time then bounded by one search of that capacity).  16 384: 99.7 % of random
+    # scenarios proven with the full set, from 59.9 % at 256; the paper set 100 %, from 95.5 % (the nao table,
+    # 2026-12-22, this project's CPU; `experiments/widening.py`, the README's "Proven answers").
     widen_to: int | None = 16384
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
@@ -425,9 +425,8 @@ class Planner:
         depend on the shape alone, and a plan's call then pays for neither."""
         capacity = self.config.capacity
         passes = (Pass(True, capacity, 1, 1, capacity),) if tree else self.passes(batch_size)
-        new = {(tree, p.single, p.slots, p.scenarios): p for p in passes} if tree else {
-            (tree, p.single, p.slots, p.scenarios * self._devices(p)): p for p in passes}
-        new = {shape: p for shape, p in new.items() if shape not in self._checked_shapes}
+        shapes = {(tree, p.single, p.slots, p.scenarios * self._devices(p)): p for p in passes}
+        new = {shape: p for shape, p in shapes.items() if shape not in self._checked_shapes}
         if not new:
             return
         for step in new.values():

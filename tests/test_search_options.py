@@ -94,7 +94,8 @@ def test_the_second_pass_calls_hold_a_first_pass_calls_slots():
     tight = planner(**TIGHT)  # 2 slots a scenario first, then 16
     assert tight.config.chunk is None and tight.chunk == nao_plan.planner.CPU_CHUNK  # the default on a CPU
     assert nao_plan.planner.SECOND_PASS_CHUNK == 64 and nao_plan.planner.ROOM_SHARE == 1 / 4
-    assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 64  # 1024 * 2 / 16 / 4: the floor
+    # 1024 * 2 / 16 / 4 = 32 scenarios: the floor
+    assert tight.chunk_size(10_000) == 1024 and tight.chunk_size(10_000, second=True) == 64
     assert tight.chunk_size(3) == 4 and tight.chunk_size(3, second=True) == 64  # whatever the batch: one shape
     wide = dataclasses.replace(tight.config, chunk=1 << 16, pool=32, capacity=256)
     assert nao_plan.Planner(tight.effects, wide).chunk_size(10 ** 6, second=True) == 2048
