@@ -165,9 +165,8 @@ def search(model, problems: Problem, *, depth: int, capacity: int | jax.Array, p
     `depth`, `pool` and `options` are static.  Each layer keeps at most
     `capacity` nodes of a scenario and `pool` nodes of the whole batch (default
     B * capacity: the capacity alone limits).  `capacity` is no shape: an int,
-    or an int32 array ([] or [B], each scenario's own) that may be traced, so
-    one compiled search serves every capacity its pool holds (then `pool` is
-    required).  The batch shares one pool
+    or an int32 scalar array that may be traced, so one compiled search serves
+    every capacity its pool holds (then `pool` is required).  The batch shares one pool
     because searches differ in width: a layer's work is the pool's, so a shared
     pool of a few dozen slots per scenario does the work of the nodes that exist,
     where a fixed `capacity` per scenario would pay for its widest search in

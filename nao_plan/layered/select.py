@@ -228,7 +228,7 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
            capacity, pool: int) -> Selection:
     """The next layer of every scenario of a batch (`pool` slots) from `expansion`, the successors of `layer`'s
     N slots; `expanding` [N]: the slots that were expanded; `target` [B, 2] the scenarios' targets; `capacity`: an
-    int or an int32 array ([] or [B]) of the nodes a scenario keeps."""
+    int or an int32 scalar array, the nodes a scenario keeps."""
     batch = target.shape[0]
     num_rows, slots = expansion.x.shape
     levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
