@@ -336,11 +336,10 @@ class Planner:
         # The passes after a batch's first (the pool's cuts with room for the capacity, then the truncated answers
         # wider) share one program: as many scenarios a call as the second pass holds, with room for the widest
         # capacity's search in one call.
-        room = self.chunk_size(1, second=True)
-        self._room = (room, max(self.pools[-1], -(-self.capacities[-1] // room)))
+        self._room_slots = max(self.pools[-1], -(-self.capacities[-1] // self.chunk_size(1, second=True)))
         static = (config.depth, self.options)
         self._batched = {slots: _compiled("batch", self.devices, slots, *static)
-                         for slots in (self.pools[0], self._room[1])}
+                         for slots in (self.pools[0], self._room_slots)}
         # A single scenario runs on the first device alone, a program for each capacity (its pool).
         self._singles = {c: _compiled("single", self.devices[:1], c, *static) for c in self.capacities}
         self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
@@ -392,7 +391,7 @@ class Planner:
         if batch_size == 1:
             return tuple(Pass(True, c, 1, 1, c) for c in self.capacities)
         size = self.chunk_size(batch_size)
-        room, slots = self._room
+        room, slots = self.chunk_size(batch_size, second=True), self._room_slots
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
         again = [Pass(False, slots, room, min(room, room * slots // c), c) for c in self.capacities]
         return (Pass(False, self.pools[0], size, size, self.config.capacity),) + tuple(
