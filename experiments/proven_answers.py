@@ -85,8 +85,9 @@ def main() -> None:
         name += f"_capacity{args.capacity}"
     (OUT / f"{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
     lines = [f"{args.n} random scenarios (seed {args.seed}, `random_scenarios` defaults), `PlannerConfig` defaults "
-             f"but the action set, the tabulated bound and capacity {args.capacity}; {meta['date']}, {meta['machine']}, "
-             f"JAX devices {', '.join(meta['devices'])}.  Ratios are against the same case without the table, this run.", "",
+             f"but the action set, the tabulated bound and capacity {args.capacity}; {meta['date']}, "
+             f"{meta['machine']}, JAX devices {', '.join(meta['devices'])}.  Ratios are against the same case "
+             f"without the table, this run.", "",
              "| actions | table | tabulated bound | proven | planned / no_plan / truncated | scenarios/s | one plan "
              "p50 / p95 ms | nodes generated | build + compile s |", "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:

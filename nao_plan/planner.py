@@ -317,7 +317,8 @@ class Planner:
                                         turn_towards=self.options.turn_towards)
         log_survival = log_survival_rates(self.effects)
         shared = config.pool
-        # Slots per scenario of the first pass: the shared pool, else room for the whole capacity.
+        # Slots per scenario of the first pass (the shared pool, else room for the capacity) and, last, room for the
+        # capacity (the least the passes after it give a scenario).
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
         self.capacities = widening(config.capacity, config.widen_to)
