@@ -3,7 +3,7 @@
 The successor model says where each action takes each node (`Successors`); what follows is the same for every
 model: the propositions evaluated on the successor's pose and ball, the schema's preconditions and guaranteed
 effects, the obstacles along the robot's path and the kicked ball's, and the bound.  The successors come out as
-[R, N] arrays, a row per action, from a `lax.scan` over the rows, because its outputs are arrays in memory: XLA on
+[R, N] arrays, a row per action, written by a loop over the rows, because its outputs are arrays in memory: XLA on
 a CPU otherwise fuses each successor's arithmetic into every consumer of its results and recomputes it there
 (about four times the work).  With the two-way reading a row holds a mirrored pair of turning actions, each node's
 side picking one (`Rules.two_way_rows`; `Expansion.action` says which): the other would be masked.
@@ -164,7 +164,7 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
                          duration=widen(succ.duration), rank=None if estimate is None else d + 1 + estimate,
                          action=per_node(act["index"]) if paired else None)
 
-    def one_row(_, xs):
+    def row_of(xs):
         (act, model_inputs), (mirror_act, mirror_inputs), is_pair = xs
         single = lambda kick: judged(model.successors(nodes, model_inputs, kick, options), act, kick)
 
@@ -179,10 +179,20 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
 
         # One branch runs per row: a walk's skips the kicked ball's arithmetic, a single action its mirror's.
         branches = [lambda: single(False), lambda: single(True)] + ([pair] if paired else [])
-        return None, jax.lax.switch(jnp.where(is_pair, 2, act["is_kick"].astype(jnp.int32)), branches)
+        return jax.lax.switch(jnp.where(is_pair, 2, act["is_kick"].astype(jnp.int32)), branches)
 
     per_action = (_action_rules(model.rules), inputs)
     rows = lambda member: jax.tree.map(lambda v: v[jnp.asarray([p[member] for p in pairs])], per_action)
-    _, expansion = jax.lax.scan(one_row, None, (rows(0), rows(1), jnp.asarray([a != b for a, b in pairs])) if paired
-                                else (per_action, per_action, jnp.zeros(model.rules.is_kick.shape[0], bool)))
-    return expansion
+    xs = ((rows(0), rows(1), jnp.asarray([a != b for a, b in pairs])) if paired
+          else (per_action, per_action, jnp.zeros(model.rules.is_kick.shape[0], bool)))
+    count = jax.tree.leaves(xs)[-1].shape[0]
+    at = lambda r: jax.tree.map(lambda v: v[r], xs)
+
+    def one_row(r, expansion):
+        return jax.tree.map(lambda out, v: jax.lax.dynamic_update_index_in_dim(out, v, r, 0), expansion,
+                            row_of(at(r)))
+
+    # The rows' arrays start uninitialised (a GPU's allocation, no fill), where a scan's zero-filled outputs cost a
+    # GPU a copy of every [R, N] array a layer: 12 % of a batch call on an H100.
+    empty = jax.tree.map(lambda s: jax.lax.empty((count,) + s.shape, s.dtype), jax.eval_shape(lambda: row_of(at(0))))
+    return jax.lax.fori_loop(0, count, one_row, empty)
