@@ -267,6 +267,8 @@ class PlanBatch:
 
     @staticmethod
     def concatenate(parts: list["PlanBatch"]) -> "PlanBatch":
+        if len(parts) == 1:
+            return parts[0]
         return PlanBatch(parts[0].action_names,
                          **{f: np.concatenate([getattr(p, f) for p in parts]) for f in PlanBatch._array_fields()})
 
@@ -475,7 +477,7 @@ class Planner:
 
         def finish():
             part, real, result = running.popleft()
-            out, pool_cut = jax.device_get(result)
+            out, pool_cut = fn.read(result) if step.single else jax.device_get(result)
             arrays = {k: np.asarray(v)[real] for k, v in out.items()}
             plans = PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
                               feet=np.zeros(arrays["actions"].shape, np.int8), **arrays)
@@ -491,7 +493,8 @@ class Planner:
             index = np.arange(devices)[:, None] * step.rows + np.arange(step.scenarios)[None, :]
             index = np.where((np.arange(step.scenarios)[None, :] < step.rows) & (index < len(part)), index,
                              len(part)).reshape(-1)
-            call = part.pad_to(len(part) + 1).take(index)
+            whole = index.size == len(part) and np.array_equal(index, np.arange(len(part)))  # one plan, say
+            call = part if whole else part.pad_to(len(part) + 1).take(index)
             running.append((part, np.flatnonzero(index < len(part)), fn(*self._arguments(call, previous, step))))
             if len(running) > 1:
                 finish()
@@ -600,10 +603,52 @@ def _compiled(kind: str, devices: tuple, slots: int, depth: int, options: layere
                        static_argnames="pool")
     run = functools.partial(_plans, depth=depth, slots=slots, options=options)
     if kind == "single":
-        return jax.jit(run)
+        return _PackedProgram(run)
     mesh = Mesh(np.array(devices), ("chunk",))
     return jax.jit(jax.shard_map(run, mesh=mesh, in_specs=(P(), P("chunk"), P()), out_specs=P("chunk"),
                                  check_vma=False))
+
+
+class _PackedProgram:
+    """A compiled `run` whose answers come back to the host as one array of bytes: each array read back is a
+    transfer of its own (about 15 us on a CPU), and a plan's 13 were a sixth of one plan's time."""
+
+    def __init__(self, run: Callable):
+        self._run = jax.jit(run)
+        self._packed = jax.jit(lambda *args: _packed(self._run(*args)))
+        self._layout = None  # `run`'s outputs as ShapeDtypeStructs, read from its trace at the first call
+
+    def __call__(self, *args) -> jax.Array:
+        buffer = self._packed(*args)
+        if self._layout is None:  # traced already, by the call (a cached trace)
+            self._layout = self._run.trace(*args).out_info
+        return buffer
+
+    def read(self, buffer: jax.Array):
+        """The outputs of the call that returned `buffer`, as numpy arrays."""
+        return _unpacked(np.asarray(jax.device_get(buffer)), self._layout)
+
+    def _cache_size(self) -> int:
+        return self._packed._cache_size()
+
+
+def _packed(tree) -> jax.Array:
+    """Every array of `tree` in order as the bytes of one uint8 array (a bool as one byte)."""
+    as_bytes = lambda v: jax.lax.bitcast_convert_type(v.astype(jnp.uint8) if v.dtype == bool else v, jnp.uint8)
+    return jnp.concatenate([as_bytes(v).reshape(-1) for v in jax.tree.leaves(tree)])
+
+
+def _unpacked(buffer: np.ndarray, layout):
+    """The tree of numpy arrays `_packed` made `buffer` of; `layout`: the tree's ShapeDtypeStructs."""
+    leaves, treedef = jax.tree.flatten(layout)
+    arrays, at = [], 0
+    for leaf in leaves:
+        dtype = np.dtype(np.uint8 if leaf.dtype == bool else leaf.dtype)
+        count = math.prod(leaf.shape)
+        values = np.frombuffer(buffer, dtype, count, at).reshape(leaf.shape)
+        arrays.append(values.astype(bool) if leaf.dtype == bool else values.copy())
+        at += count * dtype.itemsize
+    return jax.tree.unflatten(treedef, arrays)
 
 
 def default_chunk(platform: str, memory: int | None, call_bytes: Callable[[int], int]) -> int:
