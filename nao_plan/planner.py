@@ -14,6 +14,7 @@ import functools
 import math
 import os
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -609,6 +610,13 @@ def _compiled(kind: str, devices: tuple, slots: int, depth: int, options: layere
                                  check_vma=False))
 
 
+class _PackedAnswers(NamedTuple):
+    """A `_PackedProgram` call's answers on the device: `buffer` the bytes of the arrays `layout` describes."""
+
+    buffer: jax.Array
+    layout: object  # the tree of ShapeDtypeStructs of the program's outputs
+
+
 class _PackedProgram:
     """A compiled `run` whose answers come back to the host as one array of bytes: each array read back is a
     transfer of its own (about 15 us on a CPU), and a plan's 13 were a sixth of one plan's time."""
@@ -616,17 +624,19 @@ class _PackedProgram:
     def __init__(self, run: Callable):
         self._run = jax.jit(run)
         self._packed = jax.jit(lambda *args: _packed(self._run(*args)))
-        self._layout = None  # `run`'s outputs as ShapeDtypeStructs, read from its trace at the first call
+        self._layouts = {}  # the input shapes -> `run`'s outputs as ShapeDtypeStructs
 
-    def __call__(self, *args) -> jax.Array:
+    def __call__(self, *args) -> _PackedAnswers:
         buffer = self._packed(*args)
-        if self._layout is None:  # traced already, by the call (a cached trace)
-            self._layout = self._run.trace(*args).out_info
-        return buffer
+        shapes = tuple(np.shape(leaf) for leaf in jax.tree.leaves(args))
+        if shapes not in self._layouts:  # from the trace the call made (cached: no second trace)
+            self._layouts[shapes] = self._run.trace(*args).out_info
+        return _PackedAnswers(buffer, self._layouts[shapes])
 
-    def read(self, buffer: jax.Array):
-        """The outputs of the call that returned `buffer`, as numpy arrays."""
-        return _unpacked(np.asarray(jax.device_get(buffer)), self._layout)
+    @staticmethod
+    def read(answers: _PackedAnswers):
+        """The outputs of the call, as numpy arrays."""
+        return _unpacked(np.asarray(jax.device_get(answers.buffer)), answers.layout)
 
     def _cache_size(self) -> int:
         return self._packed._cache_size()

@@ -150,7 +150,7 @@ class ScenarioBatch:
                         tuple(self.target[i].tolist()), obstacles)
 
     def slice(self, start: int, stop: int) -> "ScenarioBatch":
-        if start <= 0 and stop >= len(self):  # the whole batch (immutable: itself)
+        if start == 0 and stop >= len(self):  # the whole batch (immutable: itself)
             return self
         return ScenarioBatch(self.robot[start:stop], self.ball[start:stop], self.target[start:stop],
                              self.obstacles[start:stop])
