@@ -24,6 +24,7 @@ A configuration file (every key optional; the values shown are the defaults)::
     [planner]                # PlannerConfig fields over the model's defaults, e.g.
     actions = "paper"
     depth = 10
+    widen_to = "none"        # TOML has no null: "none" is None for a field that may be None (as --widen-to none)
     [planner.tolerances]     # Tolerances fields, e.g.
     heading = 0.3
 
@@ -68,6 +69,7 @@ import os
 import platform
 import time
 import tomllib
+import typing
 from pathlib import Path
 
 import jax
@@ -90,6 +92,9 @@ TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "p
 CALIBRATE = "calibrate"  # the effects of a variant calibrated in physics for its own primitives
 PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
 TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
+# The PlannerConfig fields that may be None, which a TOML file (it has no null) says with the word "none".
+NULLABLE_KEYS = tuple(k for k, hint in typing.get_type_hints(PlannerConfig).items()
+                      if k in PLANNER_KEYS and type(None) in typing.get_args(hint))
 GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k != "tolerances") + tuple(
     f"tolerances.{k}" for k in TOLERANCE_KEYS)
 
@@ -219,8 +224,8 @@ class SweepConfig:
         top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample",
                                     "physics_check", "calibration_rollouts") if k in data}
         return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
-                   planner=tuple(sorted((k, _frozen(v)) for k, v in planner.items())),
-                   grid=tuple((k, tuple(_frozen(x) for x in v)) for k, v in grid.items()))
+                   planner=tuple(sorted((k, _frozen(_none_word(k, v))) for k, v in planner.items())),
+                   grid=tuple((k, tuple(_frozen(_none_word(k, x)) for x in v)) for k, v in grid.items()))
 
     @classmethod
     def load(cls, path) -> "SweepConfig":
@@ -288,6 +293,11 @@ class SweepConfig:
     def key(self) -> str:
         """A hash of the configuration: a chunk belongs to the sweep of its key."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _none_word(key: str, value):
+    """None for the word "none" as the value of a `NULLABLE_KEYS` field; else `value`."""
+    return None if key in NULLABLE_KEYS and isinstance(value, str) and value.lower() == "none" else value
 
 
 def _frozen(value):

@@ -60,6 +60,12 @@ def test_the_configuration_file_and_its_grid(tmp_path):
     grid = SweepConfig.from_dict({"grid": {"tolerances.heading": [0.2, 0.4], "depth": [4, 6]}})
     assert len(grid.variants()) == 4
     assert {grid.planner_config(v).tolerances.heading for v in grid.variants()} == {0.2, 0.4}
+    # TOML has no null: the word says None where the field may be None, and stays a word where it may not.
+    nulls = SweepConfig.from_dict({"planner": {"pool": "none"}, "grid": {"widen_to": [1024, "None"]}})
+    assert [(c.pool, c.widen_to) for c in map(nulls.planner_config, nulls.variants())] == [(None, 1024), (None, None)]
+    assert SweepConfig.from_dict(nulls.to_dict()) == nulls
+    with pytest.raises(ValueError, match=r"depth: must be an integer"):
+        SweepConfig.from_dict({"planner": {"depth": "none"}})
     for data, message in [({"scenario": {}}, r"scenario: must be a key of"),
                           ({"scenarios": {"count": 3}}, r"scenarios.count: must be a key of"),
                           ({"scenarios": {"n": 0}}, r"scenarios.n: must be an integer in \[1,"),
