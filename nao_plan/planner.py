@@ -494,7 +494,8 @@ class Planner:
             index = np.arange(devices)[:, None] * step.rows + np.arange(step.scenarios)[None, :]
             index = np.where((np.arange(step.scenarios)[None, :] < step.rows) & (index < len(part)), index,
                              len(part)).reshape(-1)
-            whole = index.size == len(part) and np.array_equal(index, np.arange(len(part)))  # one plan, say
+            # A call of the part's own rows in order (one plan, say) takes the part itself: no padding, no copy.
+            whole = index.size == len(part) and np.array_equal(index, np.arange(len(part)))
             call = part if whole else part.pad_to(len(part) + 1).take(index)
             running.append((part, np.flatnonzero(index < len(part)), fn(*self._arguments(call, previous, step))))
             if len(running) > 1:

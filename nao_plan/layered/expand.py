@@ -185,7 +185,7 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
     rows = lambda member: jax.tree.map(lambda v: v[jnp.asarray([p[member] for p in pairs])], per_action)
     xs = ((rows(0), rows(1), jnp.asarray([a != b for a, b in pairs])) if paired
           else (per_action, per_action, jnp.zeros(model.rules.is_kick.shape[0], bool)))
-    count = jax.tree.leaves(xs)[-1].shape[0]
+    count = len(pairs) if paired else model.rules.is_kick.shape[0]  # rows
     at = lambda r: jax.tree.map(lambda v: v[r], xs)
 
     def one_row(r, expansion):
