@@ -60,6 +60,12 @@ MAPS_PER_SEARCH = 1_500
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
+    # Every scenario is first searched keeping this many nodes a layer (those of the smallest bounds: a beam), and only
+    # what that leaves truncated is searched with `capacity`, no plan longer than the one the beam found: its proven
+    # answers are final (half of the paper set's random scenarios, most of them `no_plan`), and the length of its
+    # plan keeps every node whose bound admits only longer plans out of the searches after it (half the nodes of
+    # the paper set's).  None, or a probe at or above the capacity: no such first search.
+    probe: int | None = 16
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
     # whole capacity, so a proven answer's length and time are those of `capacity` alone; where the capacity alone
@@ -109,6 +115,8 @@ class PlannerConfig:
                 raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
+        if self.probe is not None:
+            integer("probe", 1, MAX_CAPACITY)
         if self.chunk is not None:
             integer("chunk", 1, 1 << 20)
         if self.pool is not None:
@@ -291,14 +299,19 @@ class PlanBatch:
 class Pass:
     """One pass of a search over a batch: its compiled program (`single`: the one-scenario program; else the
     batch's), that program's node slots per scenario and scenarios per device and call, how many of those are the
-    batch's (`rows`; the rest padding, solved at the start, which takes no room), and the capacity each is
-    searched with (an argument of the program, not its shape)."""
+    batch's (`rows`; the rest padding, solved at the start, which takes no room), the capacity each is searched
+    with (an argument of the program, not its shape), and which scenarios it searches: the first pass every one,
+    a pass of `pool_cuts` those whose answer the pass before it may have had cut by its shared pool, any other
+    those still truncated.  A `probe` pass (`PlannerConfig.probe`) proves a plan only where nothing it dropped
+    could have tied it: the tie-break is then among every plan as good, as in a search that drops nothing."""
 
     single: bool
     slots: int
     scenarios: int
     rows: int
     capacity: int
+    pool_cuts: bool = False
+    probe: bool = False
 
 
 class Planner:
@@ -324,7 +337,9 @@ class Planner:
         # capacity (the least the passes after it give a scenario).
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
-        self.capacities = widening(config.capacity, config.widen_to)
+        probe = config.probe if config.probe is not None and config.probe < config.capacity else None
+        # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
+        self.capacities = (probe,) * (probe is not None) + widening(config.capacity, config.widen_to)
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
@@ -344,8 +359,10 @@ class Planner:
         static = (config.depth, self.options)
         self._batched = {slots: _compiled("batch", self.devices, slots, *static)
                          for slots in (self.pools[0], self._room_slots)}
+        self._probing = None if probe is None else _compiled("probe", self.devices, probe, *static)
         # A single scenario runs on the first device alone, a program for each capacity (its pool).
-        self._singles = {c: _compiled("single", self.devices[:1], c, *static) for c in self.capacities}
+        self._singles = {c: _compiled("single", self.devices[:1], c, *static) for c in self.capacities
+                         if c >= config.capacity}
         self._tree = _compiled("tree", self.devices[:1], config.capacity, *static)
         self._checked_shapes: set[tuple] = set()  # (tree, single, slots, scenarios a call) of the passes that passed
 
@@ -392,13 +409,17 @@ class Planner:
         first in the pool's order, and that order's arithmetic is the program's).  A batch of fewer than `chunk`
         scenarios therefore runs on one device.  A single scenario shares no pool: one scenario on the first
         device, a program for each capacity."""
-        if batch_size == 1:
-            return tuple(Pass(True, c, 1, 1, c) for c in self.capacities)
+        capacity = self.config.capacity
+        if batch_size == 1:  # no probe: a second call would cost one plan more than the nodes it saves
+            return tuple(Pass(True, c, 1, 1, c) for c in self.capacities if c >= capacity)
         size = self.chunk_size(batch_size)
         room, slots = self.chunk_size(batch_size, second=True), self._room_slots
+        # The probe's pool holds its whole capacity: it cuts nothing.
+        probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity)
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
-        again = [Pass(False, slots, room, min(room, room * slots // c), c) for c in self.capacities]
-        return (Pass(False, self.pools[0], size, size, self.config.capacity),) + tuple(
+        again = [Pass(False, slots, room, min(room, room * slots // c), c, pool_cuts=c == capacity)
+                 for c in self.capacities if c >= capacity]
+        return probe + (Pass(False, self.pools[0], size, size, capacity),) + tuple(
             again if len(self.pools) > 1 else again[1:])
 
     def chunk_size(self, batch_size: int, second: bool = False) -> int:
@@ -419,6 +440,8 @@ class Planner:
         return 1 if step.single else len(self.devices)
 
     def _program(self, step: Pass) -> Callable:
+        if step.probe:
+            return self._probing
         return self._singles[step.slots] if step.single else self._batched[step.slots]
 
     def _check_passes(self, batch_size: int, tree: bool = False) -> None:
@@ -461,16 +484,21 @@ class Planner:
                 f"({self.config.capacity}), widen_to ({self.config.widen_to}), pool ({self.config.pool}), chunk "
                 f"({self.chunk}) or depth ({self.config.depth})")
 
-    def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass) -> tuple:
+    def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass, limit: np.ndarray | None = None) -> tuple:
+        """The program's arguments for `batch`; `limit` [B]: each scenario's most actions (None: the depth)."""
         capacity = np.int32(step.capacity)
+        problems = dataclasses.replace(self.problems(batch, previous), limit=np.asarray(
+            np.full(len(batch), self.config.depth) if limit is None else limit, np.int32))
         if step.single:
-            return self._arrays, self.problems(batch, previous), capacity
-        return self._arrays_everywhere, jax.device_put(self.problems(batch, previous), self._spread), capacity
+            return self._arrays, problems, capacity
+        return self._arrays_everywhere, jax.device_put(problems, self._spread), capacity
 
-    def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress) -> tuple[PlanBatch, np.ndarray]:
-        """One pass over `batch`, in calls: the plans, and [B] whether the pool may have cut each answer.
-        `progress(n)` gets the answers of each call that no later pass searches again.  The next call is launched
-        before the last one's answers are read, so that the devices do not wait for the host."""
+    def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress, limit: np.ndarray
+                 ) -> tuple[PlanBatch, np.ndarray]:
+        """One pass over `batch`, in calls, each scenario's plan at most `limit` [B] actions long: the plans, and [B]
+        whether the pool may have cut each answer.  `progress(n)` gets the answers of each call that no later pass
+        searches again.  The next call is launched before the last one's answers are read, so that the devices do
+        not wait for the host."""
         fn, devices = self._program(step), self._devices(step)
         per_call = step.rows * devices
         last = step.capacity == self.capacities[-1]
@@ -497,7 +525,9 @@ class Planner:
             # A call of the part's own rows in order (one plan, say) takes the part itself: no padding, no copy.
             whole = index.size == len(part) and np.array_equal(index, np.arange(len(part)))
             call = part if whole else part.pad_to(len(part) + 1).take(index)
-            running.append((part, np.flatnonzero(index < len(part)), fn(*self._arguments(call, previous, step))))
+            call_limit = np.append(limit[start:start + per_call], self.config.depth)[index]
+            running.append((part, np.flatnonzero(index < len(part)),
+                            fn(*self._arguments(call, previous, step, call_limit))))
             if len(running) > 1:
                 finish()
         while running:
@@ -514,15 +544,22 @@ class Planner:
         batch = self.check(scenarios)
         passes = self.passes(len(batch))
         self._check_passes(len(batch))
-        plans, cut = self._plan_at(batch, index, passes[0], progress)
+        plans, cut = self._plan_at(batch, index, passes[0], progress, np.full(len(batch), self.config.depth))
+        cut_rows = np.flatnonzero(cut)
         for step in passes[1:]:
-            # The pool's cuts with room for the capacity first (where the first pass shared a pool); then what
-            # is still truncated, each time wider.
-            again = np.flatnonzero(cut if step.capacity == passes[0].capacity else
-                                   plans.status == PlanBatch.TRUNCATED)
+            # The pool's cuts with room for the capacity (where the pass before shared a pool); else what is still
+            # truncated, each time wider.
+            again = cut_rows if step.pool_cuts else np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
+            cut_rows = again[:0]
             if again.size:
-                wider, cut = self._plan_at(batch.take(again), index, step, progress)
-                plans = plans.replace_rows(again, wider)
+                # A plan found so far bounds the search's length: only a shorter or as long and faster one is new.
+                limit = np.where(plans.found[again], plans.depth[again], self.config.depth)
+                wider, cut = self._plan_at(batch.take(again), index, step, progress, limit)
+                # A search that found nothing keeps the plan found before (truncated, as that search must have been:
+                # the plan's nodes are within its limit).
+                better = wider.found | ~plans.found[again]
+                plans = plans.replace_rows(again[better], wider.take(np.flatnonzero(better)))
+                cut_rows = again[cut]
         return plans
 
     def plan(self, scenario, previous: str | None = None):
@@ -579,17 +616,22 @@ def plan_arrays(result: layered.SearchResult, log_survival) -> dict:
                 nodes_generated=result.nodes_generated)
 
 
-def _plans(arrays, problems, capacity, *, depth: int, slots: int, options: layered.SearchOptions):
+def _plans(arrays, problems, capacity, *, depth: int, slots: int, options: layered.SearchOptions,
+           ties_kept: bool = False):
     """The plans of a batch (`slots` node slots per scenario, each keeping at most `capacity` nodes a layer, a
     traced int32) as arrays, and [B] whether the pool may have cut each answer; `arrays`: the table model and the
-    log survival rate of each action.  The tree stays on the device."""
+    log survival rate of each action; `ties_kept`: a plan proven only where no dropped node could have tied it
+    (`Pass.probe`).  The tree stays on the device."""
     model, log_survival = arrays
     result = layered.search(model, problems, depth=depth, capacity=capacity, pool=slots * problems.robot.shape[0],
                             options=options)
+    if ties_kept:
+        result = dataclasses.replace(result, exact=result.exact & (~result.found | (
+            result.min_dropped_bound > result.depth)))
     return plan_arrays(result, log_survival), ~result.pool_exact
 
 
-# Up to seven entries per configuration (a planner's two batch programs, a single plan's for each capacity of
+# Up to eight entries per configuration (a planner's three batch programs, a single plan's for each capacity of
 # `widening` and its tree), so the searches of the last four or so configurations are kept.  Not more: each compiled
 # search holds memory maps (`MAPS_PER_SEARCH`), and a sweep over many variants must free each variant's programs
 # once its planner is dropped.
@@ -597,13 +639,13 @@ def _plans(arrays, problems, capacity, *, depth: int, slots: int, options: layer
 def _compiled(kind: str, devices: tuple, slots: int, depth: int, options: layered.SearchOptions):
     """The compiled search of a configuration, shared by every planner of it (whatever its effect table and
     capacity: the table's numbers and the capacity are arguments), so that a second planner of a configuration
-    compiles nothing.  `kind`: 'batch' (one chunk on each of `devices`, `slots` node slots per scenario), 'single'
-    (one scenario, `slots` slots) or 'tree' (the whole `SearchResult` at capacity `slots`, its pool static, for
-    `explore`)."""
+    compiles nothing.  `kind`: 'batch' (one chunk on each of `devices`, `slots` node slots per scenario), 'probe'
+    (the same, for `Pass.probe`), 'single' (one scenario, `slots` slots) or 'tree' (the whole `SearchResult` at
+    capacity `slots`, its pool static, for `explore`)."""
     if kind == "tree":
         return jax.jit(functools.partial(layered.search, depth=depth, capacity=slots, options=options),
                        static_argnames="pool")
-    run = functools.partial(_plans, depth=depth, slots=slots, options=options)
+    run = functools.partial(_plans, depth=depth, slots=slots, options=options, ties_kept=kind == "probe")
     if kind == "single":
         return _PackedProgram(run)
     mesh = Mesh(np.array(devices), ("chunk",))

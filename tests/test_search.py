@@ -3,6 +3,7 @@ both schemas, both action sets and both tables, and on tiny tasks: start is goal
 depth cap, capacity overflow, obstacles."""
 
 import collections
+import dataclasses
 import math
 
 import jax
@@ -134,6 +135,18 @@ def test_depth_cap():
         PlannerConfig(depth=0)
 
 
+def test_a_problem_limit_keeps_longer_plans_out():
+    """`Problem.limit`: a scenario's most actions, below the depth; within it the plan, and no plan is proven."""
+    chosen = exact_planner()
+    problems = chosen.problems(chosen.check(Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))))
+    # (straight x3 + kick)
+    for limit, found in ((3, False), (4, True), (ORACLE_DEPTH, True)):
+        limited = dataclasses.replace(problems, limit=np.array([limit], np.int32))
+        result = chosen._tree(chosen.model, limited, pool=chosen.config.capacity)
+        assert (bool(result.found[0]), bool(result.exact[0])) == (found, True), limit
+        assert int(result.depth[0]) == 4 if found else int(result.depth[0]) <= limit
+
+
 def test_capacity_overflow_is_reported_not_silent():
     scenarios = near_ball_scenarios(31, BATCH)
     small = exact_planner(capacity=2, widen_to=None).plan(scenarios)
@@ -173,7 +186,29 @@ def test_a_truncated_answer_is_searched_again_wider_until_proven():
         assert (one.status, one.actions, one.duration) == (plans[i].status, plans[i].actions, plans[i].duration), i
     with pytest.raises(ValueError, match=r"widen_to: must be an integer in \[1, 65536\] \(got 0\)"):
         PlannerConfig(widen_to=0)
-    assert exact_planner(capacity=64, widen_to=32).capacities == (64,)  # a capacity at or above it: not widened
+    assert exact_planner(capacity=64, widen_to=32, probe=None).capacities == (64,)  # not widened
+
+
+def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
+    """`probe`: every scenario of a batch is first searched keeping 16 nodes a layer; its plans' lengths limit the
+    searches after it.  The answers are those of the planner without it (the tie-break too), with fewer nodes."""
+    scenarios = near_ball_scenarios(57, BATCH)
+    with_probe, without = exact_planner(capacity=256), exact_planner(capacity=256, probe=None)
+    assert with_probe.capacities[0] == 16 and without.capacities[0] == 256
+    assert [p.probe for p in with_probe.passes(BATCH)][:2] == [True, False]
+    assert not any(p.probe for p in with_probe.passes(1))  # one plan: no second call
+    a, b = with_probe.plan(scenarios), without.plan(scenarios)
+    assert (a.status == a.PLANNED).sum() >= 10 and (a.status == a.NO_PLAN).sum() >= 10
+    for field in ("status", "found", "depth", "duration", "actions"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+    # Each answer's nodes are those of its last search, a subset of the one search without the probe; what the probe
+    # left truncated was searched again within its plan's length, with fewer.
+    assert (a.nodes_generated <= b.nodes_generated).all() and (a.nodes_generated < b.nodes_generated).any()
+    for i in range(0, BATCH, 16):  # a single plan (no probe) is the batch's
+        one = with_probe.plan(scenarios[i])
+        assert (one.status, one.actions, one.duration) == (a[i].status, a[i].actions, a[i].duration), i
+    with pytest.raises(ValueError, match=r"probe: must be an integer in \[1, 65536\] \(got 0\)"):
+        PlannerConfig(probe=0)
 
 
 def test_obstacles_are_avoided_and_checked_against_the_reference():

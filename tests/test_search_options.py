@@ -131,16 +131,17 @@ def test_warm_up_compiles_every_pass():
     fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, actions=(
         "straight", "turn_left", "kick")))
     compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()},
-                        **{("single", c): f._cache_size() for c, f in fresh._singles.items()}}
+                        **{("single", c): f._cache_size() for c, f in fresh._singles.items()},
+                        "probe": fresh._probing._cache_size()}
     for size in (1, 4):
         fresh.warm_up(size)
         sizes = compiled()
         scenarios = near_ball_scenarios(71, size)
         fresh.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
         assert compiled() == sizes, size
-    # Batches of 4 take the shared pass (8 slots each) and maybe the wide one (room for 64, whichever capacity); a
-    # single scenario a program for each capacity.
-    every = {8: 1, 64: 1, ("single", 64): 1, ("single", 256): 1}
+    # Batches of 4 take the probe (16 nodes each), the shared pass (8 slots each) and maybe the wide one (room for
+    # 64, whichever capacity); a single scenario a program for each capacity but the probe's.
+    every = {8: 1, 64: 1, ("single", 64): 1, ("single", 256): 1, "probe": 1}
     assert compiled() == every
     # A second planner of the configuration compiles nothing, whatever its effect table's numbers (the nao table's
     # marginal means: a table without sequels, its kicks along the heading, as the analytic one's).

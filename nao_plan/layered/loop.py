@@ -93,7 +93,8 @@ def expand_and_select(model, options: SearchOptions, problems: Problem, layer: L
     batch = problems.robot.shape[0]
     expanding = layer.valid & jnp.append(searching, False)[jnp.where(layer.valid, layer.scenario, batch)]
     expansion = expand(model, options, problems, layer, expanding, d, inputs)
-    return select(options, layer, expanding, expansion, problems.target, depth=depth, capacity=capacity, pool=pool)
+    return select(options, layer, expanding, expansion, problems.target, problems.limit, depth=depth,
+                  capacity=capacity, pool=pool)
 
 
 def advance(carry: Carry, selection: Selection, depth: int) -> Carry:
@@ -133,8 +134,8 @@ def _read_plan(tree: Tree, found, depth_found, goal_slot, max_depth: int):
     return acts, rows
 
 
-def result(carry: Carry, depth: int) -> SearchResult:
-    """The answers of the loop's final state, each plan read back through its tree."""
+def result(carry: Carry, depth: int, limit=None) -> SearchResult:
+    """The answers of the loop's final state, each plan read back through its tree; `limit`: `Problem.limit`."""
     result_depth = jnp.where(carry.found, carry.found_at, carry.deepest)
     acts, rows = jax.vmap(functools.partial(_read_plan, max_depth=depth), in_axes=(None, 0, 0, 0))(
         carry.tree, carry.found, result_depth, carry.goal_slot)
@@ -147,7 +148,7 @@ def result(carry: Carry, depth: int) -> SearchResult:
         # equals (the ball nearer the target) is then among those kept.
         shortest = (drop.priority > result_depth) | (
             (drop.priority == result_depth) & (drop.seconds >= seconds - TIE_SECONDS / 2))
-        return jnp.where(carry.found, shortest, drop.priority > depth)
+        return jnp.where(carry.found, shortest, drop.priority > (depth if limit is None else limit))
 
     return SearchResult(tree=carry.tree, found=carry.found, exact=proven(dropped),
                         pool_exact=proven(carry.pool_dropped),
@@ -200,4 +201,4 @@ def search(model, problems: Problem, *, depth: int, capacity: int | jax.Array, p
 
     final = jax.lax.while_loop(lambda c: (c.d < depth) & c.searching.any(), step,
                                root(problems, options, depth=depth, capacity=capacity, pool=pool))
-    return result(final, depth)
+    return result(final, depth, problems.limit)

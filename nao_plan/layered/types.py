@@ -64,6 +64,9 @@ class Problem:
     # [B] int32: the action the robot is doing as the plan starts, whose sequel the first action is (a model with
     # `Sequels`); NO_ACTION: standing.  None: standing, every scenario.
     previous: jax.Array | None = None
+    # [B] int32: the most actions a plan of each scenario may have, at most the search's depth (a plan of that length
+    # is known, say: no node whose bound admits only longer ones is kept).  None: the depth, every scenario.
+    limit: jax.Array | None = None
 
 
 class Layer(NamedTuple):
