@@ -43,6 +43,7 @@ ROOM_SHARE = 1 / 4
 # devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
 # 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
 CPU_CHUNK, ACCELERATOR_CHUNK = 1024, 1 << 16
+CPU_PROBE = 16  # `PlannerConfig.probe`'s default on a CPU
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
@@ -60,12 +61,14 @@ MAPS_PER_SEARCH = 1_500
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
-    # Every scenario is first searched keeping this many nodes a layer (those of the smallest bounds: a beam), and only
-    # what that leaves truncated is searched with `capacity`, no plan longer than the one the beam found: its proven
-    # answers are final (half of the paper set's random scenarios, most of them `no_plan`), and the length of its
-    # plan keeps every node whose bound admits only longer plans out of the searches after it (half the nodes of
-    # the paper set's).  None, or a probe at or above the capacity: no such first search.
-    probe: int | None = 16
+    # Every scenario of a batch is first searched keeping this many nodes a layer (those of the smallest bounds: a
+    # beam), and only what that leaves truncated is searched with `capacity`, no plan longer than the one the beam
+    # found: its proven answers are final (half of the paper set's random scenarios, most of them `no_plan`), and the
+    # length of its plan keeps every node whose bound admits only longer plans out of the searches after it (a third
+    # of the paper set's nodes).  None: `CPU_PROBE` on a CPU, where a search's time follows its nodes (a batch of
+    # 10 000 1.2-1.4x faster), and none on an accelerator, where it follows the calls' slots (an H100 13 % slower
+    # with it, 2026-12-22); 0, or a probe at or above the capacity: none.
+    probe: int | None = None
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
     # whole capacity, so a proven answer's length and time are those of `capacity` alone; where the capacity alone
@@ -116,7 +119,7 @@ class PlannerConfig:
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         if self.probe is not None:
-            integer("probe", 1, MAX_CAPACITY)
+            integer("probe", 0, MAX_CAPACITY)
         if self.chunk is not None:
             integer("chunk", 1, 1 << 20)
         if self.pool is not None:
@@ -337,12 +340,13 @@ class Planner:
         # capacity (the least the passes after it give a scenario).
         self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
             config.capacity,)
-        probe = config.probe if config.probe is not None and config.probe < config.capacity else None
-        # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
-        self.capacities = (probe,) * (probe is not None) + widening(config.capacity, config.widen_to)
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
+        probe = config.probe if config.probe is not None else CPU_PROBE if self.devices[0].platform == "cpu" else 0
+        probe = probe if 0 < probe < config.capacity else None
+        # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
+        self.capacities = (probe,) * (probe is not None) + widening(config.capacity, config.widen_to)
         # A batch's call runs one chunk on each device (the searches of different chunks share nothing, so each
         # device searches its own in its own pool): a single compiled program for all of them.
         mesh = Mesh(np.array(self.devices), ("chunk",))
@@ -414,7 +418,8 @@ class Planner:
             return tuple(Pass(True, c, 1, 1, c) for c in self.capacities if c >= capacity)
         size = self.chunk_size(batch_size)
         room, slots = self.chunk_size(batch_size, second=True), self._room_slots
-        # The probe's pool holds its whole capacity: it cuts nothing.
+        # The probe's pool holds its whole capacity: it cuts nothing.  Its calls take the first pass's scenarios
+        # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).
         probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity)
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
         again = [Pass(False, slots, room, min(room, room * slots // c), c, pool_cuts=c == capacity)

@@ -186,14 +186,15 @@ def test_a_truncated_answer_is_searched_again_wider_until_proven():
         assert (one.status, one.actions, one.duration) == (plans[i].status, plans[i].actions, plans[i].duration), i
     with pytest.raises(ValueError, match=r"widen_to: must be an integer in \[1, 65536\] \(got 0\)"):
         PlannerConfig(widen_to=0)
-    assert exact_planner(capacity=64, widen_to=32, probe=None).capacities == (64,)  # not widened
+    assert exact_planner(capacity=64, widen_to=32, probe=0).capacities == (64,)  # not widened
 
 
 def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
-    """`probe`: every scenario of a batch is first searched keeping 16 nodes a layer; its plans' lengths limit the
-    searches after it.  The answers are those of the planner without it (the tie-break too), with fewer nodes."""
+    """`probe`: every scenario of a batch is first searched keeping 16 nodes a layer (the default on a CPU); its
+    plans' lengths limit the searches after it.  The answers are those of the planner without it (the tie-break
+    too), with fewer nodes."""
     scenarios = near_ball_scenarios(57, BATCH)
-    with_probe, without = exact_planner(capacity=256), exact_planner(capacity=256, probe=None)
+    with_probe, without = exact_planner(capacity=256), exact_planner(capacity=256, probe=0)
     assert with_probe.capacities[0] == 16 and without.capacities[0] == 256
     assert [p.probe for p in with_probe.passes(BATCH)][:2] == [True, False]
     assert not any(p.probe for p in with_probe.passes(1))  # one plan: no second call
@@ -207,8 +208,8 @@ def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
     for i in range(0, BATCH, 16):  # a single plan (no probe) is the batch's
         one = with_probe.plan(scenarios[i])
         assert (one.status, one.actions, one.duration) == (a[i].status, a[i].actions, a[i].duration), i
-    with pytest.raises(ValueError, match=r"probe: must be an integer in \[1, 65536\] \(got 0\)"):
-        PlannerConfig(probe=0)
+    with pytest.raises(ValueError, match=r"probe: must be an integer in \[0, 65536\] \(got -1\)"):
+        PlannerConfig(probe=-1)
 
 
 def test_obstacles_are_avoided_and_checked_against_the_reference():
