@@ -473,9 +473,8 @@ def run(config: SweepConfig, out, progress=None, process_index: int = 0, process
         phases["calibrate"] += time.perf_counter() - clock
         clock = time.perf_counter()
         planner = make_planner(config, variant, effects)
-        if config.model == "table":  # compile both passes for each size of chunk, outside the timing
-            for size in sorted({chunk_rows(config, i) for i in todo}):
-                planner.warm_up(size)
+        if config.model == "table":  # compile every pass for each size of chunk, outside the timing
+            planner.warm_up(*sorted({chunk_rows(config, i) for i in todo}))
         phases["compile"] += time.perf_counter() - clock
         folder = out / "chunks" / variant.name
         folder.mkdir(parents=True, exist_ok=True)
