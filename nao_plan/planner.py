@@ -427,8 +427,11 @@ class Planner:
         size = self.chunk_size(batch_size)
         room, slots = self.chunk_size(batch_size, second=True), self._room_slots
         # The probe's pool holds its whole capacity: it cuts nothing.  Its calls take the first pass's scenarios
-        # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).
-        probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity)
+        # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).  What it
+        # saves is the first pass's calls: none where the batch takes one call (0.92-0.96x at 1 000 and 2 000 on
+        # this CPU, 1.22x at 10 000).
+        calls = -(-batch_size // (size * len(self.devices)))
+        probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity and calls > 1)
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
         again = [Pass(False, slots, room, min(room, room * slots // c), c, pool_cuts=c == capacity)
                  for c in self.capacities if c >= capacity]

@@ -194,10 +194,11 @@ def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
     plans' lengths limit the searches after it.  The answers are those of the planner without it (the tie-break
     too), with fewer nodes."""
     scenarios = near_ball_scenarios(57, BATCH)
-    with_probe, without = exact_planner(capacity=256), exact_planner(capacity=256, probe=0)
+    with_probe, without = exact_planner(capacity=256, chunk=16), exact_planner(capacity=256, chunk=16, probe=0)
     assert with_probe.capacities[0] == 16 and without.capacities[0] == 256
     assert [p.probe for p in with_probe.passes(BATCH)][:2] == [True, False]
-    assert not any(p.probe for p in with_probe.passes(1))  # one plan: no second call
+    # One plan, or a batch of one call: the probe would only add a call.
+    assert not any(p.probe for p in with_probe.passes(1)) and not any(p.probe for p in with_probe.passes(16))
     a, b = with_probe.plan(scenarios), without.plan(scenarios)
     assert (a.status == a.PLANNED).sum() >= 10 and (a.status == a.NO_PLAN).sum() >= 10
     for field in ("status", "found", "depth", "duration", "actions"):

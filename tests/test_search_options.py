@@ -128,18 +128,18 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     # A configuration of its own, three actions (it compiles faster).
-    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, actions=(
+    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, chunk=4, actions=(
         "straight", "turn_left", "kick")))
     compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()},
                         **{("single", c): f._cache_size() for c, f in fresh._singles.items()},
                         "probe": fresh._probing._cache_size()}
-    for size in (1, 4):
+    for size in (1, 8):  # 8: two calls of 4, the probe's first
         fresh.warm_up(size)
         sizes = compiled()
         scenarios = near_ball_scenarios(71, size)
         fresh.plan(scenarios[0] if size == 1 else scenarios)  # whichever passes it takes, nothing new compiles
         assert compiled() == sizes, size
-    # Batches of 4 take the probe (16 nodes each), the shared pass (8 slots each) and maybe the wide one (room for
+    # Batches of 8 take the probe (16 nodes each), the shared pass (8 slots each) and maybe the wide one (room for
     # 64, whichever capacity); a single scenario a program for each capacity but the probe's.
     every = {8: 1, 64: 1, ("single", 64): 1, ("single", 256): 1, "probe": 1}
     assert compiled() == every
