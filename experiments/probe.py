@@ -34,7 +34,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--reps", type=int, default=3, help="timings of each batch per planner")
     ap.add_argument("--actions", default="paper", choices=tuple(nao_plan.ACTION_SETS))
-    ap.add_argument("--probe", type=int, default=nao_plan.planner.CPU_PROBE, help="the probe's nodes a layer")
+    ap.add_argument("--probe", type=int, default=16, help="the probe's nodes a layer")
     ap.add_argument("--effects", default="nao", choices=nao_plan.effects.TABLES)
     args = ap.parse_args()
     nao_plan.use_cpu_cores()  # a CPU's batch on every core (on an accelerator only the host's CPU devices)

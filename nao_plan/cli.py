@@ -16,8 +16,7 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import CURVE_RADII, DEFAULT_TABLE, EffectModel, table_or_file
-from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, CPU_PROBE, WIDENING, Plan, Planner, PlannerConfig, \
-    use_cpu_cores
+from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, WIDENING, Plan, Planner, PlannerConfig, use_cpu_cores
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -94,8 +93,8 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
     p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
                    f"default {PlannerConfig.pool})")
     p.add_argument("--probe", type=int, help="search every scenario of a batch first keeping this many nodes a "
-                   f"layer, its plans' lengths bounding the searches after it; 0: no such search (table model; "
-                   f"default {CPU_PROBE} on a CPU, none on an accelerator)")
+                   "layer, its plans' lengths bounding the searches after it (table model; default 0: none; 16 for "
+                   "repeated large batches on a CPU)")
     p.add_argument("--widen-to", type=_widen_to, help=f"search a truncated answer again with {WIDENING}x the capacity, "
                    f"up to this many nodes a layer, until it is proven; 'none': never (table model; default "
                    f"{PlannerConfig.widen_to})")

@@ -44,7 +44,6 @@ ROOM_SHARE = 1 / 4
 # devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
 # 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
 CPU_CHUNK, ACCELERATOR_CHUNK = 1024, 1 << 16
-CPU_PROBE = 16  # `PlannerConfig.probe`'s default on a CPU
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
@@ -62,14 +61,15 @@ MAPS_PER_SEARCH = 1_500
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
-    # Every scenario of a batch is first searched keeping this many nodes a layer (those of the smallest bounds: a
-    # beam), and only what that leaves truncated is searched with `capacity`, no plan longer than the one the beam
-    # found: its proven answers are final (half of the paper set's random scenarios, most of them `no_plan`), and the
-    # length of its plan keeps every node whose bound admits only longer plans out of the searches after it (a third
-    # of the paper set's nodes).  None: `CPU_PROBE` on a CPU, where a search's time follows its nodes (a batch of
-    # 10 000 1.2-1.4x faster), and none on an accelerator, where it follows the calls' slots (an H100 13 % slower
-    # with it, 2026-12-22); 0, or a probe at or above the capacity: none.
-    probe: int | None = None
+    # Every scenario of a batch of more than one call is first searched keeping this many nodes a layer (those of the
+    # smallest bounds: a beam), and only what that leaves truncated is searched with `capacity`, no plan longer than
+    # the one the beam found: its proven answers are final (half of the paper set's random scenarios, most of them
+    # `no_plan`), and the length of its plan keeps every node whose bound admits only longer plans out of the
+    # searches after it (a third of the paper set's nodes).  0, or a probe at or above the capacity: none, the
+    # default.  16 makes a CPU's batch of 10 000 1.22x faster, for one more program to compile (12 s on this CPU, so
+    # a one-off sweep of 100 000 took 89 s against 75), and an H100's batches 0.83-0.94x (2026-12-22,
+    # `experiments/probe.py`): for repeated large batches on a CPU.
+    probe: int = 0
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
     # whole capacity, so a proven answer's length and time are those of `capacity` alone; where the capacity alone
@@ -119,8 +119,7 @@ class PlannerConfig:
                 raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
-        if self.probe is not None:
-            integer("probe", 0, MAX_CAPACITY)
+        integer("probe", 0, MAX_CAPACITY)
         if self.chunk is not None:
             integer("chunk", 1, 1 << 20)
         if self.pool is not None:
@@ -344,8 +343,7 @@ class Planner:
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
-        probe = config.probe if config.probe is not None else CPU_PROBE if self.devices[0].platform == "cpu" else 0
-        probe = probe if 0 < probe < config.capacity else None
+        probe = config.probe if 0 < config.probe < config.capacity else None
         # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
         self.capacities = (probe,) * (probe is not None) + widening(config.capacity, config.widen_to)
         # A batch's call runs one chunk on each device (the searches of different chunks share nothing, so each
@@ -374,8 +372,10 @@ class Planner:
     def warm_up(self, *batch_sizes: int) -> None:
         """Compile every pass for batches of each of `batch_sizes` (none given: a single plan), so that no later call
         of those sizes stops to compile (the wider passes otherwise compile the first time a scenario needs them).
-        The programs compile side by side, each in a thread of its own (XLA's compiler lets go of Python): two
-        passes' on an H100's host in 15.3 s against 20.5 s one after the other (2026-12-22)."""
+        On an accelerator the programs compile side by side, each in a thread of its own (XLA's compiler lets go of
+        Python): two passes' on an H100's host in 15.3 s against 20.5 s one after the other; on this project's
+        2-core CPU, where XLA's compiles already share the cores, one after the other (threads: 38.7 s against
+        35.9 s, 2026-12-22)."""
         for size in batch_sizes:
             if not (isinstance(size, (int, np.integer)) and not isinstance(size, bool) and size >= 1):
                 raise ValueError(f"batch_size: must be an integer >= 1 (got {size!r})")
@@ -386,7 +386,8 @@ class Planner:
             steps |= {(p.probe, p.single, p.slots, p.scenarios): p for p in self.passes(size)}
         run = lambda step: jax.block_until_ready(self._program(step)(*self._arguments(
             probe.pad_to(self._devices(step) * step.scenarios), NO_PREVIOUS, step)))
-        with concurrent.futures.ThreadPoolExecutor(len(steps)) as threads:
+        side_by_side = self.devices[0].platform != "cpu"
+        with concurrent.futures.ThreadPoolExecutor(len(steps) if side_by_side else 1) as threads:
             list(threads.map(run, steps.values()))  # raises what a compile raised
 
     def check(self, scenarios) -> ScenarioBatch:

@@ -128,8 +128,8 @@ def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
 
 def test_warm_up_compiles_every_pass():
     # A configuration of its own, three actions (it compiles faster).
-    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, chunk=4, actions=(
-        "straight", "turn_left", "kick")))
+    fresh = nao_plan.Planner("analytic", PlannerConfig(depth=4, pool=8, capacity=64, widen_to=256, chunk=4, probe=16,
+                                                       actions=("straight", "turn_left", "kick")))
     compiled = lambda: {**{c: f._cache_size() for c, f in fresh._batched.items()},
                         **{("single", c): f._cache_size() for c, f in fresh._singles.items()},
                         "probe": fresh._probing._cache_size()}
