@@ -66,8 +66,8 @@ class PlannerConfig:
     # the one the beam found: its proven answers are final (half of the paper set's random scenarios, most of them
     # `no_plan`), and the length of its plan keeps every node whose bound admits only longer plans out of the
     # searches after it (a third of the paper set's nodes).  0, or a probe at or above the capacity: none, the
-    # default.  16 makes a CPU's batch of 10 000 1.22x faster, for one more program to compile (12 s on this CPU, so
-    # a one-off sweep of 100 000 took 89 s against 75), and an H100's batches 0.83-0.94x (2026-12-22,
+    # default.  16 makes a CPU's batch of 10 000 1.22x faster, for one more program to compile (a one-off sweep of
+    # 100 000 on this CPU then took 89 s against 75), and an H100's batches 0.83-0.94x (2026-12-22,
     # `experiments/probe.py`): for repeated large batches on a CPU.
     probe: int = 0
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
