@@ -48,6 +48,7 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
     robot = np.concatenate([rng.uniform(-2.5, 2.5, (n, 2)), rng.uniform(-np.pi, np.pi, (n, 1))], 1)
     effects = chosen.effects
     to_row = np.asarray(cost.row_of_action)
+    unit = float(cost.seconds_unit)
     rows = {r: _lookup(cost, robot, ball, target, r) for r in range(cost.steps.shape[0])}
     side = np.asarray(side_of(*(jnp.asarray(v, jnp.float32) for v in (
         robot[:, 0], robot[:, 1], np.cos(robot[:, 2]), np.sin(robot[:, 2]), ball[:, 0], ball[:, 1], target[:, 0],
@@ -67,7 +68,8 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
             if chosen.options.turn_towards:
                 on_grid &= np.asarray(turns_towards(sides[a], side))
             assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), (effects.names[a], row)
-            assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + 1e-5), (
+            # Within one unit of the stored seconds: each is its iterate rounded down to it (`cost_to_go.pack`).
+            assert np.all(seconds[on_grid] <= next_seconds[on_grid] + effects.duration[a] + unit + 1e-5), (
                 effects.names[a], row)
             checked += on_grid.sum()
     assert checked > n

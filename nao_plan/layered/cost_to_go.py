@@ -57,22 +57,53 @@ class Grid:
 
 
 @functools.partial(jax.tree_util.register_dataclass,
-                   data_fields=("steps", "seconds", "kick_seconds", "row_of_action"), meta_fields=("extent", "tolerances"))
+                   data_fields=("words", "seconds_unit", "kick_seconds", "row_of_action"),
+                   meta_fields=("extent", "tolerances"))
 @dataclasses.dataclass(frozen=True)
 class CostToGo:
     """The tables: lower bounds on the walking primitives and their time before the kick, per cell, for a kick zone
-    and heading tolerance (static: a search with other tolerances must not use it)."""
+    and heading tolerance (static: a search with other tolerances must not use it).
 
-    steps: jax.Array  # [R, H, X, X] int8: R rows, H heading bins from -pi, X cells from -extent (u, then v)
-    # [R, H, X, X] float32: a lower bound on the walking time to a kick pose plus the kick's beyond the shortest
-    # (with sequels a kick's approach depends on the walk before it; the lookup adds `kick_seconds`)
-    seconds: jax.Array
+    Both bounds of a cell share one word, so that a lookup reads memory once: the tables outgrow a CPU's cache (the
+    paper set's 11 rows took 54 MB as an int8 and a float32 table), and a second gather missed it again (a full
+    layer's expansion 1.3x slower, 2026-12-23, this project's 2-core CPU)."""
+
+    # [R, H, X, X] uint32: R rows, H heading bins from -pi, X cells from -extent (u, then v); in the high half the
+    # walking primitives, in the low half the seconds in `seconds_unit`s rounded down (`pack`)
+    words: jax.Array
+    seconds_unit: jax.Array  # [] s, a power of two
     kick_seconds: jax.Array  # [] the shortest kick
     # [A] int32: the row of a node that an action led to (with sequels, the action's own; a kick's and standing's
     # the last row); without sequels one row, 0
     row_of_action: jax.Array
     extent: float  # m
     tolerances: Tolerances
+
+    @property
+    def steps(self) -> jax.Array:
+        """[R, H, X, X] int32: the walking primitives still needed."""
+        return (self.words >> _HALF).astype(jnp.int32)
+
+    @property
+    def seconds(self) -> jax.Array:
+        """[R, H, X, X] float32: a lower bound on the walking time to a kick pose plus the kick's beyond the shortest
+        (with sequels a kick's approach depends on the walk before it; the lookup adds `kick_seconds`)."""
+        return (self.words & _LOW).astype(jnp.float32) * self.seconds_unit
+
+
+_HALF, _LOW = 16, (1 << 16) - 1
+
+
+def pack(steps: np.ndarray, seconds: np.ndarray) -> tuple[np.ndarray, float]:
+    """The words of `CostToGo` for tables of `steps` (0 ... 2**16 - 1) and `seconds` (>= 0, inf where no kick pose
+    is reached), and their seconds' unit: the least power of two in which the largest finite seconds take a code
+    below the top one.  A code is its seconds rounded down (a lower bound still: no more than one unit, 0.24 ms
+    for the paper set, below); the top code stands for any seconds from its own on, inf among them."""
+    finite = seconds[np.isfinite(seconds)]
+    top = float(finite.max()) if finite.size else 0.0
+    unit = 2.0 ** math.ceil(math.log2(max(top, 1e-3) / (_LOW - 1)))
+    codes = np.where(np.isfinite(seconds), np.minimum(np.floor(seconds / unit), _LOW), _LOW).astype(np.uint32)
+    return (np.asarray(steps, np.uint32) << _HALF) | codes, unit
 
 
 def _widen(values, window: int, width: int):
@@ -219,7 +250,8 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
         {"xla_backend_optimization_level": 3})(pairs, goal, allowed, kick_extra)
     steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
-    return CostToGo(steps=jnp.asarray(steps.astype(np.int8)), seconds=jnp.asarray(np.maximum(seconds - _EPS, 0)),
+    words, unit = pack(steps, np.maximum(seconds - _EPS, 0))
+    return CostToGo(words=jnp.asarray(words), seconds_unit=jnp.float32(unit),
                     kick_seconds=jnp.float32(kicks.min() - _EPS), row_of_action=jnp.zeros(0, jnp.int32),
                     extent=float(grid.extent), tolerances=tolerances)
 
@@ -270,7 +302,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
     if path is not None and path.exists():
         try:
             with np.load(path) as saved:
-                return CostToGo(steps=jnp.asarray(saved["steps"]), seconds=jnp.asarray(saved["seconds"]),
+                return CostToGo(words=jnp.asarray(saved["words"]), seconds_unit=jnp.float32(saved["seconds_unit"]),
                                 kick_seconds=jnp.float32(saved["kick_seconds"]), row_of_action=jnp.zeros(0, jnp.int32),
                                 extent=float(grid.extent), tolerances=tolerances)
         except (OSError, KeyError, ValueError):
@@ -281,7 +313,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
             folder.mkdir(parents=True, exist_ok=True)
             # Written aside and renamed: processes building the same table at once never read half a file.
             with tempfile.NamedTemporaryFile(dir=folder, suffix=".npz", delete=False) as f:
-                np.savez(f, steps=np.asarray(table.steps), seconds=np.asarray(table.seconds),
+                np.savez(f, words=np.asarray(table.words), seconds_unit=np.asarray(table.seconds_unit),
                          kick_seconds=np.asarray(table.kick_seconds))
             os.replace(f.name, path)
         except OSError:
@@ -294,7 +326,7 @@ def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy, row=None):
     from the ball to the target, the node in `row` (`CostToGo.row_of_action` of the action that led to it; None:
     the last row, standing): the actions (int32) and the seconds (float32) still needed, kick included; the kick
     alone off the grid."""
-    rows, nh, n = table.steps.shape[0], table.steps.shape[1], table.steps.shape[2]
+    rows, nh, n = table.words.shape[0], table.words.shape[1], table.words.shape[2]
     row = rows - 1 if row is None else row
     dx, dy = x - bx, y - by
     u, v = dx * ux + dy * uy, -dx * uy + dy * ux
@@ -305,6 +337,7 @@ def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy, row=None):
     k = jnp.floor((phi + jnp.pi) * (nh / (2 * jnp.pi))).astype(jnp.int32)
     inside = (i >= 0) & (i < n) & (j >= 0) & (j < n)
     flat = ((row * nh + jnp.clip(k, 0, nh - 1)) * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)
-    steps = jnp.where(inside, table.steps.reshape(-1)[flat].astype(jnp.int32), 0)
-    seconds = jnp.where(inside, table.seconds.reshape(-1)[flat], 0.0)
+    word = table.words.reshape(-1)[flat]
+    steps = jnp.where(inside, (word >> _HALF).astype(jnp.int32), 0)
+    seconds = jnp.where(inside, (word & _LOW).astype(jnp.float32) * table.seconds_unit, 0.0)
     return steps + 1, seconds + table.kick_seconds
