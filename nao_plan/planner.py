@@ -524,27 +524,29 @@ class Planner:
         def finish():
             part, real, result = running.popleft()
             out, pool_cut = fn.read(result) if step.single else jax.device_get(result)
-            arrays = {k: np.asarray(v)[real] for k, v in out.items()}
+            arrays = {k: np.asarray(v) if real is None else np.asarray(v)[real] for k, v in out.items()}
             plans = PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
                               feet=np.zeros(arrays["actions"].shape, np.int8), **arrays)
             parts.append(plans)
-            cut.append(np.asarray(pool_cut)[real])
+            cut.append(np.asarray(pool_cut) if real is None else np.asarray(pool_cut)[real])
             if progress is not None:
                 progress(int((~cut[-1] & ((plans.status != PlanBatch.TRUNCATED) | last)).sum()))
 
         for start in range(0, len(batch), per_call):
             part = batch.slice(start, start + per_call)
-            # Device d's scenarios of the call: the part's rows d * rows ... (d + 1) * rows - 1, then padding (the
-            # index len(part): a scenario solved at the start).
-            index = np.arange(devices)[:, None] * step.rows + np.arange(step.scenarios)[None, :]
-            index = np.where((np.arange(step.scenarios)[None, :] < step.rows) & (index < len(part)), index,
-                             len(part)).reshape(-1)
-            # A call of the part's own rows in order (one plan, say) takes the part itself: no padding, no copy.
-            whole = index.size == len(part) and np.array_equal(index, np.arange(len(part)))
-            call = part if whole else part.pad_to(len(part) + 1).take(index)
-            call_limit = np.append(limit[start:start + per_call], self.config.depth)[index]
-            running.append((part, np.flatnonzero(index < len(part)),
-                            fn(*self._arguments(call, previous, step, call_limit))))
+            if step.rows == step.scenarios and len(part) == per_call:
+                # A call of the part's own rows in order (one plan, say) takes the part itself: no padding, no copy.
+                running.append((part, None, fn(*self._arguments(part, previous, step, limit[start:start + per_call]))))
+            else:
+                # Device d's scenarios of the call: the part's rows d * rows ... (d + 1) * rows - 1, then padding
+                # (the index len(part): a scenario solved at the start).
+                index = np.arange(devices)[:, None] * step.rows + np.arange(step.scenarios)[None, :]
+                index = np.where((np.arange(step.scenarios)[None, :] < step.rows) & (index < len(part)), index,
+                                 len(part)).reshape(-1)
+                call = part.pad_to(len(part) + 1).take(index)
+                call_limit = np.append(limit[start:start + per_call], self.config.depth)[index]
+                running.append((part, np.flatnonzero(index < len(part)),
+                                fn(*self._arguments(call, previous, step, call_limit))))
             if len(running) > 1:
                 finish()
         while running:
@@ -688,7 +690,7 @@ class _PackedProgram:
 
     def __call__(self, *args) -> _PackedAnswers:
         buffer = self._packed(*args)
-        shapes = tuple(np.shape(leaf) for leaf in jax.tree.leaves(args))
+        shapes = tuple(leaf.shape for leaf in jax.tree.leaves(args))  # not np.shape: 1.3 us a leaf
         if shapes not in self._layouts:  # from the trace the call made (cached: no second trace)
             self._layouts[shapes] = self._run.trace(*args).out_info
         return _PackedAnswers(buffer, self._layouts[shapes])
@@ -696,7 +698,8 @@ class _PackedProgram:
     @staticmethod
     def read(answers: _PackedAnswers):
         """The outputs of the call, as numpy arrays."""
-        return _unpacked(np.asarray(jax.device_get(answers.buffer)), answers.layout)
+        # np.asarray: `jax.device_get` costs a CPU's plan about 45 us more for the one array (2026-12-23).
+        return _unpacked(np.asarray(answers.buffer), answers.layout)
 
     def _cache_size(self) -> int:
         return self._packed._cache_size()

@@ -200,23 +200,31 @@ def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_rad
         raise ValueError("scenarios: the batch is empty; give at least one scenario")
     where = (lambda i: f"scenario {i}: ") if len(batch) > 1 else (lambda i: "")
     hx, hy = field.half_extent
-    for name in ("robot", "ball", "target"):
-        v = getattr(batch, name)
-        bad = ~np.all(np.isfinite(v), axis=1)
-        if bad.any():
-            i = _first_bad(bad)
-            raise ValueError(f"{where(i)}{name}: must be finite numbers (got {v[i].tolist()})")
-        off = (np.abs(v[:, 0]) > hx) | (np.abs(v[:, 1]) > hy)
-        if off.any():
-            i = _first_bad(off)
-            raise ValueError(f"{where(i)}{name}: must lie on the field, |x| <= {hx:g} m and |y| <= {hy:g} m "
-                             f"(got x={v[i, 0]:g}, y={v[i, 1]:g})")
-    on_robot = np.hypot(*(batch.ball - batch.robot[:, :2]).T) < BALL_ON_ROBOT
+    # The robot's, the ball's and the target's numbers side by side, each check one operation over all of them
+    # (a plan of one scenario pays per numpy call): [B, 7] x, y, heading; x, y; x, y.
+    values = np.concatenate([batch.robot, batch.ball, batch.target], 1)
+    finite = np.isfinite(values)
+    xy = values[:, [0, 1, 3, 4, 5, 6]]
+    with np.errstate(invalid="ignore"):  # NaN is reported as not finite, before any range
+        off = (np.abs(xy[:, 0::2]) > hx) | (np.abs(xy[:, 1::2]) > hy)  # [B, 3]
+    if not finite.all() or off.any():
+        for k, (name, columns) in enumerate((("robot", slice(0, 3)), ("ball", slice(3, 5)), ("target", slice(5, 7)))):
+            v = values[:, columns]
+            bad = ~np.all(finite[:, columns], axis=1)
+            if bad.any():
+                i = _first_bad(bad)
+                raise ValueError(f"{where(i)}{name}: must be finite numbers (got {v[i].tolist()})")
+            if off[:, k].any():
+                i = _first_bad(off[:, k])
+                raise ValueError(f"{where(i)}{name}: must lie on the field, |x| <= {hx:g} m and |y| <= {hy:g} m "
+                                 f"(got x={v[i, 0]:g}, y={v[i, 1]:g})")
+    to_ball, to_target = xy[:, 2:4] - xy[:, 0:2], xy[:, 4:6] - xy[:, 2:4]
+    on_robot = np.hypot(to_ball[:, 0], to_ball[:, 1]) < BALL_ON_ROBOT
     if on_robot.any():
         i = _first_bad(on_robot)
         raise ValueError(f"{where(i)}ball: must lie outside the robot, more than {BALL_ON_ROBOT:g} m from its centre "
                          f"(got {math.dist(batch.ball[i], batch.robot[i, :2]):.3g} m)")
-    gap = np.hypot(*(batch.target - batch.ball).T)
+    gap = np.hypot(to_target[:, 0], to_target[:, 1])
     near = gap <= target_radius
     if near.any():
         i = _first_bad(near)
