@@ -205,9 +205,8 @@ def validate(batch: ScenarioBatch, field: Field, target_radius: float, robot_rad
     values = np.concatenate([batch.robot, batch.ball, batch.target], 1)
     finite = np.isfinite(values)
     xy = values[:, [0, 1, 3, 4, 5, 6]]
-    with np.errstate(invalid="ignore"):  # NaN is reported as not finite, before any range
-        off = (np.abs(xy[:, 0::2]) > hx) | (np.abs(xy[:, 1::2]) > hy)  # [B, 3]
-    if not finite.all() or off.any():
+    off = (np.abs(xy[:, 0::2]) > hx) | (np.abs(xy[:, 1::2]) > hy)  # [B, 3]
+    if not finite.all() or off.any():  # each field's numbers reported not finite before off the field
         for k, (name, columns) in enumerate((("robot", slice(0, 3)), ("ball", slice(3, 5)), ("target", slice(5, 7)))):
             v = values[:, columns]
             bad = ~np.all(finite[:, columns], axis=1)

@@ -97,8 +97,8 @@ _HALF, _LOW = 16, (1 << 16) - 1
 def pack(steps: np.ndarray, seconds: np.ndarray) -> tuple[np.ndarray, float]:
     """The words of `CostToGo` for tables of `steps` (0 ... 2**16 - 1) and `seconds` (>= 0, inf where no kick pose
     is reached), and their seconds' unit: the least power of two in which the largest finite seconds take a code
-    below the top one.  A code is its seconds rounded down (a lower bound still: no more than one unit, 0.24 ms
-    for the paper set, below); the top code stands for any seconds from its own on, inf among them."""
+    below the top one.  A code is its seconds rounded down (a lower bound still, lower by less than one unit: 0.24
+    ms for the paper set); the top code stands for any seconds from its own on, inf among them."""
     finite = seconds[np.isfinite(seconds)]
     top = float(finite.max()) if finite.size else 0.0
     unit = 2.0 ** math.ceil(math.log2(max(top, 1e-3) / (_LOW - 1)))
