@@ -524,11 +524,12 @@ class Planner:
         def finish():
             part, real, result = running.popleft()
             out, pool_cut = fn.read(result) if step.single else jax.device_get(result)
-            arrays = {k: np.asarray(v) if real is None else np.asarray(v)[real] for k, v in out.items()}
+            of_part = lambda v: np.asarray(v) if real is None else np.asarray(v)[real]  # the part's rows (None: all)
+            arrays = {k: of_part(v) for k, v in out.items()}
             plans = PlanBatch(self.effects.names, start=part.robot, falls=np.zeros(len(part), np.int32),
                               feet=np.zeros(arrays["actions"].shape, np.int8), **arrays)
             parts.append(plans)
-            cut.append(np.asarray(pool_cut) if real is None else np.asarray(pool_cut)[real])
+            cut.append(of_part(pool_cut))
             if progress is not None:
                 progress(int((~cut[-1] & ((plans.status != PlanBatch.TRUNCATED) | last)).sum()))
 

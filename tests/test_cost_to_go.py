@@ -130,3 +130,18 @@ def test_the_two_way_reading_tightens_the_table_where_a_turn_would_turn_away():
     assert (np.asarray(two_way.steps) >= np.asarray(anywhere.steps)).all()
     assert (np.asarray(two_way.seconds) >= np.asarray(anywhere.seconds) - 1e-6).all()
     assert (np.asarray(two_way.steps) > np.asarray(anywhere.steps)).any()
+
+
+def test_packed_seconds_round_down_within_one_unit_and_keep_the_actions():
+    """`cost_to_go.pack`: each cell's seconds come back at most one unit lower, never higher (the bound stays a
+    lower bound), an unreachable cell's inf as the top code (still at most inf), and the actions exactly."""
+    rng = np.random.default_rng(3)
+    steps = rng.integers(0, 26, 1000)
+    seconds = np.concatenate([rng.uniform(0, 9.1, 999), [np.inf]])
+    words, unit = cost_to_go.pack(steps, seconds)
+    table = cost_to_go.CostToGo(words=jnp.asarray(words), seconds_unit=jnp.float32(unit), kick_seconds=jnp.float32(0),
+                                row_of_action=jnp.zeros(0, jnp.int32), extent=3.0, tolerances=None)
+    back = np.asarray(table.seconds, np.float64)
+    assert unit == 2.0 ** -12  # the least power of two that codes 9.1 s below the top code
+    assert np.all(back[:-1] <= seconds[:-1]) and np.all(seconds[:-1] - back[:-1] < unit)
+    assert back[-1] == 65535 * unit and np.array_equal(np.asarray(table.steps), steps)
