@@ -137,7 +137,8 @@ def main() -> None:
                 "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
     for name, change in variants.items() if args.pruning else ():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
-        p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=None, **change)).plan(part)
+        p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=None,
+                                                         pruning=nao_plan.Pruning(**change))).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),
                          "planned": int((p.status == p.PLANNED).sum()), "no_plan": int((p.status == p.NO_PLAN).sum()),

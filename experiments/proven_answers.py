@@ -1,5 +1,5 @@
 """How many answers the table planner proves, and what the tabulated bound (`nao_plan.layered.cost_to_go`) costs and
-saves: with and without it (`PlannerConfig.table_bound`), in the same run, for both action sets and both effect
+saves: with and without it (`Pruning.table_bound`), in the same run, for both action sets and both effect
 tables, at the default settings.
 
 For each case: the share of random scenarios proven (`planned` or `no_plan`, not `truncated`), the batch
@@ -49,7 +49,8 @@ def main() -> None:
     for actions in args.actions:
         for table, effects in tables.items():
             for table_bound in (False, True):
-                config = PlannerConfig(actions=actions, table_bound=table_bound, capacity=args.capacity)
+                config = PlannerConfig(actions=actions, pruning=nao_plan.Pruning(table_bound=table_bound),
+                                       capacity=args.capacity)
                 start = time.perf_counter()
                 planner = nao_plan.Planner(effects, config)
                 planner.warm_up(args.n)

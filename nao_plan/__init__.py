@@ -15,11 +15,11 @@ from nao_plan.propositions import Tolerances
 from nao_plan.reference import Reference
 from nao_plan.scenario import Field, Scenario, ScenarioBatch, random_scenarios
 from nao_plan.schema import ANY, PAPER, RELAXATIONS, RELAXED, ActionSchema, Schema
-from nao_plan.layered import SearchOptions, SearchResult, make_model, search
+from nao_plan.layered import Pruning, SearchOptions, SearchResult, make_model, search
 
 __all__ = [
     "ACTION_SETS", "ANY", "ActionSchema", "CompiledIDDFS", "EffectModel", "Field", "PAPER", "PRIMITIVES", "Plan", "PlanBatch",
-    "Planner", "PlannerConfig", "RELAXATIONS", "RELAXED", "Reference", "Scenario", "ScenarioBatch", "Schema",
+    "Planner", "PlannerConfig", "Pruning", "RELAXATIONS", "RELAXED", "Reference", "Scenario", "ScenarioBatch", "Schema",
     "SearchOptions", "SearchResult", "Step", "Tolerances", "action_set", "analytic_effects", "default_effects",
     "make_model", "named_table", "plan", "primitive", "random_scenarios", "search", "Sequels", "TABLES", "use_cpu_cores",
     "vary",

@@ -189,15 +189,16 @@ class CompiledIDDFS:
         """The `project` bound's constants: `make_bound`'s, and the table of `cost_to_go` where the options use it."""
         dual = np.ascontiguousarray(made.step_dual, np.float64)
         self._arrays["step_dual"] = dual
-        model.time_bound, model.cone_bound = int(options.time_bound), int(options.cone_bound)
-        model.graphplan_bound = int(options.graphplan_bound)
+        pruning = options.pruning
+        model.time_bound, model.cone_bound = int(pruning.time_bound), int(pruning.cone_bound)
+        model.graphplan_bound = int(pruning.graphplan_bound)
         model.vertices, model.step_dual = len(dual), _pointer(dual, _f64)
         model.can_move, model.can_turn = int(made.can_move), int(made.can_turn)
         model.cone_low, model.cone_high = (float(v) for v in made.travel_cone)
         for i, level in enumerate(np.asarray(made.goal_level)):
             model.goal_level[i] = int(level)
         kick_pre = dict(self.schema.row("kick").pre)
-        table = (of_table(self.effects, tolerances, turn_towards=bool(model.turn_towards)) if options.table_bound
+        table = (of_table(self.effects, tolerances, turn_towards=bool(model.turn_towards)) if pruning.table_bound
                  else None)
         # The table counts the walks up to a kick pose: a bound only if the kick needs the ball in the zone, aligned.
         if table is not None and kick_pre.get("HaBall") is True and kick_pre.get("BallDir") is True:

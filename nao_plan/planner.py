@@ -95,11 +95,7 @@ class PlannerConfig:
     schema: str | schema_lib.Schema = "relaxed"
     tolerances: Tolerances = Tolerances()
     field: Field = Field()
-    time_bound: bool = True
-    cone_bound: bool = True  # see `nao_plan.SearchOptions`
-    graphplan_bound: bool = True
-    table_bound: bool = True  # the tabulated cost-to-go (`nao_plan.layered.cost_to_go`); see `nao_plan.SearchOptions`
-    dedup_cell: tuple[float, float] | None = None  # see `nao_plan.SearchOptions`
+    pruning: layered.Pruning = layered.Pruning()  # the search's bounds and duplicate pruning (`nao_plan.Pruning`)
     # Scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device.  None:
     # `CPU_CHUNK` or `ACCELERATOR_CHUNK` by the devices' platform (a GPU's call costs its launches whatever its size, a CPU's grows with it),
     # halved until a call fits the device's memory.
@@ -111,12 +107,9 @@ class PlannerConfig:
             if not (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and lo <= v <= hi):
                 raise ValueError(f"{name}: must be an integer in [{lo}, {hi}] (got {v!r})")
 
-        for name, cls in (("tolerances", Tolerances), ("field", Field)):
+        for name, cls in (("tolerances", Tolerances), ("field", Field), ("pruning", layered.Pruning)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name}: must be a {cls.__name__} (got {type(getattr(self, name)).__name__})")
-        for name in ("time_bound", "cone_bound", "graphplan_bound", "table_bound"):
-            if not isinstance(getattr(self, name), (bool, np.bool_)):
-                raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
         integer("probe", 0, MAX_CAPACITY)
@@ -126,11 +119,6 @@ class PlannerConfig:
             integer("pool", 1, MAX_CAPACITY)
         if self.widen_to is not None:
             integer("widen_to", 1, MAX_CAPACITY)
-        if self.dedup_cell is not None:
-            cell = tuple(self.dedup_cell)
-            if len(cell) != 2 or not all(isinstance(c, (int, float)) and math.isfinite(c) and c > 0 for c in cell):
-                raise ValueError(f"dedup_cell: must be None or (metres > 0, radians > 0) (got {self.dedup_cell!r})")
-            object.__setattr__(self, "dedup_cell", (float(cell[0]), float(cell[1])))
         if self.actions is not None:
             names = action_set(self.actions)  # raises on an unknown action set
             if not isinstance(self.actions, str):
@@ -332,8 +320,8 @@ class Planner:
         self.schema = schema_lib.get(config.schema)
         self.options = search_options(config)
         # Raises on a schema without a row for one of the table's kinds.
-        self.model = layered.make_model(self.effects, self.schema, config.tolerances if config.table_bound else None,
-                                        turn_towards=self.options.turn_towards)
+        tabulated = config.tolerances if config.pruning.table_bound else None  # None: no cost-to-go table
+        self.model = layered.make_model(self.effects, self.schema, tabulated, turn_towards=self.options.turn_towards)
         log_survival = log_survival_rates(self.effects)
         shared = config.pool
         # Slots per scenario of the first pass (the shared pool, else room for the capacity) and, last, room for the
@@ -613,9 +601,7 @@ def widening(capacity: int, widen_to: int | None) -> tuple[int, ...]:
 
 def search_options(config: PlannerConfig) -> layered.SearchOptions:
     """The search's static options of a configuration."""
-    return layered.SearchOptions(tolerances=config.tolerances, time_bound=config.time_bound,
-                                 cone_bound=config.cone_bound, graphplan_bound=config.graphplan_bound,
-                                 table_bound=config.table_bound, dedup_cell=config.dedup_cell,
+    return layered.SearchOptions(tolerances=config.tolerances, pruning=config.pruning,
                                  turn_towards=turns_towards(config.actions))
 
 

@@ -27,10 +27,13 @@ A configuration file (every key optional; the values shown are the defaults)::
     widen_to = "none"        # TOML has no null: "none" is None for a field that may be None (as --widen-to none)
     [planner.tolerances]     # Tolerances fields, e.g.
     heading = 0.3
+    [planner.pruning]        # Pruning fields (the search's bounds), e.g.
+    table_bound = true
 
     [grid]                   # each key a list: the sweep runs every combination
     actions = ["paper", "paper_left"]
     "tolerances.heading" = [0.2, 0.3]
+    "pruning.dedup_cell" = ["none", [0.001, 0.001]]
     curve_radii = [[0.5, 1.0, 1.5], [0.4, 0.8, 1.2]]  # the primitives themselves (PlannerConfig.curve_radii,
     quantum = [1.0, 0.5]                              # .quantum: nao_plan.vary)
 
@@ -76,6 +79,7 @@ import jax
 import numpy as np
 
 from nao_plan.effects import DEFAULT_TABLE, TABLES, table_for, table_or_file
+from nao_plan.layered import Pruning
 from nao_plan.planner import PlanBatch, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
 from nao_plan.scenario import random_scenarios
@@ -91,12 +95,17 @@ TOP_KEYS = ("effects", "model", "engine", "rows_per_chunk", "physics_sample", "p
             "scenarios", "planner", "grid")
 CALIBRATE = "calibrate"  # the effects of a variant calibrated in physics for its own primitives
 PLANNER_KEYS = tuple(f.name for f in dataclasses.fields(PlannerConfig) if f.name != "field")
-TOLERANCE_KEYS = tuple(f.name for f in dataclasses.fields(Tolerances))
-# The PlannerConfig fields that may be None, which a TOML file (it has no null) says with the word "none".
+# The PlannerConfig fields that are configurations of their own: a table each in a TOML file ([planner.tolerances]),
+# and a grid key for each of their fields ("tolerances.heading").
+NESTED = {"tolerances": Tolerances, "pruning": Pruning}
+NESTED_KEYS = {name: tuple(f.name for f in dataclasses.fields(cls)) for name, cls in NESTED.items()}
+# The fields that may be None, which a TOML file (it has no null) says with the word "none".
 NULLABLE_KEYS = tuple(k for k, hint in typing.get_type_hints(PlannerConfig).items()
-                      if k in PLANNER_KEYS and type(None) in typing.get_args(hint))
-GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k != "tolerances") + tuple(
-    f"tolerances.{k}" for k in TOLERANCE_KEYS)
+                      if k in PLANNER_KEYS and type(None) in typing.get_args(hint)) + tuple(
+    f"{name}.{k}" for name, cls in NESTED.items() for k, hint in typing.get_type_hints(cls).items()
+    if type(None) in typing.get_args(hint))
+GRID_KEYS = ("effects",) + tuple(k for k in PLANNER_KEYS if k not in NESTED) + tuple(
+    f"{name}.{k}" for name, keys in NESTED_KEYS.items() for k in keys)
 
 
 def _fail(name: str, allowed: str, got) -> None:
@@ -125,7 +134,7 @@ class Variant:
 
     name: str
     effects: str
-    planner: tuple[tuple[str, object], ...]  # PlannerConfig fields over the model's defaults; tolerances a dict
+    planner: tuple[tuple[str, object], ...]  # PlannerConfig fields over the model's defaults; `NESTED` ones as pairs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,18 +222,19 @@ class SweepConfig:
             for k in table:
                 if k not in keys:
                     _fail(f"{name}.{k}", f"a key of {keys}", k)
-        if not isinstance(planner.get("tolerances", {}), dict):
-            _fail("planner.tolerances", "a table of Tolerances fields", planner["tolerances"])
-        for k in planner.get("tolerances", {}):
-            if k not in TOLERANCE_KEYS:
-                _fail(f"planner.tolerances.{k}", f"a key of {TOLERANCE_KEYS}", k)
+        for name, keys in NESTED_KEYS.items():
+            if not isinstance(planner.get(name, {}), dict):
+                _fail(f"planner.{name}", f"a table of {NESTED[name].__name__} fields", planner[name])
+            for k in planner.get(name, {}):
+                if k not in keys:
+                    _fail(f"planner.{name}.{k}", f"a key of {keys}", k)
         for k, v in grid.items():
             if not isinstance(v, list):
                 _fail(f"grid.{k}", "a list of values", v)
         top = {k: data[k] for k in ("effects", "model", "engine", "rows_per_chunk", "physics_sample",
                                     "physics_check", "calibration_rollouts") if k in data}
         return cls(**{k: scenarios[k] for k in SCENARIO_KEYS if k in scenarios}, **top,
-                   planner=tuple(sorted((k, _frozen(_none_word(k, v))) for k, v in planner.items())),
+                   planner=tuple(sorted((k, _frozen(_planner_value(k, v))) for k, v in planner.items())),
                    grid=tuple((k, tuple(_frozen(_none_word(k, x)) for x in v)) for k, v in grid.items()))
 
     @classmethod
@@ -260,17 +270,17 @@ class SweepConfig:
         out = []
         for values in itertools.product(*(v for _, v in self.grid)):
             planner = dict(self.planner)
-            tolerances = dict(planner.get("tolerances", ()))
+            nested = {name: dict(planner.get(name, ())) for name in NESTED}
             effects = self.effects
             for key, value in zip(keys, values):
+                name, _, field = key.partition(".")
                 if key == "effects":
                     effects = value
-                elif key.startswith("tolerances."):
-                    tolerances[key.split(".", 1)[1]] = value
+                elif field:  # a field of a `NESTED` one
+                    nested[name][field] = value
                 else:
                     planner[key] = value
-            if tolerances:
-                planner["tolerances"] = tuple(sorted(tolerances.items()))
+            planner |= {name: tuple(sorted(fields.items())) for name, fields in nested.items() if fields}
             name = "__".join(f"{k}-{_label(v)}" for k, v in zip(keys, values))
             out.append(Variant(name, effects, tuple(sorted(planner.items()))))
         return out
@@ -278,9 +288,10 @@ class SweepConfig:
     def planner_config(self, variant: Variant) -> PlannerConfig:
         """The variant's planner configuration: its fields over the model's defaults (raises on a bad value)."""
         fields = dict(variant.planner)
-        if "tolerances" in fields:
-            fields["tolerances"] = Tolerances(**dict(fields["tolerances"]))
-        for k in ("actions", "dedup_cell", "curve_radii"):  # TOML gives lists where the configuration holds tuples
+        for name, cls in NESTED.items():
+            if name in fields:
+                fields[name] = cls(**dict(fields[name]))
+        for k in ("actions", "curve_radii"):  # TOML gives lists where the configuration holds tuples
             if isinstance(fields.get(k), list):
                 fields[k] = tuple(fields[k])
         base = PlannerConfig()
@@ -293,6 +304,13 @@ class SweepConfig:
     def key(self) -> str:
         """A hash of the configuration: a chunk belongs to the sweep of its key."""
         return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _planner_value(key: str, value):
+    """A [planner] entry with its "none" words read (`_none_word`), those of a `NESTED` table's fields too."""
+    if key in NESTED:
+        return {k: _none_word(f"{key}.{k}", v) for k, v in value.items()}
+    return _none_word(key, value)
 
 
 def _none_word(key: str, value):

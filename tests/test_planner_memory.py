@@ -64,7 +64,7 @@ _FILLED_MAPS = """
 import ctypes, mmap
 import nao_plan
 from nao_plan.planner import MAPS_PER_SEARCH, memory_maps
-planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(depth=4, table_bound=False))
+planner = nao_plan.Planner("analytic", nao_plan.PlannerConfig(depth=4, pruning=nao_plan.Pruning(table_bound=False)))
 libc = ctypes.CDLL(None, use_errno=True)
 libc.mmap.restype = ctypes.c_void_p
 libc.mmap.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_long]

@@ -22,7 +22,7 @@ def test_pruning_keeps_the_optimum(actions, changes):
     scenarios = near_ball_scenarios(21, BATCH)
     default = exact_planner(pool=None, actions=actions).plan(scenarios)  # one pass each: one compile per configuration
     for change in changes:
-        other = exact_planner(pool=None, actions=actions, **change).plan(scenarios)
+        other = exact_planner(pool=None, actions=actions, pruning=nao_plan.Pruning(**change)).plan(scenarios)
         np.testing.assert_array_equal(other.found, default.found, err_msg=str(change))
         np.testing.assert_array_equal(np.where(default.found, other.depth, 0), np.where(default.found, default.depth, 0))
         np.testing.assert_allclose(np.where(default.found, other.duration, 0),
@@ -119,7 +119,7 @@ def test_the_default_chunk_fills_an_accelerator_within_its_memory():
 def test_a_plan_does_not_depend_on_its_batch(dedup_cell):
     """Not on the pool it shares, nor on the duplicate pruning's hash table, which the batch fills."""
     scenarios = nao_plan.random_scenarios(jax.random.key(62), BATCH)
-    chosen = planner(**TIGHT, dedup_cell=dedup_cell)
+    chosen = planner(**TIGHT, pruning=nao_plan.Pruning(dedup_cell=dedup_cell))
     batch = chosen.plan(scenarios)
     for i in range(0, BATCH, 8):
         one = chosen.plan(scenarios[i])

@@ -16,6 +16,7 @@ import pytest
 
 import nao_plan
 from nao_plan import cli, sweep
+from nao_plan import Pruning
 from nao_plan.sweep import SweepConfig
 
 CONFIG = """
@@ -60,6 +61,11 @@ def test_the_configuration_file_and_its_grid(tmp_path):
     grid = SweepConfig.from_dict({"grid": {"tolerances.heading": [0.2, 0.4], "depth": [4, 6]}})
     assert len(grid.variants()) == 4
     assert {grid.planner_config(v).tolerances.heading for v in grid.variants()} == {0.2, 0.4}
+    pruned = SweepConfig.from_dict({"planner": {"pruning": {"time_bound": False}},
+                                    "grid": {"pruning.dedup_cell": ["none", [1e-3, 1e-3]]}})
+    assert [c.pruning for c in map(pruned.planner_config, pruned.variants())] == [
+        Pruning(time_bound=False), Pruning(time_bound=False, dedup_cell=(1e-3, 1e-3))]
+    assert SweepConfig.from_dict(pruned.to_dict()) == pruned
     # TOML has no null: the word says None where the field may be None, and stays a word where it may not.
     nulls = SweepConfig.from_dict({"planner": {"pool": "none"}, "grid": {"widen_to": [1024, "None"]}})
     assert [(c.pool, c.widen_to) for c in map(nulls.planner_config, nulls.variants())] == [(None, 1024), (None, None)]
@@ -73,6 +79,9 @@ def test_the_configuration_file_and_its_grid(tmp_path):
                            r"scenarios.robot_distance: must be \[low, high\]"),
                           ({"planner": {"depht": 3}}, r"planner.depht: must be a key of"),
                           ({"planner": {"tolerances": {"heading_": 1}}}, r"planner.tolerances.heading_: must be a key"),
+                          ({"planner": {"pruning": {"table": False}}}, r"planner.pruning.table: must be a key"),
+                          ({"planner": {"pruning": {"table_bound": "no"}}}, r"table_bound: must be True or False"),
+                          ({"planner": {"pruning": True}}, r"planner.pruning: must be a table of Pruning fields"),
                           ({"grid": {"radius": [1, 2]}}, r"grid.radius: must be a key of"),
                           ({"grid": {"depth": 5}}, r"grid.depth: must be a list of values"),
                           ({"grid": {"depth": [5, 99]}}, r"depth: must be an integer in \[1, 24\]"),

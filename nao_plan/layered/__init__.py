@@ -11,7 +11,7 @@ order of the action sequences.
 Pruning that keeps optimality: preconditions and effects of the schema (the model's semantics); an admissible
 bound on the actions still needed (`bound`), plus the planning-graph level of the node's propositions and, for the
 table model, the walks a tabulated cost-to-go counts (`cost_to_go`); and,
-optionally, duplicates (`SearchOptions.dedup_cell`): successors of a scenario in one layer whose pose falls in the
+optionally, duplicates (`Pruning.dedup_cell`): successors of a scenario in one layer whose pose falls in the
 same grid cell with the same propositions and ball cell; the fastest, then earliest, is kept.
 
 The batch shares one pool of node slots per layer, the nodes of each scenario side by side.  A scenario keeps at
@@ -37,11 +37,11 @@ from nao_plan.layered.loop import Carry, advance, expand_and_select, result, roo
 from nao_plan.layered.rules import Rules, applicable, make_rules
 from nao_plan.layered.table import TableModel, make_model
 from nao_plan.layered.types import BIG, MAX_DEPTH, NO_ACTION, NO_PARENT, NO_SCENARIO, TIE_METRES, TIE_SECONDS, \
-    Layer, Problem, SearchOptions, SearchResult, Successors, Tree
+    Layer, Problem, Pruning, SearchOptions, SearchResult, Successors, Tree
 
 __all__ = [
     "BIG", "Bound", "Carry", "CostToGo", "Layer", "MAX_DEPTH", "NO_ACTION", "NO_PARENT", "NO_SCENARIO", "Problem",
-    "Reach",
+    "Pruning", "Reach",
     "Rules", "SearchOptions", "SearchResult", "Successors", "TIE_METRES", "TIE_SECONDS", "TableModel", "Tree",
     "actions_to_go", "advance", "applicable", "expand_and_select", "make_bound", "make_model", "make_rules", "result",
     "root", "search", "seconds_to_go",

@@ -2,7 +2,7 @@
 
 Two parts, the larger counts:
 
-- geometry (`SearchOptions.time_bound`): the distance to the disc that holds every kick pose and the heading
+- geometry (`Pruning.time_bound`): the distance to the disc that holds every kick pose and the heading
   error beyond the tolerance, combined through the linear programme of `step_lp_vertices` over what each walking
   primitive can do at most (its `Reach`), plus the kick.  Where every primitive turns one way, the turn is
   counted the long way round when the short way is the other way, and a full turn more when the directions the
@@ -131,7 +131,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
     the action that led to it; None: standing)."""
     tol = options.tolerances
     h = jnp.int32(0)
-    if options.time_bound:
+    if options.pruning.time_bound:
         # Every kick pose lies in a disc of radius `kick_disc` around a centre k behind the ball.
         kx, ky = bx - tol.kick_centre * ux, by - tol.kick_centre * uy
         gap = geometry.norm(kx - x, ky - y)
@@ -158,7 +158,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
         width = high + bound.travel_cone[1] + half_angle - start
         in_cone = _turns_mod(bearing - start) <= width
         reachable = (distance == 0) | (width >= jnp.pi) | in_cone | ~bound.kick_needs_ball
-        reachable = reachable | (not options.cone_bound)
+        reachable = reachable | (not options.pruning.cone_bound)
         one_way_turn = jnp.maximum(jnp.where(reachable, low, later) - _EPS_RAD, 0.0)
         turn = jnp.where(bound.turn_sign == 0, two_way, one_way_turn) * bound.kick_needs_heading
         # The largest of a few terms, as a chain of maximums: XLA on a CPU runs a tiny reduction per element
@@ -169,7 +169,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
         h = jnp.where(stuck, BIG, jnp.ceil(lp).astype(jnp.int32) + 1)  # + 1: the kick
     if has_table(bound, options):
         h = jnp.maximum(h, lookup(bound.cost, x, y, c, s, bx, by, ux, uy, row)[0])
-    if options.graphplan_bound:
+    if options.pruning.graphplan_bound:
         # The 8-entry table by selects, not a gather (cheaper per element on a CPU).
         level = bound.goal_level
         pick = lambda t: jnp.where(dr, jnp.where(ha, level[t + 3], level[t + 2]), jnp.where(ha, level[t + 1],
@@ -180,7 +180,7 @@ def actions_to_go(bound: Bound, options: SearchOptions, x, y, c, s, bx, by, ux, 
 
 def has_table(bound: Bound, options: SearchOptions) -> bool:
     """The bound has the tabulated part and the options use it (raises if it was built for other tolerances)."""
-    if not options.table_bound or bound.cost is None:
+    if not options.pruning.table_bound or bound.cost is None:
         return False
     if bound.cost.tolerances != options.tolerances:
         raise ValueError(f"options.tolerances: must be those the bound's table was built for, "

@@ -94,7 +94,7 @@ def _duplicates(options: SearchOptions, expansion: Expansion, flat, owner, elaps
     so the loop ends, and the answer does not depend on what else is in the
     table (it would if a collision simply kept both, as a single round must).
     """
-    cell_xy, cell_th = options.dedup_cell
+    cell_xy, cell_th = options.pruning.dedup_cell
     n = elapsed.shape[0]
     e = expansion
     cells = [owner] + [flat(jnp.floor(v / cell).astype(jnp.int32)) for v, cell in (
@@ -253,7 +253,7 @@ def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion
     node_kept = functools.reduce(jnp.add, [keep_all[a].astype(jnp.int32) for a in rows])
     node_generated = functools.reduce(jnp.add, [expansion.allowed[a].astype(jnp.int32) for a in rows])
     keep = keep_all
-    if options.dedup_cell is not None:
+    if options.pruning.dedup_cell is not None:
         flat = lambda v: v.T.reshape(-1)  # [R, N] -> [M], node-major
         owner = jnp.broadcast_to(slot_owner[None, :], keep.shape)  # [R, N]
         duplicate = _duplicates(options, expansion, flat, flat(owner), flat(elapsed), flat(keep))

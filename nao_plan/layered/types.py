@@ -7,6 +7,7 @@ limit, P = 3 propositions, K obstacles, S points along a primitive's path.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import NamedTuple
 
 import jax
@@ -32,10 +33,10 @@ def pytree_dataclass(cls):
 
 
 @dataclasses.dataclass(frozen=True)
-class SearchOptions:
-    """Static choices of the search (hashable: part of the compiled function's key)."""
+class Pruning:
+    """What the search prunes by: its admissible bounds and duplicate pruning (hashable, through `SearchOptions` part
+    of the compiled function's key).  Checked as made: a bad value raises naming its field."""
 
-    tolerances: Tolerances = Tolerances()
     time_bound: bool = True  # prune by the distance to the kick poses and the heading error (`bound.actions_to_go`)
     cone_bound: bool = True  # with one-way turning, the full turn more when the travel cone misses the kick poses
     graphplan_bound: bool = True  # prune by the planning-graph level of the propositions
@@ -43,6 +44,25 @@ class SearchOptions:
     # Duplicate pruning on a grid of (m, rad), e.g. (1e-3, 1e-3); None: none.  Off by default: on random scenarios
     # it removes 0.2 % (paper actions) to 1.3 % (full) of the nodes and doubles the time of a layer.
     dedup_cell: tuple[float, float] | None = None
+
+    def __post_init__(self):
+        for name in ("time_bound", "cone_bound", "graphplan_bound", "table_bound"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"{name}: must be True or False (got {getattr(self, name)!r})")
+        if self.dedup_cell is not None:
+            cell = tuple(self.dedup_cell) if isinstance(self.dedup_cell, (tuple, list)) else ()
+            if len(cell) != 2 or not all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c)
+                                         and c > 0 for c in cell):
+                raise ValueError(f"dedup_cell: must be None or (metres > 0, radians > 0) (got {self.dedup_cell!r})")
+            object.__setattr__(self, "dedup_cell", (float(cell[0]), float(cell[1])))
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchOptions:
+    """Static choices of the search (hashable: part of the compiled function's key)."""
+
+    tolerances: Tolerances = Tolerances()
+    pruning: Pruning = Pruning()
     # Where a scenario's capacity cuts, keep the successors that `heuristic.actions_estimate` rates nearest a goal
     # rather than those of the smallest bound (a beam search guided by the estimate; what is dropped still counts by
     # its bound, so the result says `truncated`), at the cost of a sort in the capacity's branch.  The physics
