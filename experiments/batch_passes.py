@@ -2,7 +2,7 @@
 whole batch, then the pool's cuts and each widened capacity, `Planner.passes`) and its seconds, timed around the
 planner's one-pass method, for repeated plans of the same random batch after `warm_up`.
 
-    python experiments/batch_passes.py [--n 10000] [--chunk CHUNK] [--repeats 3]
+    python experiments/batch_passes.py [--n 10000] [--chunk CHUNK] [--capacity 256] [--repeats 3]
 
 Prints one line a repeat; the README's "Where a batch of 10 000 goes by pass" and the GPU paragraph quote it.
 """
@@ -22,11 +22,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=10_000)
     ap.add_argument("--chunk", type=int, default=None, help="PlannerConfig.chunk (default: the platform's)")
+    ap.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="PlannerConfig.capacity")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
-    planner = nao_plan.Planner("nao", PlannerConfig(chunk=args.chunk))
+    planner = nao_plan.Planner("nao", PlannerConfig(chunk=args.chunk, capacity=args.capacity))
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
     planner.warm_up(args.n)
     print(f"{jax.devices()[0].device_kind}, {len(planner.devices)} device(s), chunk {planner.chunk}; passes "
@@ -46,7 +47,9 @@ def main() -> None:
         start = time.perf_counter()
         plans = planner.plan(scenarios)
         total = time.perf_counter() - start
-        print(f"{args.n} scenarios in {total:.3f} s ({int((plans.status == plans.TRUNCATED).sum())} truncated); "
+        counts = {name: int((plans.status == code).sum()) for name, code in (
+            ("planned", plans.PLANNED), ("no_plan", plans.NO_PLAN), ("truncated", plans.TRUNCATED))}
+        print(f"{args.n} scenarios in {total:.3f} s ({counts}); "
               + "; ".join(f"capacity {c} ({s} slots): {m} scenarios {t:.3f} s" for c, s, m, t in log), flush=True)
 
 
