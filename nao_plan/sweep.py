@@ -273,14 +273,14 @@ class SweepConfig:
             nested = {name: dict(planner.get(name, ())) for name in NESTED}
             effects = self.effects
             for key, value in zip(keys, values):
-                name, _, field = key.partition(".")
+                table, _, field = key.partition(".")
                 if key == "effects":
                     effects = value
                 elif field:  # a field of a `NESTED` one
-                    nested[name][field] = value
+                    nested[table][field] = value
                 else:
                     planner[key] = value
-            planner |= {name: tuple(sorted(fields.items())) for name, fields in nested.items() if fields}
+            planner |= {table: tuple(sorted(fields.items())) for table, fields in nested.items() if fields}
             name = "__".join(f"{k}-{_label(v)}" for k, v in zip(keys, values))
             out.append(Variant(name, effects, tuple(sorted(planner.items()))))
         return out

@@ -15,8 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 import nao_plan
-from nao_plan import cli, sweep
-from nao_plan import Pruning
+from nao_plan import Pruning, cli, sweep
 from nao_plan.sweep import SweepConfig
 
 CONFIG = """
