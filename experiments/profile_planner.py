@@ -4,9 +4,10 @@ kernel's duration) attributed to the line of `nao_plan` that made it (the compil
 per function and per line; on a GPU also the kernels the program's text does not name and the time in which any
 kernel runs.
 
-    python experiments/profile_planner.py [--batch 1024] [--calls 3] [--effects nao] [--actions paper]
+    python experiments/profile_planner.py [--batch 1024] [--calls 3] [--effects nao] [--actions paper] [--seed 7]
 
-The batch runs as one chunk on one device (a CPU's or a GPU's), the shared-pool pass only.  Writes
+The batch runs as one chunk on one device (a CPU's or a GPU's), the shared-pool pass only; a batch of one runs the
+single-scenario program, its pool the capacity.  Writes
 experiments/results/profile_planner/<device>.md and .json.
 """
 
@@ -116,15 +117,17 @@ def main() -> None:
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES)
     ap.add_argument("--actions", default=PlannerConfig.actions, choices=tuple(nao_plan.ACTION_SETS))
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--seed", type=int, default=7, help="the random scenarios' seed")
     ap.add_argument("--keep-trace", type=Path, help="copy the profiler's trace (.trace.json.gz) here")
     args = ap.parse_args()
     device = jax.devices()[0]
     planner = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, chunk=args.batch), devices=[device])
-    scenarios = nao_plan.random_scenarios(jax.random.key(7), args.batch)
+    scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.batch)
     first = planner.passes(args.batch)[0]
     fn = planner._program(first)
     arguments = planner._arguments(scenarios.pad_to(first.scenarios), nao_plan.planner.NO_PREVIOUS, first)
-    lines = source_lines(fn.lower(*arguments).compile().as_text())
+    # A batch of one runs the single-scenario program (its pool the capacity), whose jitted search is `_packed`.
+    lines = source_lines((fn._packed if first.single else fn).lower(*arguments).compile().as_text())
     jax.block_until_ready(fn(*arguments))
     start = time.perf_counter()
     for _ in range(args.calls):
@@ -191,7 +194,8 @@ def main() -> None:
              f"works {result['busy_ms_per_call']:.1f} ms of the call" if gpu else ""))
     md = [f"# Where the batch search's time goes ({result['date']}, {device.device_kind}, jax {jax.__version__})", "",
           f"`python experiments/profile_planner.py --batch {args.batch} --effects {args.effects} --actions "
-          f"{args.actions}`: one chunk of {args.batch} scenarios on one device, the shared-pool pass, "
+          f"{args.actions}`: one chunk of {args.batch} scenarios on one device, "
+          + ("the single-scenario program, " if first.single else "the shared-pool pass, ") +
           f"{args.calls} calls traced. A call: {wall * 1e3:.1f} ms ({args.batch / wall:.0f} scenarios/s); the "
           f"operations' own time {per_call(total):.1f} ms, {result['launches_per_call']:.0f} operation runs a call"
           + (f"; {result['unattributed_ms_per_call']:.1f} ms more in kernels the compiled program's text does not "
