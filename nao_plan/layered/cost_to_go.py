@@ -109,8 +109,13 @@ def pack(steps: np.ndarray, seconds: np.ndarray) -> tuple[np.ndarray, float]:
 def _widen(values, window: int, width: int):
     """[H * X * X] -> the least value over `window` cells either side in u and v (the grid's cells only) and over
     the `width` heading bins from each bin on (periodic)."""
-    out = jax.lax.reduce_window(values, jnp.inf, jax.lax.min, (1, 2 * window + 1, 2 * window + 1), (1, 1, 1),
-                                ((0, 0), (window, window), (window, window)))
+    # The square's minimum as a minimum along u, then along v, each over shifted slices of the grid padded with inf:
+    # the same values as one reduce_window over the square (a minimum is exact), 2 (2 w + 1) reads a cell instead of
+    # (2 w + 1)^2.
+    n = values.shape[1]
+    padded = jnp.pad(values, ((0, 0), (window, window), (window, window)), constant_values=jnp.inf)
+    along_u = functools.reduce(jnp.minimum, [padded[:, t:t + n, :] for t in range(2 * window + 1)])
+    out = functools.reduce(jnp.minimum, [along_u[:, :, t:t + n] for t in range(2 * window + 1)])
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
 
 
@@ -121,32 +126,37 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
     `allowed` [W, M]: where each walk may start; `kick_extra` [R]: the seconds a kick from a node of each row takes
     beyond the shortest kick (a goal cell's seconds: that kick, or walking on to a quicker one)."""
     nh, n, _ = shape
-    u, v, c, s, extent, h, kick_centre, kick_disc, longest, top_speed = grid_arrays
-    bins = jnp.arange(nh, dtype=jnp.int32)[:, None, None]
+    u, v, c, s, kick_centre, kick_disc, longest, top_speed, margin = grid_arrays
+    cells = jnp.arange(n, dtype=jnp.int32)
 
-    def successor(dx, dy, lo, reach, window):
-        """Each cell's centre moved by (dx, dy) in its heading's frame: the flat index of its cell (its heading bin
-        shifted by `lo`), whether the window of `window` cells around it stays on the grid, and the off-grid bounds."""
-        su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
-        i = jnp.floor((su + extent) / h).astype(jnp.int32)
-        j = jnp.floor((sv + extent) / h).astype(jnp.int32)
-        k = (bins + lo) % nh
-        index = ((k * n + jnp.clip(i, 0, n - 1)) * n + jnp.clip(j, 0, n - 1)).reshape(-1)
+    def successor(wide, dx, dy, lo, di, dj, reach, window):
+        """Each cell's centre moved by (dx, dy) in its heading's frame: the `wide` values (padded by `margin` cells)
+        of its cell, which in heading bin k lies `di[k]`, `dj[k]` cells away and `lo` bins on (cells off the grid
+        take the nearest edge's), whether the window of `window` cells around it stays on the grid, and the off-grid
+        bounds."""
+        # A shifted [X, X] block per heading bin: slices of contiguous rows, where a gather per cell cost the
+        # iteration twice its time (2026-12-24, this project's CPU: the full set's tables 86 s against 36 s).
+        at = [jax.vmap(lambda k, a, b: jax.lax.dynamic_slice(values, ((k + lo) % nh, margin + a, margin + b),
+                                                             (1, n, n))[0])(jnp.arange(nh), di, dj).reshape(-1)
+              for values in wide]
+        i, j = cells[None, :, None] + di[:, None, None], cells[None, None, :] + dj[:, None, None]
         inside = ((i >= window) & (i < n - window) & (j >= window) & (j < n - window)).reshape(-1)
+        su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
         gap = jnp.maximum(jnp.hypot(su + kick_centre, sv) - kick_disc - reach, 0.0).reshape(-1)
-        return index, inside, jnp.ceil(gap / longest - 1e-6), gap / top_speed
+        return at, inside, jnp.ceil(gap / longest - 1e-6), gap / top_speed
 
     def bellman(values):
         steps, seconds = values  # [R, M]
         best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
+        pad = ((0, 0), (margin, margin), (margin, margin))
         for w, ((window, width, to_row, duration), pairs) in enumerate(walks):
-            wide_steps = _widen(steps[to_row].reshape(shape), window, width)
-            wide_seconds = _widen(seconds[to_row].reshape(shape), window, width)
+            wide = [jnp.pad(_widen(table[to_row].reshape(shape), window, width).reshape(shape), pad, mode="edge")
+                    for table in (steps, seconds)]
 
             def one(best, pair):
-                row, dx, dy, lo, reach = pair
-                index, inside, off_steps, off_seconds = successor(dx, dy, lo, reach, window)
-                at_steps, at_seconds = wide_steps[index], wide_seconds[index]
+                row, dx, dy, lo, di, dj, reach = pair
+                (at_steps, at_seconds), inside, off_steps, off_seconds = successor(wide, dx, dy, lo, di, dj, reach,
+                                                                                   window)
                 new_steps = jnp.where(allowed[w], 1 + jnp.where(inside, at_steps, jnp.minimum(at_steps, off_steps)),
                                       jnp.inf)
                 new_seconds = jnp.where(allowed[w], duration + jnp.where(inside, at_seconds,
@@ -213,7 +223,7 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     # For each pair (row, walk): the successor of a cell's centre, the window around it that the successors of the
     # cell's poses may reach (one window per walk, the widest of its rows), and bounds for successors off the grid:
     # the distance to the disc of kick poses over the longest step (as `bound.actions_to_go` counts it) and over the
-    # top speed.  The successor cells are computed in float32 in the loop: the window takes a millimetre more.
+    # top speed.  The window takes a millimetre more (the slack of successor cells once computed in float32).
     walks = np.asarray(displacements, np.float64)  # [W, R, 3]
     durations = np.asarray(durations, np.float64)
     rows = walks.shape[1]
@@ -225,14 +235,20 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     # The heading bins a pair's successors may fall in: k + lo ... k + lo + width - 1 for every bin k.
     width = (np.floor((half_bin + walks[..., 2]) / dh + 0.5).astype(np.int32) - lo + 1).max(1)
     window = np.ceil((reach.max(1) + 1e-3) / h).astype(int)
+    # The cell of a centre's successor lies a whole number of cells away, the same for every cell of a heading bin:
+    # centres sit at (i + 1/2) h - extent, so a move by d reaches cell i + floor(1/2 + d / h).  [W, R, H] each.
+    du = c[:, 0, 0] * walks[..., 0:1] - s[:, 0, 0] * walks[..., 1:2]
+    dv = s[:, 0, 0] * walks[..., 0:1] + c[:, 0, 0] * walks[..., 1:2]
+    di, dj = np.floor(0.5 + du / h).astype(np.int32), np.floor(0.5 + dv / h).astype(np.int32)
+    margin = int(max(np.abs(di).max(), np.abs(dj).max()))
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     per_walk = tuple(
         ((int(window[w]), int(width[w]), int(successor_rows[w]), float(durations[w])),
          (jnp.arange(rows, dtype=jnp.int32), f32(walks[w, :, 0]), f32(walks[w, :, 1]), jnp.asarray(lo[w]),
-          f32(reach[w])))
+          jnp.asarray(di[w]), jnp.asarray(dj[w]), f32(reach[w])))
         for w in range(len(walks)))
-    grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(grid.extent), float(h), float(tol.kick_centre),
-                   float(tol.kick_disc), longest, top_speed)
+    grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(tol.kick_centre), float(tol.kick_disc), longest, top_speed,
+                   margin)
     sides = np.zeros(len(walks), int) if turn_sides is None else np.asarray(turn_sides, int)
     allowed = np.stack([np.broadcast_to(True if side == 0 else may_turn[0 if side > 0 else 1], goal.shape).ravel()
                         for side in sides])
@@ -261,8 +277,8 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), 
     """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
     predecessor) and its shortest kick after each (None if it has no walk), read two-way if `turn_towards`
     (`SearchOptions.turn_towards`), cached in the process and in `cache_dir()`: planners of one table, tolerances
-    and reading share it (seconds to build; with sequels 7 s for the paper set and 46 s for the full set on a 2-core
-    CPU)."""
+    and reading share it (seconds to build: with sequels 10 s for the paper set read two-way and 36 s for the full set
+    on this project's 2-core CPU, 2026-12-24)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
