@@ -194,7 +194,7 @@ def main() -> None:
              f"works {result['busy_ms_per_call']:.1f} ms of the call" if gpu else ""))
     md = [f"# Where the batch search's time goes ({result['date']}, {device.device_kind}, jax {jax.__version__})", "",
           f"`python experiments/profile_planner.py --batch {args.batch} --effects {args.effects} --actions "
-          f"{args.actions}`: one chunk of {args.batch} scenarios on one device, "
+          f"{args.actions} --seed {args.seed}`: one chunk of {args.batch} scenarios on one device, "
           + ("the single-scenario program, " if first.single else "the shared-pool pass, ") +
           f"{args.calls} calls traced. A call: {wall * 1e3:.1f} ms ({args.batch / wall:.0f} scenarios/s); the "
           f"operations' own time {per_call(total):.1f} ms, {result['launches_per_call']:.0f} operation runs a call"
