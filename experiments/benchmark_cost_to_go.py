@@ -1,0 +1,88 @@
+"""The cost-to-go tables' build time (`nao_plan.layered.cost_to_go.build`, compile included) for the `nao` table's
+action sets, and with `--against REV` the same build by that commit's module in the same process, alternating, with
+every word of both tables compared.
+
+    python experiments/benchmark_cost_to_go.py [--actions paper_left paper full] [--against 2eeaea4] [--repeats 1]
+
+Writes experiments/results/benchmark_cost_to_go/<device>.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from nao_plan import PlannerConfig
+from nao_plan.effects import table_for, turns_towards
+from nao_plan.layered import cost_to_go
+
+OUT = Path(__file__).parent / "results" / "benchmark_cost_to_go"
+
+
+def build_inputs(actions: str) -> tuple:
+    """`build`'s arguments for the `nao` table's `actions`, as `cost_to_go.of_table` makes them."""
+    config = PlannerConfig(actions=actions)
+    effects = table_for("nao", config.action_names())
+    walking = np.array([k != "kick" for k in effects.kinds])
+    means = effects.means()[walking]
+    kicks = effects.duration[~walking].min(keepdims=True) if effects.after is None else \
+        effects.after.duration[:, ~walking].min(1)
+    rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
+    sides = effects.turn_sides()[walking] if turns_towards(actions) else np.zeros(int(walking.sum()), np.int32)
+    return (means, effects.duration[walking], kicks, config.tolerances, cost_to_go.Grid(), rows[walking], sides)
+
+
+def module_at(rev: str):
+    """`nao_plan/layered/cost_to_go.py` as it was at commit `rev`, imported as a module of its own."""
+    source = subprocess.run(["git", "show", f"{rev}:nao_plan/layered/cost_to_go.py"], capture_output=True, text=True,
+                            check=True, cwd=Path(__file__).parent).stdout
+    path = Path(tempfile.mkdtemp()) / f"cost_to_go_{rev}.py"
+    path.write_text(source)
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--actions", nargs="+", default=["paper_left", "paper", "full"])
+    ap.add_argument("--against", help="a commit whose cost_to_go.py builds the same tables beside this one's")
+    ap.add_argument("--repeats", type=int, default=1)
+    args = ap.parse_args()
+    builders = {"this": cost_to_go.build} | ({args.against: module_at(args.against).build} if args.against else {})
+    device = jax.devices()[0]
+    lines = [f"# The cost tables' build ({time.strftime('%Y-%m-%d')}, {device.device_kind}, jax {jax.__version__})", "",
+             f"`python experiments/benchmark_cost_to_go.py --actions {' '.join(args.actions)}"
+             + (f" --against {args.against}" if args.against else "") + f" --repeats {args.repeats}`: the `nao` "
+             "table's tables, seconds a build, compile included, the builders alternating.", "",
+             "| action set | " + " | ".join(builders) + " | the same words |", "|---" * (len(builders) + 2) + "|"]
+    for actions in args.actions:
+        inputs = build_inputs(actions)
+        seconds, words = {name: [] for name in builders}, {}
+        for _ in range(args.repeats):
+            for name, build in builders.items():
+                start = time.perf_counter()
+                words[name] = np.asarray(build(*inputs).words)
+                seconds[name].append(time.perf_counter() - start)
+        same = all(np.array_equal(words["this"], w) for w in words.values())
+        lines.append(f"| {actions} | " + " | ".join(", ".join(f"{s:.1f}" for s in seconds[n]) for n in builders)
+                     + f" | {'yes' if same else 'no'} |")
+        print(lines[-1], flush=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    path = OUT / f"{device.platform}.md"
+    path.write_text("\n".join(lines) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
