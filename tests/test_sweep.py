@@ -241,7 +241,9 @@ def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
     devices and writes its own files; process 0 summarises once all are written.  Rows and figures equal one
     process's, and that process's with one JAX device rather than one per core (a chunk's answers, ties among plans
     of equal time included, do not depend on the devices); the chunks' metadata say which process planned them."""
-    config = _config(tmp_path)
+    # One variant: what is compared is the split over processes, and each of the three processes compiles every
+    # variant's searches.
+    config = _config(tmp_path, CONFIG.replace('actions = ["paper", "paper_left"]', 'actions = ["paper"]'))
     one, two = tmp_path / "one", tmp_path / "two"
     address = f"localhost:{_free_port()}"
     env = dict(os.environ, JAX_PLATFORMS="cpu")
@@ -257,8 +259,8 @@ def test_two_jax_distributed_processes_sweep_what_one_does(tmp_path):
     outputs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
     assert "| actions-paper |" in outputs[0][0] and outputs[1][0] == ""  # process 0 alone summarises
-    for variant in ("actions-paper", "actions-paper_left"):
-        assert _rows(two, variant) == _rows(one, variant)
+    rows = _rows(one, "actions-paper")
+    assert len(rows) == 40 and _rows(two, "actions-paper") == rows
     a, b = (json.loads((d / "summary.json").read_text()) for d in (one, two))
     assert b["machine"]["processes"] == 2
     for name in a["variants"]:
