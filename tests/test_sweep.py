@@ -5,9 +5,11 @@ results, and a sweep of two `jax.distributed` processes equal to one process's."
 import dataclasses
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -48,6 +50,20 @@ def _rows(out, variant):
     """A variant's rows, every chunk in order, as plain Python (the comparisons' form)."""
     files = sorted((out / "chunks" / variant).glob("chunk_*.parquet"))
     return [row for f in files for row in pq.read_table(f).to_pylist()]
+
+
+def test_the_readme_s_sweep_files_are_accepted(tmp_path):
+    """Each TOML file the README shows loads, its grid and settings checked as a sweep checks them before it runs."""
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    files = re.findall(r"```toml\n(.*?)```", readme, re.S)
+    assert len(files) == 2
+    for i, text in enumerate(files):
+        path = tmp_path / f"readme_{i}.toml"
+        path.write_text(text)
+        config = SweepConfig.load(path)
+        assert len(config.variants()) > 1
+        for variant in config.variants():
+            config.planner_config(variant)
 
 
 def test_the_configuration_file_and_its_grid(tmp_path):
