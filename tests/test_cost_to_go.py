@@ -2,11 +2,17 @@
 needs one action and at most the kick after its row, one walk lowers the table by at most one action and its
 duration, and on scenarios the recursive reference solves neither table exceeds what the reference finds."""
 
+import os
+import subprocess
+import sys
+import time
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import nao_plan
 from nao_plan import Reference, Tolerances, propositions
 from nao_plan.layered import cost_to_go, seconds_to_go
 from nao_plan.layered.rules import side_of, turns_towards
@@ -145,3 +151,67 @@ def test_packed_seconds_round_down_within_one_unit_and_keep_the_actions():
     assert unit == 2.0 ** -12  # the least power of two that codes 9.1 s below the top code
     assert np.all(back[:-1] <= seconds[:-1]) and np.all(seconds[:-1] - back[:-1] < unit)
     assert back[-1] == 65535 * unit and np.array_equal(np.asarray(table.steps), steps)
+
+
+_BUILD_ONCE = """
+import os, sys, time
+from pathlib import Path
+import numpy as np
+import nao_plan
+from nao_plan.layered import cost_to_go
+folder = Path(sys.argv[1])
+built = []
+real_build = cost_to_go.build
+def slow_build(*args, **kwargs):  # long enough for the other process to come for the same table meanwhile
+    built.append(True)
+    time.sleep(2.0)
+    return real_build(*args, **kwargs)
+cost_to_go.build = slow_build
+(folder / f"ready_{sys.argv[2]}").touch()
+while not (folder / "go").exists():
+    time.sleep(0.01)
+table = cost_to_go.of_table(nao_plan.analytic_effects(nao_plan.ACTION_SETS["paper_left"]), nao_plan.Tolerances(),
+                            cost_to_go.Grid(cells=24, headings=12))
+print(len(built), np.asarray(table.words).tobytes().hex()[:64], int(np.asarray(table.words).sum()))
+"""
+
+
+def test_processes_that_need_the_same_table_at_once_build_it_once(tmp_path):
+    """Two processes asking for the same table at the same moment: one builds it (under the cache's lock), the
+    other waits and reads what the first wrote; both get the same words."""
+    cache = tmp_path / "cache"
+    env = dict(os.environ, NAO_PLAN_CACHE=str(cache), JAX_PLATFORMS="cpu")
+    procs = [subprocess.Popen([sys.executable, "-c", _BUILD_ONCE, str(tmp_path), str(i)], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
+    deadline = time.monotonic() + 300
+    while not all((tmp_path / f"ready_{i}").exists() for i in range(2)):
+        assert time.monotonic() < deadline and all(p.poll() is None for p in procs), \
+            [p.communicate()[1][-2000:] for p in procs if p.poll() is not None]
+        time.sleep(0.05)
+    (tmp_path / "go").touch()
+    outputs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outputs]
+    built, words, total = zip(*(o[0].split() for o in outputs))
+    assert sorted(built) == ["0", "1"] and len(set(words)) == 1 and len(set(total)) == 1
+    assert len(list(cache.glob("cost_to_go_*.npz"))) == 1
+
+
+def test_a_saved_table_is_read_back_and_an_unreadable_one_built_again(tmp_path, monkeypatch):
+    """The cache's file gives the words of the build; a file that cannot be read is built again and rewritten."""
+    monkeypatch.setenv("NAO_PLAN_CACHE", str(tmp_path))
+    effects = nao_plan.analytic_effects(nao_plan.ACTION_SETS["paper_left"])
+    table = lambda: cost_to_go.of_table(effects, Tolerances(), cost_to_go.Grid(cells=24, headings=12))
+    cost_to_go._cached.cache_clear()
+    built = np.asarray(table().words)
+    [saved] = tmp_path.glob("cost_to_go_*.npz")
+    cost_to_go._cached.cache_clear()
+    real_build = cost_to_go.build
+    monkeypatch.setattr(cost_to_go, "build", lambda *a, **k: pytest.fail("built again, where the file was there"))
+    np.testing.assert_array_equal(np.asarray(table().words), built)
+    saved.write_bytes(b"not a table")
+    cost_to_go._cached.cache_clear()
+    monkeypatch.setattr(cost_to_go, "build", real_build)
+    np.testing.assert_array_equal(np.asarray(table().words), built)
+    with np.load(saved) as rewritten:
+        np.testing.assert_array_equal(rewritten["words"], built)
+    cost_to_go._cached.cache_clear()

@@ -23,6 +23,7 @@ was no faster than what it found.  Off the grid `lookup` counts the kick alone (
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -34,6 +35,11 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: processes that need the same table at once each build it
+    fcntl = None
 
 from nao_plan import geometry
 from nao_plan.effects import EffectModel
@@ -315,26 +321,62 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
     folder = cache_dir()
     path = None if folder is None else folder / f"cost_to_go_{key}.npz"
-    if path is not None and path.exists():
-        try:
-            with np.load(path) as saved:
-                return CostToGo(words=jnp.asarray(saved["words"]), seconds_unit=jnp.float32(saved["seconds_unit"]),
-                                kick_seconds=jnp.float32(saved["kick_seconds"]), row_of_action=jnp.zeros(0, jnp.int32),
-                                extent=float(grid.extent), tolerances=tolerances)
-        except (OSError, KeyError, ValueError):
-            pass  # unreadable (a partial copy, say): built again and rewritten below
-    table = build(walks[..., :3], walks[:, 0, 3], kicks, tolerances, grid, rows, sides)
-    if path is not None:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            # Written aside and renamed: processes building the same table at once never read half a file.
-            with tempfile.NamedTemporaryFile(dir=folder, suffix=".npz", delete=False) as f:
-                np.savez(f, words=np.asarray(table.words), seconds_unit=np.asarray(table.seconds_unit),
-                         kick_seconds=np.asarray(table.kick_seconds))
-            os.replace(f.name, path)
-        except OSError:
-            pass  # a read-only home: the table is kept in this process only
+    saved = _load(path, tolerances, grid)
+    if saved is not None:
+        return saved
+    with _building(path):
+        # Another process may have built it while this one waited for the lock.
+        saved = _load(path, tolerances, grid)
+        if saved is not None:
+            return saved
+        table = build(walks[..., :3], walks[:, 0, 3], kicks, tolerances, grid, rows, sides)
+        if path is not None:
+            try:
+                # Written aside and renamed: a process that does not wait for the lock never reads half a file.
+                with tempfile.NamedTemporaryFile(dir=folder, suffix=".npz", delete=False) as f:
+                    np.savez(f, words=np.asarray(table.words), seconds_unit=np.asarray(table.seconds_unit),
+                             kick_seconds=np.asarray(table.kick_seconds))
+                os.replace(f.name, path)
+            except OSError:
+                pass  # a read-only home: the table is kept in this process only
     return table
+
+
+def _load(path: Path | None, tolerances: Tolerances, grid: Grid) -> CostToGo | None:
+    """The table saved at `path`; None where there is none, or it cannot be read (a partial copy, say: then it is
+    built again and rewritten)."""
+    if path is None or not path.exists():
+        return None
+    try:
+        with np.load(path) as saved:
+            return CostToGo(words=jnp.asarray(saved["words"]), seconds_unit=jnp.float32(saved["seconds_unit"]),
+                            kick_seconds=jnp.float32(saved["kick_seconds"]), row_of_action=jnp.zeros(0, jnp.int32),
+                            extent=float(grid.extent), tolerances=tolerances)
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+@contextlib.contextmanager
+def _building(path: Path | None):
+    """Held while this process builds the table for `path`: processes that need the same table at once (a sweep's,
+    test workers) build it once, the others waiting for its file, where each built it before (the full set's: 36 s
+    of a core).  Where no lock can be taken (no cache, a read-only folder, no `fcntl`), nothing is held."""
+    lock = None
+    if path is not None and fcntl is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            lock = open(path.with_suffix(".lock"), "a")
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        except OSError:
+            if lock is not None:
+                lock.close()
+            lock = None
+    try:
+        yield
+    finally:
+        if lock is not None:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+            lock.close()
 
 
 def lookup(table: CostToGo, x, y, c, s, bx, by, ux, uy, row=None):
