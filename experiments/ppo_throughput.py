@@ -39,10 +39,17 @@ def main() -> None:
         jax.device_put_replicated = soccer.device_put_replicated
     reports = []
     start = time.perf_counter()
+
+    def progress(steps, metrics):
+        # Printed as it comes, so that a run stopped early shows how far it got (compiling, or past an evaluation).
+        reports.append((int(steps), time.perf_counter() - start, metrics))
+        print(f"{int(steps)} steps at {reports[-1][1]:.1f} s (training/sps "
+              f"{float(metrics.get('training/sps', float('nan'))):.0f})", flush=True)
+
     ppo.train(environment=envs.get_environment("nao_soccer_goal"), num_timesteps=args.timesteps,
               episode_length=args.episode, num_envs=args.envs, batch_size=args.envs, num_minibatches=4,
               unroll_length=args.unroll, num_updates_per_batch=2, num_evals=args.evals, num_eval_envs=args.envs,
-              seed=0, progress_fn=lambda steps, m: reports.append((int(steps), time.perf_counter() - start, m)))
+              seed=0, progress_fn=progress)
     wall = time.perf_counter() - start
     last_steps, _, last = reports[-1]
     scalars = {k: float(v) for _, _, m in reports for k, v in m.items() if np.ndim(v) == 0}
