@@ -105,7 +105,8 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
     if model:
         p.add_argument("--model", default="table", choices=("table", "physics"),
                        help="successor model: 'table' composes an effect table (milliseconds a plan), 'physics' "
-                       "rolls every layer out in physics (p50 17 s a plan on one CPU core, 2026-12-24; needs nao_plan.envs)")
+                       "rolls every layer out in physics (p50 17 s a plan on one CPU core, 2026-12-24; needs "
+                       "nao_plan.envs)")
         p.add_argument("--engine", default="c", choices=("c", "mjx"),
                        help="the physics model's rollouts: MuJoCo's C engine on every core, or MJX (default c)")
 

@@ -362,11 +362,12 @@ def _building(path: Path | None):
     test workers) build it once, the others waiting for its file, where each built it before (the full set's: 36 s
     of a core).  Where no lock can be taken (no cache, a read-only folder, no `fcntl`), nothing is held."""
     lock = None
-    if path is not None and fcntl is not None:
+    if path is not None:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            lock = open(path.with_suffix(".lock"), "a")
-            fcntl.flock(lock, fcntl.LOCK_EX)
+            if fcntl is not None:
+                lock = open(path.with_suffix(".lock"), "a")
+                fcntl.flock(lock, fcntl.LOCK_EX)
         except OSError:
             if lock is not None:
                 lock.close()
