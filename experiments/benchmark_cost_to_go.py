@@ -3,8 +3,9 @@ action sets, and with `--against REV` the same build by that commit's module in 
 every word of both tables compared.
 
     python experiments/benchmark_cost_to_go.py [--actions paper_left paper full] [--against 2eeaea4] [--repeats 1]
+        [--name NAME]
 
-Writes experiments/results/benchmark_cost_to_go/<device>.md.
+Writes experiments/results/benchmark_cost_to_go/<NAME or the device's platform>.md.
 """
 
 from __future__ import annotations
@@ -58,13 +59,20 @@ def main() -> None:
     ap.add_argument("--actions", nargs="+", default=["paper_left", "paper", "full"])
     ap.add_argument("--against", help="a commit whose cost_to_go.py builds the same tables beside this one's")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--name", help="the results file's name (default: the device's platform, e.g. cpu)")
     args = ap.parse_args()
     builders = {"this": cost_to_go.build} | ({args.against: module_at(args.against).build} if args.against else {})
     device = jax.devices()[0]
+    git = lambda *command: subprocess.run(["git", *command], capture_output=True, text=True,
+                                          cwd=Path(__file__).parent).stdout.strip()
+    this = git("rev-parse", "--short", "HEAD") + (" with changes" if git(
+        "status", "--porcelain", "--", str(Path(cost_to_go.__file__))) else "")
     lines = [f"# The cost tables' build ({time.strftime('%Y-%m-%d')}, {device.device_kind}, jax {jax.__version__})", "",
              f"`python experiments/benchmark_cost_to_go.py --actions {' '.join(args.actions)}"
-             + (f" --against {args.against}" if args.against else "") + f" --repeats {args.repeats}`: the `nao` "
-             "table's tables, seconds a build, compile included, the builders alternating.", "",
+             + (f" --against {args.against}" if args.against else "") + f" --repeats {args.repeats}"
+             + (f" --name {args.name}" if args.name else "") + "`: the `nao` "
+             f"table's tables, seconds a build, compile included, the builders alternating; `this` is commit {this}.",
+             "",
              "| action set | " + " | ".join(builders) + " | the same words |", "|---" * (len(builders) + 2) + "|"]
     for actions in args.actions:
         inputs = build_inputs(actions)
@@ -79,7 +87,7 @@ def main() -> None:
                      + f" | {'yes' if same else 'no'} |")
         print(lines[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    path = OUT / f"{device.platform}.md"
+    path = OUT / f"{args.name or device.platform}.md"
     path.write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")
 
