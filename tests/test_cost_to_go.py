@@ -154,7 +154,7 @@ def test_packed_seconds_round_down_within_one_unit_and_keep_the_actions():
 
 
 _BUILD_ONCE = """
-import os, sys, time
+import sys, time
 from pathlib import Path
 import numpy as np
 import nao_plan
