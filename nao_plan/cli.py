@@ -445,40 +445,43 @@ def _paper_executions(args, out: Path, physics, table_planner, plans, results, f
     from nao_plan import paper
     from nao_plan.envs import execute
     from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
-    from nao_plan.envs.nao.render import NoRenderer, render
+    from nao_plan.envs.nao.render import NoRenderer, Videos
     from nao_plan.plotting import plot_execution
 
     planners = {"table": table_planner}
     if "physics" in physics:
         planners["physics"] = PhysicsPlanner(dataclasses.replace(PHYSICS_CONFIG, actions="paper", depth=args.depth,
                                                                  schema=args.schema), effects=_effects(args))
-    executions, renderer = {}, None
-    for model in physics:
-        planner = planners[model]
-        radius = planner.config.tolerances.target_radius
-        for name, scenario in paper.SCENARIOS.items():
-            key = f"{name}/{model}"
-            if model == "physics":
-                bar.set_description(f"physics-built search, {name}")
-                plans[f"{name}/physics"] = planner.plan(scenario)
-                results[f"{name}/physics"] = _plan_json(plans[f"{name}/physics"])
+    executions, videos = {}, {}
+    with Videos() as renderer:
+        for model in physics:
+            planner = planners[model]
+            radius = planner.config.tolerances.target_radius
+            for name, scenario in paper.SCENARIOS.items():
+                key = f"{name}/{model}"
+                if model == "physics":
+                    bar.set_description(f"physics-built search, {name}")
+                    plans[f"{name}/physics"] = planner.plan(scenario)
+                    results[f"{name}/physics"] = _plan_json(plans[f"{name}/physics"])
+                    bar.update()
+                bar.set_description(f"executing {name} ({model} plan)")
+                run = execute(scenario, plan=plans[f"{name}/{'paper' if model == 'table' else 'physics'}"],
+                              planner=planner)
+                executions[key] = paper.execution_record(scenario, run, radius)
+                figure = figures[f"fig9/{name}/{model}"] = f"fig9_{name}_{model}.png"
+                plot_execution(out / figure, scenario, run, radius, f"{name}, the {model} model's plan in physics: "
+                               f"{run.outcome}, {run.replans} re-plans")
+                # Drawn in a child process while the next run is planned and executed.
+                videos[f"video/{key}"] = f"fig9_{name}_{model}.gif"
+                renderer.draw(out / videos[f"video/{key}"], run.qpos)
                 bar.update()
-            bar.set_description(f"executing {name} ({model} plan)")
-            run = execute(scenario, plan=plans[f"{name}/{'paper' if model == 'table' else 'physics'}"],
-                          planner=planner)
-            executions[key] = paper.execution_record(scenario, run, radius)
-            figure = figures[f"fig9/{name}/{model}"] = f"fig9_{name}_{model}.png"
-            plot_execution(out / figure, scenario, run, radius, f"{name}, the {model} model's plan in physics: "
-                           f"{run.outcome}, {run.replans} re-plans")
-            if renderer is None:
-                try:
-                    figures[f"video/{name}/{model}"] = render(out / f"fig9_{name}_{model}.gif", run.qpos).name
-                except NoRenderer as err:
-                    renderer = str(err)
-                    print(f"nao-plan: no video: {err}", file=sys.stderr)
-            bar.update()
-    if renderer is not None:
-        figures["video/none"] = renderer
+        bar.set_description("rendering the videos")
+        try:
+            renderer.written()
+            figures.update(videos)
+        except NoRenderer as err:
+            figures["video/none"] = str(err)
+            print(f"nao-plan: no video: {err}", file=sys.stderr)
     return executions
 
 

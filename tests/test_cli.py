@@ -192,6 +192,35 @@ def test_execute_runs_the_plan_in_physics_and_render_draws_it_again(tmp_path, ca
     assert "not a trajectory of `nao-plan execute`" in capsys.readouterr().err
 
 
+def test_videos_draw_many_runs_in_one_child_while_the_caller_goes_on(tmp_path):
+    """`Videos`: a bad run is refused as it is handed over; the GIFs of the good ones are written, in order, once
+    `written` is asked, or it says in one line that there is no OpenGL (the GL backend chosen as `nao-plan` does)."""
+    import numpy as np
+
+    cli._headless_rendering()
+
+    from nao_plan.envs.nao import model
+    from nao_plan.envs.nao.render import NoRenderer, Videos
+
+    standing = np.tile(model.load_model().qpos0, (12, 1))
+    walked = standing.copy()
+    walked[:, 0] += np.linspace(0.0, 0.3, 12)  # the torso moves 0.3 m along x
+    with Videos() as videos:
+        with pytest.raises(ValueError, match=r"qpos: must be \[T, \d+\] with T >= 1"):
+            videos.draw(tmp_path / "bad.gif", standing[:, :3])
+        videos.draw(tmp_path / "standing.gif", standing)
+        videos.draw(tmp_path / "walked.gif", walked)
+        try:
+            written = videos.written()
+        except NoRenderer as err:
+            print("no OpenGL here:", err)
+            assert "MuJoCo's off-screen renderer" in str(err) and not list(tmp_path.glob("*.gif"))
+        else:
+            assert written == [tmp_path / "standing.gif", tmp_path / "walked.gif"]
+            assert all(p.stat().st_size > 0 for p in written) and not (tmp_path / "bad.gif").exists()
+            assert written[0].read_bytes() != written[1].read_bytes()
+
+
 def test_calibrate_refuses_too_few_rollouts_before_any_physics(capsys):
     assert cli.main(["calibrate", "--rollouts", "1", "--out", "unused.json"]) == 2
     assert "rollouts: must be an integer in [2, 256]" in capsys.readouterr().err
