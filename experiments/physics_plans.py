@@ -9,11 +9,13 @@ comparison the same scenarios are executed with the table planner (`execute(...,
 paper's two scenarios planned in physics in a fresh process, compile included.  Results are appended scenario by
 scenario to experiments/results/physics_plans/<name>/runs-<part>.jsonl (a killed run resumes where it stopped) and
 summarised, over every part, in summary.md / summary.json.  `--parts K --part i` runs every K-th scenario from
-the i-th, so that K processes share the cores (then `--summarise` merges them); `--first N` leaves the scenarios
+the i-th, so that K processes share the cores (then `--summarise` merges them), and `--processes K` starts those K
+processes itself and summarises when they end; `--first N` leaves the scenarios
 before the N-th to other processes (or another machine: each row records its machine's CPU count, and plan times
 are summarised per machine).
 
     python experiments/physics_plans.py [--n 200] [--seed 1] [--capacity 16] [--engine c] [--name cpu]
+        [--processes 16 --threads 1]
 """
 
 from __future__ import annotations
@@ -202,10 +204,14 @@ def main(argv=None) -> None:
     ap.add_argument("--target-distance", default="2.0,6.0", help="m, the target from the ball (lo,hi)")
     ap.add_argument("--parts", type=int, default=1, help="processes sharing the scenarios")
     ap.add_argument("--part", type=int, default=0, help="which of them this is (0-based)")
+    ap.add_argument("--processes", type=int, default=1,
+                    help="start the parts itself, this many at once (as --parts K --part i each), then summarise")
     ap.add_argument("--first", type=int, default=0, help="the first scenario this process may run")
     ap.add_argument("--threads", type=int, help="C-engine threads (default: every core)")
     ap.add_argument("--summarise", action="store_true", help="only merge the parts' runs into the summary")
     args = ap.parse_args(argv)
+    if args.processes < 1 or (args.processes > 1 and (args.parts != 1 or args.summarise)):
+        ap.error("--processes: must be >= 1, and given without --parts and --summarise")
     import nao_plan
     from nao_plan.envs.nao import rollouts
     from nao_plan.envs.nao.execute import calibrated_planner
@@ -221,7 +227,16 @@ def main(argv=None) -> None:
     if not (args.skip_paper or args.summarise):
         header["paper_scenarios"] = paper_timings(args.capacity, args.engine)
         (out / "paper.json").write_text(json.dumps(header["paper_scenarios"], indent=1) + "\n")
-    if not args.summarise:
+    if args.processes > 1:
+        # The parts, each a process of this script; the summary below once all have ended.
+        same = [f"--{k.replace('_', '-')}={getattr(args, k)}" for k in (
+            "n", "seed", "capacity", "engine", "name", "robot_distance", "target_distance", "first", "threads")
+            if getattr(args, k) is not None]
+        parts = [subprocess.Popen([sys.executable, __file__, *same, "--skip-paper", f"--parts={args.processes}",
+                                   f"--part={i}"]) for i in range(args.processes)]
+        if any(p.wait() for p in parts):
+            sys.exit("physics_plans: a part failed (its output above); its finished rows are kept: run again")
+    elif not args.summarise:
         engine = rollouts.CEngine(threads=args.threads) if args.engine == "c" else args.engine
         physics = PhysicsPlanner(config, engine=engine)
         table = calibrated_planner()
