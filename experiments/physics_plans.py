@@ -127,6 +127,7 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
                    if step_position else None,
                    replay_step_heading_error_p50_p95=[float(np.percentile(step_heading, q)) for q in (50, 95)]
                    if step_heading else None,
+                   replay_step_error_max=[float(max(step_position)), float(max(step_heading))] if step_position else None,
                    plan_seconds_cpus=header["machine"]["cpus"],
                    plan_seconds_p50_p95_max=[float(np.percentile(seconds, 50)), float(np.percentile(seconds, 95)),
                                              float(max(seconds))] if seconds else None,
@@ -160,8 +161,10 @@ def summarise(rows: list, header: dict) -> tuple[dict, str]:
              f"{summary['replay_kick_ball_error_p50_p95']} m |",
              f"| replay step error p50 / p95 | {summary['replay_step_position_error_p50_p95']} m, "
              f"{summary['replay_step_heading_error_p50_p95']} rad |",
-             f"| physics plan time p50 / p95 / max, one C-engine thread, on this {header['machine']['cpus']}-CPU "
-             f"machine | {summary['plan_seconds_p50_p95_max']} s |"]
+             f"| replay step error, the largest | {summary['replay_step_error_max']} (m, rad) |"]
+    if seconds:
+        lines.append(f"| physics plan time p50 / p95 / max, one C-engine thread, on this {header['machine']['cpus']}"
+                     f"-CPU machine | {summary['plan_seconds_p50_p95_max']} s |")
     lines += [f"| the same on a {cpus}-CPU machine (scenarios run there) | {v[:3]} s ({v[3]} scenarios) |"
               for cpus, v in summary["plan_seconds_elsewhere"].items()]
     lines += [f"| rollouts that fell during the searches | {summary['falls_in_search']} of {summary['rollouts']} |",
