@@ -324,6 +324,11 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
     saved = _load(path, tolerances, grid)
     if saved is not None:
         return saved
+    if folder is not None:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass  # a read-only home: built, and kept in this process only
     with _building(path):
         # Another process may have built it while this one waited for the lock.
         saved = _load(path, tolerances, grid)
@@ -338,7 +343,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
                              kick_seconds=np.asarray(table.kick_seconds))
                 os.replace(f.name, path)
             except OSError:
-                pass  # a read-only home: the table is kept in this process only
+                pass  # not written (a read-only home, a full disk): the table is kept in this process only
     return table
 
 
@@ -360,14 +365,13 @@ def _load(path: Path | None, tolerances: Tolerances, grid: Grid) -> CostToGo | N
 def _building(path: Path | None):
     """Held while this process builds the table for `path`: processes that need the same table at once (a sweep's,
     test workers) build it once, the others waiting for its file, where each built it before (the full set's: 36 s
-    of a core).  Where no lock can be taken (no cache, a read-only folder, no `fcntl`), nothing is held."""
+    on this project's 2-core CPU).  Where no lock can be taken (no cache, a read-only folder, no `fcntl`), nothing
+    is held."""
     lock = None
-    if path is not None:
+    if path is not None and fcntl is not None:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if fcntl is not None:
-                lock = open(path.with_suffix(".lock"), "a")
-                fcntl.flock(lock, fcntl.LOCK_EX)
+            lock = open(path.with_suffix(".lock"), "a")
+            fcntl.flock(lock, fcntl.LOCK_EX)
         except OSError:
             if lock is not None:
                 lock.close()
