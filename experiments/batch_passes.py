@@ -35,9 +35,9 @@ def main() -> None:
           + ", ".join(f"({p.capacity}, {p.slots}, {p.scenarios}, {p.rows})" for p in planner.passes(args.n)))
     one_pass, log = planner._plan_at, []
 
-    def timed(batch, previous, step, progress, limit):
+    def timed(batch, previous, step, progress, limit, limit_seconds):
         start = time.perf_counter()
-        answer = one_pass(batch, previous, step, progress, limit)
+        answer = one_pass(batch, previous, step, progress, limit, limit_seconds)
         log.append((step.capacity, step.slots, len(batch), time.perf_counter() - start))
         return answer
 

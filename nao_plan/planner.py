@@ -489,19 +489,22 @@ class Planner:
                 f"({self.config.capacity}), widen_to ({self.config.widen_to}), pool ({self.config.pool}), chunk "
                 f"({self.chunk}) or depth ({self.config.depth})")
 
-    def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass, limit: np.ndarray | None = None) -> tuple:
-        """The program's arguments for `batch`; `limit` [B]: each scenario's most actions (None: the depth)."""
+    def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass, limit: np.ndarray | None = None,
+                   limit_seconds: np.ndarray | None = None) -> tuple:
+        """The program's arguments for `batch`; `limit` [B]: each scenario's most actions (None: the depth);
+        `limit_seconds` [B]: the most time a plan of that many actions may take (None: any, inf)."""
         capacity = np.int32(step.capacity)
         problems = dataclasses.replace(self.problems(batch, previous), limit=np.asarray(
-            np.full(len(batch), self.config.depth) if limit is None else limit, np.int32))
+            np.full(len(batch), self.config.depth) if limit is None else limit, np.int32), limit_seconds=np.asarray(
+            np.full(len(batch), np.inf) if limit_seconds is None else limit_seconds, np.float32))
         if step.single:
             return self._arrays, problems, capacity
         return self._arrays_everywhere, jax.device_put(problems, self._spread), capacity
 
-    def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress, limit: np.ndarray
-                 ) -> tuple[PlanBatch, np.ndarray]:
-        """One pass over `batch`, in calls, each scenario's plan at most `limit` [B] actions long: the plans, and [B]
-        whether the pool may have cut each answer.  `progress(n)` gets the answers of each call that no later pass
+    def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress, limit: np.ndarray,
+                 limit_seconds: np.ndarray) -> tuple[PlanBatch, np.ndarray]:
+        """One pass over `batch`, in calls, each scenario's plan at most `limit` [B] actions long, and one of that
+        many no slower than `limit_seconds` [B] (inf: any): the plans, and [B] whether the pool may have cut each answer.  `progress(n)` gets the answers of each call that no later pass
         searches again.  The next call is launched before the last one's answers are read, so that the devices do
         not wait for the host."""
         fn, devices = self._program(step), self._devices(step)
@@ -525,7 +528,8 @@ class Planner:
             part = batch.slice(start, start + per_call)
             if step.rows == step.scenarios and len(part) == per_call:
                 # A call of the part's own rows in order (one plan, say) takes the part itself: no padding, no copy.
-                running.append((part, None, fn(*self._arguments(part, previous, step, limit[start:start + per_call]))))
+                running.append((part, None, fn(*self._arguments(part, previous, step, limit[start:start + per_call],
+                                                                limit_seconds[start:start + per_call]))))
             else:
                 # Device d's scenarios of the call: the part's rows d * rows ... (d + 1) * rows - 1, then padding
                 # (the index len(part): a scenario solved at the start).
@@ -534,8 +538,9 @@ class Planner:
                                  len(part)).reshape(-1)
                 call = part.pad_to(len(part) + 1).take(index)
                 call_limit = np.append(limit[start:start + per_call], self.config.depth)[index]
+                call_seconds = np.append(limit_seconds[start:start + per_call], np.inf)[index]
                 running.append((part, np.flatnonzero(index < len(part)),
-                                fn(*self._arguments(call, previous, step, call_limit))))
+                                fn(*self._arguments(call, previous, step, call_limit, call_seconds))))
             if len(running) > 1:
                 finish()
         while running:
@@ -552,7 +557,8 @@ class Planner:
         batch = self.check(scenarios)
         passes = self.passes(len(batch))
         self._check_passes(len(batch))
-        plans, cut = self._plan_at(batch, index, passes[0], progress, np.full(len(batch), self.config.depth))
+        plans, cut = self._plan_at(batch, index, passes[0], progress, np.full(len(batch), self.config.depth),
+                                   np.full(len(batch), np.inf))
         cut_rows = np.flatnonzero(cut)
         for step in passes[1:]:
             # The pool's cuts with room for the capacity (where the pass before shared a pool); else what is still
@@ -560,9 +566,11 @@ class Planner:
             again = cut_rows if step.pool_cuts else np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
             cut_rows = again[:0]
             if again.size:
-                # A plan found so far bounds the search's length: only a shorter or as long and faster one is new.
+                # A plan found so far bounds the search's length and, at that length, its time: only a shorter or
+                # as long and faster one is new.
                 limit = np.where(plans.found[again], plans.depth[again], self.config.depth)
-                wider, cut = self._plan_at(batch.take(again), index, step, progress, limit)
+                limit_seconds = np.where(plans.found[again], plans.duration[again], np.inf)
+                wider, cut = self._plan_at(batch.take(again), index, step, progress, limit, limit_seconds)
                 # A search that found nothing keeps the plan found before (truncated, as that search must have been:
                 # the plan's nodes are within its limit).
                 better = wider.found | ~plans.found[again]

@@ -147,6 +147,39 @@ def test_a_problem_limit_keeps_longer_plans_out():
         assert int(result.depth[0]) == 4 if found else int(result.depth[0]) <= limit
 
 
+def test_a_problem_limit_seconds_keeps_slower_plans_of_the_limits_length_out():
+    """`Problem.limit_seconds`: at `limit` actions a plan only as fast as it (to the tie's resolution), and no plan
+    proven where none is; a shorter plan whatever its time."""
+    chosen = exact_planner()
+    problems = chosen.problems(chosen.check(Scenario(robot=(-2.05, 0.0, 0.0), ball=(0.0, 0.0), target=(5.0, 0.0))))
+    search = lambda limit, seconds: chosen._tree(chosen.model, dataclasses.replace(
+        problems, limit=np.array([limit], np.int32), limit_seconds=np.array([seconds], np.float32)),
+        pool=chosen.config.capacity)
+    best = search(ORACLE_DEPTH, np.inf)
+    depth = int(best.depth[0])
+    seconds = float(best.elapsed[0, depth])
+    assert bool(best.found[0]) and depth == 4  # straight x3 + kick
+    for limit, most, found in ((depth, seconds, True), (depth, seconds - 0.01, False), (depth + 1, seconds - 0.01, True)):
+        result = search(limit, most)
+        assert (bool(result.found[0]), bool(result.exact[0])) == (found, True), (limit, most)
+        if found:
+            np.testing.assert_array_equal(result.actions[0], best.actions[0])
+            assert float(result.elapsed[0, depth]) == seconds
+    # Random scenarios searched again with their plans' lengths and times: the same plans, fewer nodes.
+    scenarios = chosen.problems(chosen.check(near_ball_scenarios(5, BATCH)))
+    run = lambda p: jax.device_get(chosen._tree(chosen.model, p, pool=BATCH * chosen.config.capacity))
+    free = run(scenarios)
+    found = free.found & free.exact
+    assert found.sum() >= 10
+    known = run(dataclasses.replace(scenarios, limit=np.where(found, free.depth, ORACLE_DEPTH).astype(np.int32),
+                                    limit_seconds=np.where(found, free.elapsed[np.arange(BATCH), free.depth],
+                                                           np.inf).astype(np.float32)))
+    assert known.exact.all()
+    for field in ("found", "depth", "actions", "elapsed"):
+        np.testing.assert_array_equal(getattr(known, field)[found], getattr(free, field)[found], err_msg=field)
+    assert known.nodes_generated[found].sum() < free.nodes_generated[found].sum()
+
+
 def test_capacity_overflow_is_reported_not_silent():
     scenarios = near_ball_scenarios(31, BATCH)
     small = exact_planner(capacity=2, widen_to=None).plan(scenarios)

@@ -93,8 +93,8 @@ def expand_and_select(model, options: SearchOptions, problems: Problem, layer: L
     batch = problems.robot.shape[0]
     expanding = layer.valid & jnp.append(searching, False)[jnp.where(layer.valid, layer.scenario, batch)]
     expansion = expand(model, options, problems, layer, expanding, d, inputs)
-    return select(options, layer, expanding, expansion, problems.target, problems.limit, depth=depth,
-                  capacity=capacity, pool=pool)
+    return select(options, layer, expanding, expansion, problems.target, problems.limit, problems.limit_seconds,
+                  depth=depth, capacity=capacity, pool=pool)
 
 
 def advance(carry: Carry, selection: Selection, depth: int) -> Carry:

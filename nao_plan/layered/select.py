@@ -224,18 +224,23 @@ def _cap_pool(priority, seconds, chosen, slot_owner, limit, batch: int, levels: 
     return selected, _dropped(priority, seconds, chosen & ~selected, slot_owner, batch)
 
 
-def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion, target, limit=None, *,
-           depth: int, capacity, pool: int) -> Selection:
+def select(options: SearchOptions, layer: Layer, expanding, expansion: Expansion, target, limit=None,
+           limit_seconds=None, *, depth: int, capacity, pool: int) -> Selection:
     """The next layer of every scenario of a batch (`pool` slots) from `expansion`, the successors of `layer`'s
     N slots; `expanding` [N]: the slots that were expanded; `target` [B, 2] the scenarios' targets; `limit` [B] their
-    most actions (`Problem.limit`; None: `depth`); `capacity`: an int or an int32 scalar array, the nodes a scenario
-    keeps."""
+    most actions (`Problem.limit`; None: `depth`) and `limit_seconds` [B] the most time a plan of that many may take
+    (`Problem.limit_seconds`; None: any); `capacity`: an int or an int32 scalar array, the nodes a scenario keeps."""
     batch = target.shape[0]
     num_rows, slots = expansion.x.shape
     levels = depth + 2  # selection priorities 0 ... depth + 1 (see `priority` below)
     slot_owner = jnp.where(layer.valid, layer.scenario, batch)  # [N]; batch: no scenario
     of = jnp.minimum(slot_owner, batch - 1)
-    keep_all = expansion.priority <= (depth if limit is None else limit[of][None, :])
+    most = depth if limit is None else limit[of][None, :]
+    keep_all = expansion.priority <= most
+    if limit_seconds is not None and expansion.seconds is not None:
+        # A successor whose plans are at best as long as the known plan and slower than it beyond the tie's resolution
+        # cannot beat it (the known plan's own nodes are no slower than it: their bound is a lower bound).
+        keep_all &= (expansion.priority < most) | (expansion.seconds <= limit_seconds[of][None, :] + TIE_SECONDS)
     rows = range(num_rows)
     # Each node's best goal: shortest elapsed time, then the ball nearest the target (both at the resolution of
     # TIE_SECONDS and TIE_METRES), then the lowest action (the lowest row).

@@ -87,6 +87,11 @@ class Problem:
     # [B] int32: the most actions a plan of each scenario may have, at most the search's depth (a plan of that length
     # is known, say: no node whose bound admits only longer ones is kept).  None: the depth, every scenario.
     limit: jax.Array | None = None
+    # [B] s: with `limit`, a plan of `limit` actions is wanted only if it takes at most this, to TIE_SECONDS (a plan of
+    # that length and time is known, say: no node whose bound on the seconds admits only plans of `limit` actions
+    # slower than it is kept; a model without the tabulated bound keeps them all); inf: any.  None: inf, every
+    # scenario.
+    limit_seconds: jax.Array | None = None
 
 
 class Layer(NamedTuple):
