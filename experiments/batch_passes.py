@@ -2,7 +2,7 @@
 whole batch, then the pool's cuts and each widened capacity, `Planner.passes`) and its seconds, timed around the
 planner's one-pass method, for repeated plans of the same random batch after `warm_up`.
 
-    python experiments/batch_passes.py [--n 10000] [--chunk CHUNK] [--capacity 256] [--repeats 3]
+    python experiments/batch_passes.py [--n 10000] [--chunk CHUNK] [--capacity 256] [--repeats 3] [--actions paper]
 
 Prints one line a repeat; the README's "Where a batch of 10 000 goes by pass" and the GPU paragraph quote it.
 """
@@ -25,9 +25,10 @@ def main() -> None:
     ap.add_argument("--capacity", type=int, default=PlannerConfig.capacity, help="PlannerConfig.capacity")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--actions", default=PlannerConfig.actions, help="PlannerConfig.actions")
     args = ap.parse_args()
     nao_plan.use_cpu_cores()
-    planner = nao_plan.Planner("nao", PlannerConfig(chunk=args.chunk, capacity=args.capacity))
+    planner = nao_plan.Planner("nao", PlannerConfig(chunk=args.chunk, capacity=args.capacity, actions=args.actions))
     scenarios = nao_plan.random_scenarios(jax.random.key(args.seed), args.n)
     planner.warm_up(args.n)
     print(f"{jax.devices()[0].device_kind}, {len(planner.devices)} device(s), chunk {planner.chunk}; passes "
