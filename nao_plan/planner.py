@@ -504,9 +504,9 @@ class Planner:
     def _plan_at(self, batch: ScenarioBatch, previous: int, step: Pass, progress, limit: np.ndarray,
                  limit_seconds: np.ndarray) -> tuple[PlanBatch, np.ndarray]:
         """One pass over `batch`, in calls, each scenario's plan at most `limit` [B] actions long, and one of that
-        many no slower than `limit_seconds` [B] (inf: any): the plans, and [B] whether the pool may have cut each answer.  `progress(n)` gets the answers of each call that no later pass
-        searches again.  The next call is launched before the last one's answers are read, so that the devices do
-        not wait for the host."""
+        many no slower than `limit_seconds` [B] (inf: any): the plans, and [B] whether the pool may have cut each
+        answer.  `progress(n)` gets the answers of each call that no later pass searches again.  The next call is
+        launched before the last one's answers are read, so that the devices do not wait for the host."""
         fn, devices = self._program(step), self._devices(step)
         per_call = step.rows * devices
         last = step.capacity == self.capacities[-1]

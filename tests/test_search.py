@@ -159,7 +159,8 @@ def test_a_problem_limit_seconds_keeps_slower_plans_of_the_limits_length_out():
     depth = int(best.depth[0])
     seconds = float(best.elapsed[0, depth])
     assert bool(best.found[0]) and depth == 4  # straight x3 + kick
-    for limit, most, found in ((depth, seconds, True), (depth, seconds - 0.01, False), (depth + 1, seconds - 0.01, True)):
+    for limit, most, found in ((depth, seconds, True), (depth, seconds - 0.01, False),
+                               (depth + 1, seconds - 0.01, True)):
         result = search(limit, most)
         assert (bool(result.found[0]), bool(result.exact[0])) == (found, True), (limit, most)
         if found:
