@@ -98,8 +98,9 @@ def main() -> None:
         f"# The known plan's time in the searches after the first ({time.strftime('%Y-%m-%d')}, commit {commit}, "
         f"{platform.machine()}, {len(planner.devices)} JAX device(s) of {device})", "",
         f"`python experiments/known_plan_time.py --actions {args.actions} --n {args.n} --seeds {args.seeds} --reps "
-        f"{args.reps}" + (f" --single {args.single}" if args.single else "") + f"`: {args.n} random scenarios a seed, `PlannerConfig` defaults but the action set, each batch "
-        "planned with `Problem.limit_seconds` and without it (the fastest of the repeats).", "",
+        f"{args.reps}" + (f" --single {args.single}" if args.single else "") + f"`: {args.n} random scenarios a "
+        "seed, `PlannerConfig` defaults but the action set, each batch planned with `Problem.limit_seconds` and "
+        "without it (the fastest of the repeats).", "",
         "| seed | nodes generated, with / without | seconds, with / without (speed-up) | planned / no_plan / truncated "
         "| same answers |", "|---|---|---|---|---|", *rows, "", *single])
     OUT.mkdir(parents=True, exist_ok=True)
