@@ -14,6 +14,7 @@ import dataclasses
 import functools
 import math
 import os
+import time
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -24,6 +25,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from nao_plan import schema as schema_lib
+from nao_plan.checks import finite_number
 from nao_plan import layered
 from nao_plan.effects import CURVE_RADII, EffectModel, action_set, effect_table, table_for, turns_towards, vary
 from nao_plan.propositions import NAMES as PROPOSITIONS
@@ -548,17 +550,35 @@ class Planner:
         return PlanBatch.concatenate(parts), np.concatenate(cut)
 
     def plan_batch(self, scenarios, progress: Callable[[int], None] | None = None,
-                   previous: str | None = None) -> PlanBatch:
+                   previous: str | None = None, time_budget: float | None = None) -> PlanBatch:
         """Plan every scenario; `progress(n)` is called as the answers of n more scenarios are settled; `previous`:
         the primitive every robot is doing as its plan starts (None: standing), whose sequel the first step is
         where the effect table has `Sequels`.  A scenario searched again (`PlannerConfig.pool`, `widen_to`) has
-        the answer of its last search, its nodes counted there."""
+        the answer of its last search, its nodes counted there.
+
+        `time_budget` (s; None: none): the first pass always runs, and a pass after it (the pool's cuts, each wider
+        capacity) only if the time since the call began plus that pass's estimate (the last pass's time scaled by
+        the node slots the two search, `pass_work`) is within it; what the skipped passes would have searched keeps
+        its answer so far, `truncated` unless proven.  For a control loop: an answer within about the budget, the
+        programs compiled (`warm_up`).  The answers then depend on the machine's speed, not on the inputs alone."""
+        if time_budget is not None:
+            finite_number("time_budget", time_budget, allow_minimum=True)
+        began = time.perf_counter()
         index = self.previous_index(previous)
         batch = self.check(scenarios)
         passes = self.passes(len(batch))
         self._check_passes(len(batch))
-        plans, cut = self._plan_at(batch, index, passes[0], progress, np.full(len(batch), self.config.depth),
+        settled = 0
+
+        def settle(n: int) -> None:
+            nonlocal settled
+            settled += n
+            if progress is not None:
+                progress(n)
+
+        plans, cut = self._plan_at(batch, index, passes[0], settle, np.full(len(batch), self.config.depth),
                                    np.full(len(batch), np.inf))
+        last = (passes[0], len(batch), time.perf_counter() - began)  # the pass, its scenarios, its seconds
         cut_rows = np.flatnonzero(cut)
         for step in passes[1:]:
             # The pool's cuts with room for the capacity (where the pass before shared a pool); else what is still
@@ -566,23 +586,36 @@ class Planner:
             again = cut_rows if step.pool_cuts else np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
             cut_rows = again[:0]
             if again.size:
+                if time_budget is not None and time.perf_counter() - began + last[2] * self.pass_work(
+                        step, again.size) / self.pass_work(*last[:2]) > time_budget:
+                    break
+                pass_began = time.perf_counter()
                 # A plan found so far bounds the search's length and, at that length, its time: only a shorter or
                 # as long and faster one is new.
                 limit = np.where(plans.found[again], plans.depth[again], self.config.depth)
                 limit_seconds = np.where(plans.found[again], plans.duration[again], np.inf)
-                wider, cut = self._plan_at(batch.take(again), index, step, progress, limit, limit_seconds)
+                wider, cut = self._plan_at(batch.take(again), index, step, settle, limit, limit_seconds)
                 # A search that found nothing keeps the plan found before (truncated, as that search must have been:
                 # the plan's nodes are within its limit).
                 better = wider.found | ~plans.found[again]
                 plans = plans.replace_rows(again[better], wider.take(np.flatnonzero(better)))
                 cut_rows = again[cut]
+                last = (step, again.size, time.perf_counter() - pass_began)
+        if progress is not None and settled < len(batch):  # what the passes the budget skipped would have settled
+            progress(len(batch) - settled)
         return plans
 
-    def plan(self, scenario, previous: str | None = None):
-        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them (`previous`: see `plan_batch`)."""
+    def plan(self, scenario, previous: str | None = None, time_budget: float | None = None):
+        """A `Plan` for a `Scenario`; a `PlanBatch` for a batch or a list of them (`previous`, `time_budget`: see
+        `plan_batch`)."""
         if isinstance(scenario, Scenario):
-            return self.plan_batch(scenario, previous=previous)[0]
-        return self.plan_batch(scenario, previous=previous)
+            return self.plan_batch(scenario, previous=previous, time_budget=time_budget)[0]
+        return self.plan_batch(scenario, previous=previous, time_budget=time_budget)
+
+    def pass_work(self, step: Pass, scenarios: int) -> int:
+        """The node slots a pass over `scenarios` scenarios searches, its calls' padding included: what its time
+        follows (a layer costs its slots, occupied or not)."""
+        return -(-scenarios // (step.rows * self._devices(step))) * step.scenarios * self._devices(step) * step.slots
 
     def explore(self, scenario: Scenario, previous: str | None = None) -> layered.SearchResult:
         """The whole search of one scenario at the configured capacity (not widened), explored tree included (for

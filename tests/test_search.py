@@ -223,6 +223,29 @@ def test_a_truncated_answer_is_searched_again_wider_until_proven():
     assert exact_planner(capacity=64, widen_to=32).capacities == (64,)  # a capacity at or above it: not widened
 
 
+def test_a_time_budget_skips_the_passes_it_leaves_no_time_for():
+    """`time_budget`: the first pass always runs, a later one only where the budget leaves time for it: none at 0
+    (every answer the first pass's, truncated unless proven), all with an ample budget (the answers without one);
+    the progress counts every scenario either way; a bad budget is refused before anything runs."""
+    scenarios = near_ball_scenarios(31, BATCH)
+    first = exact_planner(capacity=2, widen_to=None).plan(scenarios)
+    widened = exact_planner(capacity=2, widen_to=32)
+    unbudgeted = widened.plan(scenarios)
+    truncated = np.flatnonzero(first.status == first.TRUNCATED)
+    assert truncated.size and (unbudgeted.status[truncated] != first.TRUNCATED).any()
+    for budget, expected in ((0.0, first), (1e6, unbudgeted)):
+        counted = []
+        plans = widened.plan_batch(scenarios, progress=counted.append, time_budget=budget)
+        assert sum(counted) == BATCH, budget
+        for field in ("status", "depth", "duration", "actions"):
+            np.testing.assert_array_equal(getattr(plans, field), getattr(expected, field), err_msg=f"{budget} {field}")
+    one, alone = widened.plan(scenarios[truncated[0]], time_budget=0), first[truncated[0]]
+    assert (one.status, one.actions, one.duration) == ("truncated", alone.actions, alone.duration)
+    for bad in (-0.001, float("nan"), "1"):
+        with pytest.raises(ValueError, match=r"time_budget: must be a finite number >= 0"):
+            widened.plan(scenarios[0], time_budget=bad)
+
+
 def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
     """`probe`: every scenario of a batch is first searched keeping 16 nodes a layer; its plans' lengths limit the
     searches after it.  The answers are those of the planner without it (the tie-break
