@@ -556,9 +556,9 @@ class Planner:
         where the effect table has `Sequels`.  A scenario searched again (`PlannerConfig.pool`, `widen_to`) has
         the answer of its last search, its nodes counted there.
 
-        `time_budget` (s; None: none): the first pass always runs, and a pass after it (the pool's cuts, each wider
-        capacity) only if the time since the call began plus that pass's estimate (the last pass's time scaled by
-        the node slots the two search, `pass_work`) is within it; what the skipped passes would have searched keeps
+        `time_budget` (s; None: none): the first pass always runs, and a pass after it (the capacity's after a probe,
+        the pool's cuts, each wider capacity) only if the time since the call began plus that pass's estimate (the
+        last pass's time scaled by the node slots the two search, `_pass_work`) is within it; what the skipped passes would have searched keeps
         its answer so far, `truncated` unless proven.  For a control loop: an answer within about the budget, the
         programs compiled (`warm_up`).  The answers then depend on the machine's speed, not on the inputs alone."""
         if time_budget is not None:
@@ -586,8 +586,8 @@ class Planner:
             again = cut_rows if step.pool_cuts else np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
             cut_rows = again[:0]
             if again.size:
-                if time_budget is not None and time.perf_counter() - began + last[2] * self.pass_work(
-                        step, again.size) / self.pass_work(*last[:2]) > time_budget:
+                if time_budget is not None and time.perf_counter() - began + last[2] * self._pass_work(
+                        step, again.size) / self._pass_work(*last[:2]) > time_budget:
                     break
                 pass_began = time.perf_counter()
                 # A plan found so far bounds the search's length and, at that length, its time: only a shorter or
@@ -612,7 +612,7 @@ class Planner:
             return self.plan_batch(scenario, previous=previous, time_budget=time_budget)[0]
         return self.plan_batch(scenario, previous=previous, time_budget=time_budget)
 
-    def pass_work(self, step: Pass, scenarios: int) -> int:
+    def _pass_work(self, step: Pass, scenarios: int) -> int:
         """The node slots a pass over `scenarios` scenarios searches, its calls' padding included: what its time
         follows (a layer costs its slots, occupied or not)."""
         return -(-scenarios // (step.rows * self._devices(step))) * step.scenarios * self._devices(step) * step.slots
