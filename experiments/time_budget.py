@@ -62,7 +62,8 @@ def main() -> None:
         proven = [a[0] != "truncated" for a in answers[b]]
         same = sum(a == u for a, u, p in zip(answers[b], answers[None], proven) if p)
         lines.append(f"| {'none' if b is None else f'{1e3 * b:g} ms'} | {np.percentile(ms, 50):.2f} / "
-                     f"{np.percentile(ms, 95):.2f} / {ms.max():.2f} | {np.mean(proven):.1%} | {same} of {sum(proven)} |")
+                     f"{np.percentile(ms, 95):.2f} / {ms.max():.2f} | {np.mean(proven):.1%} | "
+                     f"{same} of {sum(proven)} |")
     text = "\n".join(lines) + "\n"
     print(text)
     OUT.mkdir(parents=True, exist_ok=True)

@@ -556,11 +556,12 @@ class Planner:
         where the effect table has `Sequels`.  A scenario searched again (`PlannerConfig.pool`, `widen_to`) has
         the answer of its last search, its nodes counted there.
 
-        `time_budget` (s; None: none): the first pass always runs, and a pass after it (the capacity's after a probe,
-        the pool's cuts, each wider capacity) only if the time since the call began plus that pass's estimate (the
-        last pass's time scaled by the node slots the two search, `_pass_work`) is within it; what the skipped passes would have searched keeps
-        its answer so far, `truncated` unless proven.  For a control loop: an answer within about the budget, the
-        programs compiled (`warm_up`).  The answers then depend on the machine's speed, not on the inputs alone."""
+        `time_budget` (s; None: none): the first pass always runs, and a pass after it (the capacity's after a
+        probe, the pool's cuts, each wider capacity) only if the time since the call began plus that pass's estimate
+        (the last pass's time scaled by the node slots the two search, `_pass_work`) is within it; what the skipped
+        passes would have searched keeps its answer so far, `truncated` unless proven. For a control loop: an answer
+        within about the budget, the programs compiled (`warm_up`). The answers then depend on the machine's speed,
+        not on the inputs alone."""
         if time_budget is not None:
             finite_number("time_budget", time_budget, allow_minimum=True)
         began = time.perf_counter()
