@@ -25,8 +25,8 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from nao_plan import schema as schema_lib
-from nao_plan.checks import finite_number
 from nao_plan import layered
+from nao_plan.checks import finite_number
 from nao_plan.effects import CURVE_RADII, EffectModel, action_set, effect_table, table_for, turns_towards, vary
 from nao_plan.propositions import NAMES as PROPOSITIONS
 from nao_plan.propositions import Tolerances
