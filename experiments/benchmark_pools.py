@@ -3,9 +3,10 @@ pool, interleaved in one process so that the machine's drift hits every pool ali
 (on a CPU one per core, `use_cpu_cores`), and each pool's answers against those of the capacity alone (no shared
 pool).
 
-    python experiments/benchmark_pools.py [--n 10000] [--pools 32,128] [--seeds 0,1,2] [--reps 3]
+    python experiments/benchmark_pools.py [--n 10000] [--pools 32,128] [--seeds 0,1,2] [--reps 3] [--actions paper]
 
-Writes experiments/results/benchmark_planner/pools_ab_<device>.md and .json.
+Writes experiments/results/benchmark_planner/pools_ab_<device>.md and .json (another action set than `paper`:
+pools_ab_<device>_<actions>.*).
 """
 
 from __future__ import annotations
@@ -40,10 +41,11 @@ def main() -> None:
     ap.add_argument("--pools", default="32,128")
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--actions", default=PlannerConfig.actions, choices=tuple(nao_plan.ACTION_SETS))
     args = ap.parse_args()
     pools = [int(p) for p in args.pools.split(",")]
-    planners = {pool: nao_plan.Planner("nao", PlannerConfig(pool=pool)) for pool in pools}
-    alone = nao_plan.Planner("nao", PlannerConfig(pool=None))
+    planners = {pool: nao_plan.Planner("nao", PlannerConfig(actions=args.actions, pool=pool)) for pool in pools}
+    alone = nao_plan.Planner("nao", PlannerConfig(actions=args.actions, pool=None))
     for planner in planners.values():
         planner.warm_up(args.n)
     rows = []
@@ -64,14 +66,16 @@ def main() -> None:
     device = jax.devices()[0]
     name = "cpu" if device.platform == "cpu" else device.device_kind.lower().replace(" ", "_")
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, {jax.device_count()} JAX device(s) "
-            f"({device.device_kind})", "jax": jax.__version__, "n": args.n, "reps": args.reps}
+            f"({device.device_kind})", "jax": jax.__version__, "n": args.n, "reps": args.reps, "actions": args.actions}
+    if args.actions != PlannerConfig.actions:
+        name = f"{name}_{args.actions}"
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / f"pools_ab_{name}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
     base = pools[0]
     md = [f"# The shared pool's size, A/B ({meta['date']}, {meta['machine']}, jax {meta['jax']})", "",
           f"`python experiments/benchmark_pools.py --n {args.n} --pools {args.pools} --seeds {args.seeds} --reps "
-          f"{args.reps}`: the default configuration (`nao`, `paper`, capacity {PlannerConfig.capacity}) but the "
-          f"pool; whole batches of {args.n} random scenarios, the pools interleaved; the median of {args.reps} "
+          f"{args.reps} --actions {args.actions}`: the default configuration (`nao`, capacity "
+          f"{PlannerConfig.capacity}) but the pool and the action set (`{args.actions}`); whole batches of {args.n} random scenarios, the pools interleaved; the median of {args.reps} "
           f"timings each.", "",
           f"| seed | pool | scenarios/s (median) | against pool {base} | same answers as the capacity alone |",
           "|---|---|---|---|---|"]
