@@ -75,7 +75,8 @@ def main() -> None:
     md = [f"# The shared pool's size, A/B ({meta['date']}, {meta['machine']}, jax {meta['jax']})", "",
           f"`python experiments/benchmark_pools.py --n {args.n} --pools {args.pools} --seeds {args.seeds} --reps "
           f"{args.reps} --actions {args.actions}`: the default configuration (`nao`, capacity "
-          f"{PlannerConfig.capacity}) but the pool and the action set (`{args.actions}`); whole batches of {args.n} random scenarios, the pools interleaved; the median of {args.reps} "
+          f"{PlannerConfig.capacity}) but the pool and the action set (`{args.actions}`); whole batches of "
+          f"{args.n} random scenarios, the pools interleaved; the median of {args.reps} "
           f"timings each.", "",
           f"| seed | pool | scenarios/s (median) | against pool {base} | same answers as the capacity alone |",
           "|---|---|---|---|---|"]
