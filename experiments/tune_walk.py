@@ -57,7 +57,8 @@ TASKS = (
 WEIGHTS = {"forward": 1.0, "backward": 0.3, "left": 0.5, "turn_left": 0.1, "turn_right": 0.1}
 FALL_PENALTY = 3.0  # score lost per fallen rollout fraction
 DRIFT_PENALTY = 0.2  # score lost per rad of heading drift over a straight task
-PUSH = 1.0  # N s, the push while stepping in place (random direction in the horizontal plane)
+PUSH = 1.0  # N s, the push on the zero command (random direction in the horizontal plane); the shipped parameters
+# were tuned while the walk stepped in place on it, as it did until 2026-12-24 (it stands now)
 
 
 def to_params(values: dict, base: walk.WalkParams) -> walk.WalkParams:

@@ -1,7 +1,8 @@
 """Every walking primitive, 100 rollouts of 10 s each in MuJoCo's C engine: falls, speeds, curve radii.
 
-Each rollout starts from the standing pose, steps in place for a random 0-0.5 s (so the command arrives
-at a random phase of the gait) and takes a push of a random direction and a random size up to --push
+Each rollout starts from the standing pose, waits on the walk's zero command for a random 0-0.5 s (until
+2026-12-24 the walk stepped in place on it, so the command arrived at a random phase of the gait; since then the
+robot stands, and the command comes from the stance) and takes a push of a random direction and a random size up to --push
 N s at a random time; standing still is the servos holding the pose with the same pushes. Writes
 experiments/results/walk_robustness/<machine>.md and .json.
 

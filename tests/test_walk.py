@@ -113,7 +113,38 @@ def test_every_primitive_walks_ten_seconds(mj_model, name):
         assert abs(radius - want) <= 0.08 * want, (name, radius)
 
 
-def test_survives_a_push_while_stepping_in_place(mj_model):
+def test_asked_to_stand_it_stops_at_a_foot_exchange_and_walks_on_as_from_standing():
+    """A zero command after walking: the walk slows, stops stepping at a foot exchange with the feet in their places,
+    and stands in `init`'s state (the feet on the floor, the targets those of the stance) until a command comes; the
+    walk that follows is the one from standing, tick by tick."""
+    control = jax.jit(walk.control)
+    straight, still = _command("straight"), np.zeros(3, np.float32)
+    state = walk.init(PARAMS)
+    for _ in range(40):
+        state, _ = control(PARAMS, state, straight, jnp.zeros(3))
+    assert not bool(walk.standing(state))
+    stood_at = None
+    for tick in range(100):
+        state, targets = control(PARAMS, state, still, jnp.zeros(3))
+        if stood_at is None and bool(walk.standing(state)):
+            stood_at = tick
+        assert stood_at is None or bool(walk.standing(state)), tick  # once standing, it stays
+    # It slows over `accel_steps` steps, then takes one zero step back to the stance.
+    assert stood_at is not None and stood_at * constants.CONTROL_DT <= (PARAMS.accel_steps + 2) * PARAMS.step_period
+    fresh = walk.init(PARAMS)
+    np.testing.assert_allclose(np.asarray(targets), np.asarray(fresh.targets), atol=1e-6)
+    for _ in range(30):
+        state, after_stop = control(PARAMS, state, straight, jnp.zeros(3))
+        fresh, after_init = control(PARAMS, fresh, straight, jnp.zeros(3))
+        np.testing.assert_allclose(np.asarray(after_stop), np.asarray(after_init), atol=1e-6)
+
+
+def test_standing_it_survives_a_push_and_keeps_its_feet_down(mj_model):
+    """A zero command from the start: the robot stands (no foot lifts, the torso stays where it was) and takes a
+    1 N s shove from any side."""
+    trajectory = _walk(mj_model, np.zeros(3), ticks=100)
+    assert math.isnan(trajectory.fell_at)
+    assert np.abs(trajectory.base[-1] - trajectory.base[0]).max() < 0.01, trajectory.base[-1] - trajectory.base[0]
     for angle in np.linspace(0, 2 * np.pi, 4, endpoint=False):
         impulse = 1.0 * np.array([np.cos(angle), np.sin(angle), 0.0])
         trajectory = _walk(mj_model, np.zeros(3), ticks=250, push=(2.0, impulse))

@@ -124,7 +124,7 @@ def control(walk_params: walk.WalkParams, kick_params: kick.KickParams, state: M
                         action[:3])
     walk_state, walk_targets = walk.control(walk_params, state.walk, jnp.where(state.kicking, 0.0, command), gyro)
     exchange = walk_state.steps != state.walk.steps
-    standing = (state.walk.steps == 0) & (state.walk.phase == 0)  # before the walk's first tick
+    standing = walk.standing(state.walk)  # not stepping: before the walk's first tick, or stopped
     on_spot = jnp.linalg.norm(ball - kick.ball_spot(walk_params, kick_params, kick_left)) <= SPOT_TOLERANCE
     aimed = jnp.abs(aiming_error(aim_angle, kick_left)) <= AIM_TOLERANCE
     begins = approaching & walk.at_rest(walk_state) & (exchange | standing) & on_spot & aimed

@@ -13,6 +13,8 @@ mirror for turning right). Gyro feedback on the ankles damps the torso's pitch a
 A command (forward m/s, left m/s, turn rad/s) takes effect at the next foot exchange, scaled into the
 engine's step limits (a diamond: the three fractions of their limits sum to at most 1) and reached
 within `accel_steps` steps, so that every sequence of commands gives continuous foot trajectories.
+A zero command stops the walk at the first foot exchange with both feet back in their places, and the robot
+stands there, feet down, until a command comes (`standing`), as it does before its first step.
 Joint targets change at most by the 6.14 rad/s joint speed limit of the simulated NAO.
 
 Everything is a function of (params, state, command, gyro) with fixed shapes: `jax.vmap` it over
@@ -151,12 +153,18 @@ def _feet(params: WalkParams, state: WalkState):
     return out
 
 
+def init_state() -> WalkState:
+    """Standing with the feet in their nominal places, the joint targets not yet set (`init` sets them); the first
+    step swings the left foot."""
+    zero = jnp.zeros(3)
+    return WalkState(phase=jnp.zeros(()), left_swings=jnp.array(True), steps=jnp.zeros((), jnp.int32),
+                     step=zero, left_start=zero, right_start=zero, targets=jnp.zeros(12),
+                     heading_error=jnp.zeros(()))
+
+
 def init(params: WalkParams) -> WalkState:
     """Standing with the feet in their nominal places; the first step swings the left foot."""
-    zero = jnp.zeros(3)
-    state = WalkState(phase=jnp.zeros(()), left_swings=jnp.array(True), steps=jnp.zeros((), jnp.int32),
-                      step=zero, left_start=zero, right_start=zero, targets=jnp.zeros(12),
-                      heading_error=jnp.zeros(()))
+    state = init_state()
     return state._replace(targets=_leg_targets(params, state, jnp.zeros(3)))
 
 
@@ -194,6 +202,7 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
     (rad/s, torso frame) from the IMU."""
     command = jnp.asarray(command, jnp.float32)
     gyro = jnp.asarray(gyro, jnp.float32)
+    still = jnp.all(command == 0)  # asked to stand (before the heading's correction is added)
     # Open-loop footsteps veer (feet slip a little every step); the gyro's yaw rate keeps the heading
     # that the commands ask for. Clipped, so that a command beyond the limits winds nothing up.
     heading_error = jnp.clip(state.heading_error + (command[2] - gyro[2]) * dt, -HEADING_ERROR_LIMIT,
@@ -205,6 +214,7 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
     ended = state._replace(phase=jnp.ones(()))
     (left_end, _), (right_end, _) = _feet(params, ended)
     next_step = _limited_step(params, command, state.step)
+    stood = state
     state = WalkState(
         phase=jnp.where(exchange, phase - 1.0, phase),
         left_swings=jnp.where(exchange, ~state.left_swings, state.left_swings),
@@ -215,8 +225,21 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
         targets=state.targets,
         heading_error=heading_error,
     )
+    # Asked to stand, the robot stops stepping at the first foot exchange that begins a zero step from the nominal
+    # stance, and stands on both feet until a command comes: stepping in place would lift a foot every step, which
+    # rocks a robot that a kick left swaying over (2 of 200 runs fell so after a good kick, 2026-12-24).  It stands
+    # in `init`'s state, so a walk from standing is the same whether the robot stood from the start or stopped.
+    halt = still & (standing(stood) | (exchange & at_rest(state)))
+    state = jax.tree.map(lambda rest, going: jnp.where(halt, rest, going),
+                         init_state()._replace(targets=state.targets, heading_error=heading_error), state)
     targets = rate_limited(state.targets, _leg_targets(params, state, gyro), dt)
     return state._replace(targets=targets), targets
+
+
+def standing(state: WalkState):
+    """Whether the robot stands on both feet in the nominal stance, not stepping (`init`'s state, or stopped by a zero
+    command)."""
+    return (state.steps == 0) & (state.phase == 0) & at_rest(state)
 
 
 def at_rest(state: WalkState, tolerance: float = 5e-3):
