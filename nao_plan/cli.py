@@ -80,7 +80,10 @@ def _scenario(args) -> Scenario:
 
 def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True, executes: bool = False) -> None:
     """The planner's flags; `executes`: the command plans as `execute` does (its defaults are EXECUTION_CONFIG's)."""
-    p.add_argument("--depth", type=int, default=PlannerConfig.depth, help="most actions in a plan, in [1, 24] (default 10)")
+    p.add_argument("--depth", type=int, default=None if executes else PlannerConfig.depth,
+                   help="most actions in a plan, in [1, 24] (default " + (
+                       "12 with the table model, as execute plans, 10 with the physics model" if executes else "10")
+                   + ")")
     if actions:
         p.add_argument("--actions", choices=tuple(ACTION_SETS), help="action set (default: " + (
             "full, as execute plans" if executes else "paper with the table model, full with the physics model")
@@ -137,7 +140,9 @@ def _effects(args) -> EffectModel:
 def _planner(args, table_config: PlannerConfig = PlannerConfig()):
     """The planner the arguments ask for: the table `Planner` (`table_config` where the arguments say nothing), or
     the physics one (`nao_plan.envs`)."""
-    given = dict(depth=args.depth, schema=args.schema, **_planner_fields(args))
+    given = dict(schema=args.schema, **_planner_fields(args))
+    if args.depth is not None:  # else the configuration's (`execute`'s and `baseline`'s by the model)
+        given["depth"] = args.depth
     if getattr(args, "model", "table") == "physics":
         from nao_plan.envs.nao.physics_planner import PHYSICS_CONFIG, PhysicsPlanner
 

@@ -85,27 +85,16 @@ class Reference:
             return None
         if self.turn_towards and self.turn_sides[a] not in (0, self._side(scenario, state)):
             return None
-        x, y, th = state.pose
+        x, y, th = self._frame(scenario, state, a)
         kick = self.effects.kinds[a] == "kick"
-        to_target = (scenario.target[0] - state.ball[0], scenario.target[1] - state.ball[1])
-        if kick and self.effects.kick_aim == "target" and to_target != (0.0, 0.0):
-            th = math.atan2(to_target[1], to_target[0])  # the aimed kick's frame: facing from the ball to the target
         c, s = math.cos(th), math.sin(th)
 
         def moved(d):
             return (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1], _wrap(th + d[2]))
 
         sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
-        points = [moved(point)[:2] for point in self.paths[sequel][a]]
-        for px, py in points:
-            if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
-                   for ox, oy, r in scenario.obstacles):
-                return None
-        if not kick and self.tol.ball_clearance > 0:  # the walk keeps off the ball
-            path = [(x, y)] + points
-            gap = min(_segment_distance(p, q, state.ball) for p, q in zip(path, path[1:]))
-            if gap < min(self.tol.ball_clearance, math.hypot(state.ball[0] - x, state.ball[1] - y)):
-                return None
+        if not self.path_is_clear(scenario, state, a):
+            return None
         pose = moved(self.means[sequel][a])
         ball = state.ball
         if kick:
@@ -121,6 +110,34 @@ class Reference:
                 return None
         return State(pose, ball, props, state.elapsed + self.durations[sequel][a],
                      self.effects.row(self.effects.names[a]))
+
+    def _frame(self, scenario: Scenario, state: State, a: int) -> tuple[float, float, float]:
+        """The frame action `a`'s effect is taken in from `state`: the robot's pose, facing from the ball to the
+        target for the kick of a table whose robot aims its kicks."""
+        x, y, th = state.pose
+        to_target = (scenario.target[0] - state.ball[0], scenario.target[1] - state.ball[1])
+        if self.effects.kinds[a] == "kick" and self.effects.kick_aim == "target" and to_target != (0.0, 0.0):
+            th = math.atan2(to_target[1], to_target[0])
+        return x, y, th
+
+    def path_is_clear(self, scenario: Scenario, state: State, a: int) -> bool:
+        """Whether action `a`'s path from `state` keeps off the obstacles and, for a walk, the ball (by
+        `Tolerances.ball_clearance`; a walk that starts nearer may not come nearer)."""
+        x, y, th = self._frame(scenario, state, a)
+        kick = self.effects.kinds[a] == "kick"
+        c, s = math.cos(th), math.sin(th)
+        sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
+        points = [(x + c * px - s * py, y + s * px + c * py) for px, py, _ in self.paths[sequel][a]]
+        for px, py in points:
+            if any(r > 0 and math.hypot(px - ox, py - oy) <= r + self.tol.robot_radius
+                   for ox, oy, r in scenario.obstacles):
+                return False
+        if not kick and self.tol.ball_clearance > 0:  # the walk keeps off the ball
+            path = [(x, y)] + points
+            gap = min(_segment_distance(p, q, state.ball) for p, q in zip(path, path[1:]))
+            if gap < min(self.tol.ball_clearance, math.hypot(state.ball[0] - x, state.ball[1] - y)):
+                return False
+        return True
 
     def _side(self, scenario: Scenario, state: State) -> int:
         """Where the paper's two-way reading turns: left (+1) or right (-1) towards the centre of the disc of kick

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from nao_plan import Scenario
+from nao_plan import Reference, Scenario
 from nao_plan.envs import Monitor, execute, replay, replay_batch
-from nao_plan.envs.nao.execute import calibrated_planner
+from nao_plan.envs.nao.execute import _blocked, calibrated_planner
 from nao_plan.envs.nao import c_engine, walk
 
 BEHIND_THE_BALL = Scenario(robot=(-1.2, 0.1, 0.0), ball=(0.0, 0.0), target=(4.5, 0.0))
@@ -41,6 +41,32 @@ def test_the_monitor_replans_when_the_ball_is_moved():
     assert len(run.plans) == run.replans + 1
     assert run.plans[1].actions != run.plans[0].actions
     assert run.outcome == "scored" and run.kicked_to_target, (run.outcome, run.reasons)
+
+
+class _Measured:
+    """What the monitor reads of the world: the torso's pose and the ball."""
+
+    def __init__(self, pose, ball):
+        self.pose, self.ball = tuple(pose), np.asarray(ball, float)
+
+    def torso(self):
+        return self.pose
+
+
+def test_the_monitor_sees_the_next_walk_run_into_the_ball():
+    """The plan's next walk taken in the planner's model from the world as measured: clear where the world is as
+    predicted, blocked where the ball lies on its way (nearer than the planner's ball clearance)."""
+    planner = calibrated_planner()
+    plan = planner.plan(BEHIND_THE_BALL)
+    model = Reference(planner.effects, planner.schema, planner.config.tolerances, planner.options.turn_towards)
+    first, following = plan.steps[0], plan.steps[1]
+    assert following.action != "kick"  # a walk after the first
+    assert _blocked(model, BEHIND_THE_BALL, _Measured(first.pose, first.ball), first.action, following.action) is None
+    on_the_way = following.pose[:2]  # the ball where the next walk takes the robot
+    reason = _blocked(model, BEHIND_THE_BALL, _Measured(first.pose, on_the_way), first.action, following.action)
+    assert reason is not None and following.action in reason
+    with pytest.raises(ValueError, match="monitor.clearance"):
+        Monitor(clearance="yes")
 
 
 def test_no_plan_is_an_outcome_not_an_error():

@@ -11,7 +11,13 @@ compares the world with the plan's prediction and re-plans, from the measured to
 - the torso is more than `Monitor.position_drift` from the pose the plan predicted, or turned more than
   `Monitor.heading_drift` from it, or
 - the plan's walking is done and its kick has not begun within `Monitor.approach_seconds` (the plan's
-  time ran out without reaching the ball).
+  time ran out without reaching the ball), or
+- (`Monitor.clearance`, a table planner's plans) the next walk, taken in the planner's own model from the
+  measured torso pose, would pass the ball nearer than the planner's `Tolerances.ball_clearance` or run into an
+  obstacle: a drift well within `position_drift` can put a foot into the ball (3 of 400 random runs pushed it on,
+  2026-12-24).  The check of classical plan monitors (what the next step needs, tested in the world as it is),
+  applied to the physical conditions alone: the schema's propositions, tested so, broke on drifts of centimetres
+  that the kick's approach absorbs, and re-planned each run twice on average.
 
 After the kick the ball rolls until it comes within the target's radius (the planner's model: the target
 catches a ball whose path passes that close) or comes to rest.
@@ -32,6 +38,7 @@ from nao_plan.effects import check_primitives, primitive
 from nao_plan.envs.nao import c_engine, constants, kick, motion, walk
 from nao_plan.planner import Plan, Planner, PlannerConfig
 from nao_plan.propositions import Tolerances
+from nao_plan.reference import Reference
 from nao_plan.scenario import Field, Scenario
 
 # How `execute` plans unless given a planner.  The full action set: with the paper's six primitives read one way
@@ -41,10 +48,12 @@ from nao_plan.scenario import Field, Scenario
 # full set overflows 256 in half of the random scenarios.  The kick zone's near edge at 0.15 m: a ball nearer
 # than 0.13 m touches the feet while the robot walks up to it (the kick primitive's approach).  Together these
 # took 26 to 31 scored and 4 to 1 without a plan of 50 random scenarios in a trial on this project's CPU.  Walks
-# keep the ball 0.15 m from the robot's centre, for the same reason: a plan that walked through the ball had the
-# monitor re-plan in a third of the runs (`experiments/execute_plans.py`).
-EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024,
-                                 tolerances=Tolerances(kick_near=0.15, ball_clearance=0.15))
+# keep the ball 0.20 m from the robot's centre, for the same reason: a plan that walked through the ball had the
+# monitor re-plan in a third of the runs (`experiments/execute_plans.py`), and at 0.15 m the toes of a robot
+# turning beside the ball still pushed it away, off the field in 3 of 400 runs of `nao-plan baseline` (seeds 3
+# and 21, 2026-12-24; none at 0.20 m, with `Monitor.clearance`).  Depth 12: 4 of those 400 scenarios need 11 actions.
+EXECUTION_CONFIG = PlannerConfig(actions="full", capacity=1024, depth=12,
+                                 tolerances=Tolerances(kick_near=0.15, ball_clearance=0.20))
 
 _control = jax.jit(motion.control)
 
@@ -59,9 +68,15 @@ class Monitor:
     approach_seconds: float = motion.APPROACH_SECONDS  # s: the calibration's kicks began within it
     max_replans: int = 20
     max_seconds: float = 60.0  # s of physics, every plan together
+    # Re-plan where a table planner's next walk, in its model from the world as measured, would touch the ball.
+    clearance: bool = True
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
+            if f.name == "clearance":
+                if not isinstance(self.clearance, bool):
+                    raise ValueError(f"monitor.clearance: must be True or False (got {self.clearance!r})")
+                continue
             finite_number(f"monitor.{f.name}", getattr(self, f.name))
 
 
@@ -304,15 +319,21 @@ def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list
     """The plans run and re-planned as the monitor says (`execute`'s loop)."""
     from nao_plan.envs.nao.physics_planner import PhysicsPlanner
 
+    # The table planner's own model, in which the next walk is taken from the world as measured.
+    model = None if isinstance(planner, PhysicsPlanner) or not monitor.clearance else Reference(
+        planner.effects, planner.schema, planner.config.tolerances, planner.options.turn_towards)
     while True:
         if not plans[-1].found:
             return finish("no_plan")
         reason = None
-        for step in plans[-1].steps:
+        steps = plans[-1].steps
+        for k, step in enumerate(steps):
             if primitive(step.action).kind != "kick":
                 if world.walk(step):
                     return finish("fell")
                 reason = _drift(monitor, step, world.sim)
+                if reason is None and model is not None and k + 1 < len(steps):
+                    reason = _blocked(model, scenario, world.sim, step.action, steps[k + 1].action)
                 if reason is not None:
                     break
                 continue
@@ -387,6 +408,16 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
     return Replay(outcome=outcome, kicked_to_target=outcome == "scored", poses=np.array(poses).reshape(-1, 3),
                   balls=np.array(balls).reshape(-1, 2), time=np.array(world.times),
                   base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
+
+
+def _blocked(model: Reference, scenario: Scenario, sim: c_engine.Simulation, done: str, action: str) -> str | None:
+    """Why `action`, the plan's next, taken in `model` from the world as measured after the action `done`, would run
+    into the ball or an obstacle, or None."""
+    measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
+                        obstacles=scenario.obstacles)
+    if model.path_is_clear(measured, model.root(measured, previous=done), model.effects.index(action)):
+        return None
+    return f"the next {action}, from the robot as measured, would come too near the ball or an obstacle"
 
 
 def _drift(monitor: Monitor, step, sim: c_engine.Simulation) -> str | None:
