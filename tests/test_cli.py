@@ -276,6 +276,18 @@ def test_the_help_of_commands_that_execute_gives_executions_defaults(command, ca
     text = " ".join(capsys.readouterr().out.split())
     assert f"(default: {EXECUTION_CONFIG.actions}, as execute plans)" in text
     assert f"(default: {EXECUTION_CONFIG.capacity} with the table model, as execute plans" in text
+    assert f"(default {EXECUTION_CONFIG.depth} with the table model, as execute plans" in text
+
+
+def test_commands_that_execute_plan_to_executions_depth_unless_told():
+    from nao_plan.envs.nao.execute import EXECUTION_CONFIG
+
+    given = cli.parser().parse_args(["baseline"])
+    assert cli._planner(given, EXECUTION_CONFIG).config.depth == EXECUTION_CONFIG.depth
+    told = cli.parser().parse_args(["baseline", "--depth", "9"])
+    assert cli._planner(told, EXECUTION_CONFIG).config.depth == 9
+    plan = ["plan", "--robot", "0,0,0", "--ball", "1,0", "--target", "4,0"]
+    assert cli.parser().parse_args(plan).depth == cli.PlannerConfig.depth  # the others: the planner's
 
 
 def test_issue_13_cases_stay_fixed(tmp_path, capsys):
