@@ -93,7 +93,7 @@ class Reference:
             return (x + c * d[0] - s * d[1], y + s * d[0] + c * d[1], _wrap(th + d[2]))
 
         sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
-        if not self.path_is_clear(scenario, state, a):
+        if not self._clear(scenario, state, a, (x, y, th)):
             return None
         pose = moved(self.means[sequel][a])
         ball = state.ball
@@ -123,7 +123,11 @@ class Reference:
     def path_is_clear(self, scenario: Scenario, state: State, a: int) -> bool:
         """Whether action `a`'s path from `state` keeps off the obstacles and, for a walk, the ball (by
         `Tolerances.ball_clearance`; a walk that starts nearer may not come nearer)."""
-        x, y, th = self._frame(scenario, state, a)
+        return self._clear(scenario, state, a, self._frame(scenario, state, a))
+
+    def _clear(self, scenario: Scenario, state: State, a: int, frame: tuple[float, float, float]) -> bool:
+        """`path_is_clear` with action `a`'s frame from `state` (`_frame`) given."""
+        x, y, th = frame
         kick = self.effects.kinds[a] == "kick"
         c, s = math.cos(th), math.sin(th)
         sequel = min(state.row, len(self.means) - 1)  # without sequels: the one row
