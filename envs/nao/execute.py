@@ -17,7 +17,7 @@ compares the world with the plan's prediction and re-plans, from the measured to
   obstacle: a drift well within `position_drift` can put a foot into the ball (3 of 400 random runs pushed it on,
   2026-12-24).  The check of classical plan monitors (what the next step needs, tested in the world as it is),
   applied to the physical conditions alone: the schema's propositions, tested so, broke on drifts of centimetres
-  that the kick's approach absorbs, and re-planned each run twice on average.
+  that the kick's approach absorbs, and re-planned 1.7 times a run.
 
 After the kick the ball rolls until it comes within the target's radius (the planner's model: the target
 catches a ball whose path passes that close) or comes to rest.
