@@ -116,6 +116,24 @@ def test_kick_primitive_kicks_a_ball_from_the_kick_zone_to_its_target(ball, aim)
     assert abs(math.remainder(math.atan2(travel[1], travel[0]) - line, 2 * math.pi)) <= 0.1, (ball, aim, travel)
 
 
+@pytest.mark.parametrize("walk_in, ball, aim", [(1.0, (0.8, 0.05), 0.0), (0.0, (0.28, 0.12), 0.2)])
+def test_the_approach_stops_once_the_kick_may_begin(walk_in, ball, aim):
+    """Asked for after `walk_in` s of the straight walk (the robot arriving at speed), or from standing with the ball
+    at the kick zone's far corner, the kick begins within 1.4 s and sends the ball on its way.  Measured 1.00 s and
+    1.10 s; 2.26 s and 1.64 s while the approach's deadbands were tighter than the torso's sway and the walk's heading
+    correction kept it stepping (before 2026-12-24)."""
+    ticks, walked = round(7.0 / constants.CONTROL_DT), round(walk_in / constants.CONTROL_DT)
+    actions = np.zeros((ticks, 4), np.float32)
+    actions[:walked] = motion.primitive_action("straight")
+    actions[walked:walked + round(KICK_ASKED / constants.CONTROL_DT)] = (0, 0, 0, 1)
+    target = (ball[0] + 5 * math.cos(aim), ball[1] + 5 * math.sin(aim))
+    run, kicking = c_engine.run_actions(actions, ball, WALK, KICK, target=target)
+    assert math.isnan(run.fell_at) and kicking.any()
+    start = int(np.argmax(kicking))
+    assert run.time[start] - walk_in <= 1.4, run.time[start] - walk_in
+    assert np.hypot(*(run.ball[-1] - run.ball[start])) >= 3.0
+
+
 def test_taking_the_kick_back_before_it_begins_walks_on():
     run, kicking = _kick_from((0.4, 0.0), asked=0.1, seconds=2.0, then=(0.6, 0.0, 0.0, 0.0))
     assert not kicking.any() and math.isnan(run.fell_at)

@@ -113,10 +113,12 @@ def test_every_primitive_walks_ten_seconds(mj_model, name):
         assert abs(radius - want) <= 0.08 * want, (name, radius)
 
 
-def test_asked_to_stand_it_stops_at_a_foot_exchange_and_walks_on_as_from_standing():
+@pytest.mark.parametrize("yaw_rate", [0.0, 0.1])
+def test_asked_to_stand_it_stops_at_a_foot_exchange_and_walks_on_as_from_standing(yaw_rate):
     """A zero command after walking: the walk slows, stops stepping at a foot exchange with the feet in their places,
     and stands in `init`'s state (the feet on the floor, the targets those of the stance) until a command comes; the
-    walk that follows is the one from standing, tick by tick."""
+    walk that follows is the one from standing, tick by tick.  So too while the gyro reads the torso yawing
+    (`yaw_rate` rad/s): the heading's correction would otherwise keep the feet turning, and the robot stepping."""
     control = jax.jit(walk.control)
     straight, still = _command("straight"), np.zeros(3, np.float32)
     state = walk.init(PARAMS)
@@ -125,7 +127,7 @@ def test_asked_to_stand_it_stops_at_a_foot_exchange_and_walks_on_as_from_standin
     assert not bool(walk.standing(state))
     stood_at = None
     for tick in range(100):
-        state, targets = control(PARAMS, state, still, jnp.zeros(3))
+        state, targets = control(PARAMS, state, still, jnp.array([0.0, 0.0, yaw_rate]))
         if stood_at is None and bool(walk.standing(state)):
             stood_at = tick
         assert stood_at is None or bool(walk.standing(state)), tick  # once standing, it stays

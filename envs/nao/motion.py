@@ -30,10 +30,17 @@ from nao_plan.effects import primitive
 from nao_plan.envs.nao import kick, walk
 
 SPOT_TOLERANCE = 0.02  # m, the ball's largest distance from the kick spot at which a kick begins (tuned for 2 cm)
-APPROACH_DEADBAND = 0.01  # m, the approach stops closer than this to the spot (so the walk comes to rest)
 APPROACH_LIMITS = (0.3, 0.15, 0.15)  # m/s: forward, backward, sideways, while approaching the spot
 APPROACH_TURN = 0.6  # rad/s, the approach's fastest turn towards the aim
 AIM_TOLERANCE = 0.04  # rad, the aim's largest angle from the heading at which a kick begins
+# The approach stops (a zero command, and the walk comes to rest) with the ball nearer the spot than this and the aim
+# nearer the heading than `APPROACH_AIM_DEADBAND`.  Three quarters of the kick's own tolerances: the torso's sway
+# while stepping moves the ball seen in its frame by 1-2 cm and the heading by 0.02 rad, so deadbands of 0.01 m and
+# 0.02 rad (before 2026-12-24) kept the robot stepping in place beside a ball it could kick.  The planner's kick
+# approaches took 2.1 s on average then, 1.4 s now with the walk's stop on a zero command (30 random runs of
+# `nao-plan baseline`'s seed 3, every kick scoring before and after; the reactive behaviour's 1.4 s and 1.3 s).
+APPROACH_DEADBAND = 0.75 * SPOT_TOLERANCE  # m
+APPROACH_AIM_DEADBAND = 0.75 * AIM_TOLERANCE  # rad
 APPROACH_STEPS = 2.0  # steps over which the approach means to close the distance to the spot and the aim
 # rad: a kick with the left foot sends the ball this much right of the heading it began with (the right foot: left),
 # so the approach turns the heading this much past the aim.  Measured in the C engine, 40 aimed kicks from across
@@ -95,7 +102,7 @@ def approach_command(walk_params: walk.WalkParams, kick_params: kick.KickParams,
     the heading towards `aim_angle` (rad, robot frame, the foot's `KICK_DEFLECTION` added)."""
     horizon = APPROACH_STEPS * walk_params.step_period
     aim_angle = aiming_error(aim_angle, left)
-    turn = jnp.where(jnp.abs(aim_angle) < 0.5 * AIM_TOLERANCE, 0.0,
+    turn = jnp.where(jnp.abs(aim_angle) < APPROACH_AIM_DEADBAND, 0.0,
                      jnp.clip(aim_angle / horizon, -APPROACH_TURN, APPROACH_TURN))
     error = ball - kick.ball_spot(walk_params, kick_params, left)
     # Turning by w about the robot's centre moves the ball by w * (ball_y, -ball_x) in its frame: walking that

@@ -207,7 +207,8 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
     # that the commands ask for. Clipped, so that a command beyond the limits winds nothing up.
     heading_error = jnp.clip(state.heading_error + (command[2] - gyro[2]) * dt, -HEADING_ERROR_LIMIT,
                              HEADING_ERROR_LIMIT)
-    command = command.at[2].add(params.heading_gain * heading_error)
+    # A robot asked to stand holds no heading: the correction would keep its feet turning, and it would never stop.
+    command = command.at[2].add(jnp.where(still, 0.0, params.heading_gain * heading_error))
     phase = state.phase + dt / params.step_period
     exchange = phase >= 1.0
     # At a foot exchange every foot starts from where the last step left it.
@@ -228,10 +229,11 @@ def control(params: WalkParams, state: WalkState, command, gyro, dt: float = con
     # Asked to stand, the robot stops stepping at the first foot exchange that begins a zero step from the nominal
     # stance, and stands on both feet until a command comes: stepping in place would lift a foot every step, which
     # rocks a robot that a kick left swaying over (2 of 200 runs fell so after a good kick, 2026-12-24).  It stands
-    # in `init`'s state, so a walk from standing is the same whether the robot stood from the start or stopped.
+    # in `init`'s state, so a walk from standing is the same whether the robot stood from the start or stopped (the
+    # heading it held included: a standing robot holds none, so the gyro's wobble while it stands winds nothing up).
     halt = still & (standing(stood) | (exchange & at_rest(state)))
     state = jax.tree.map(lambda rest, going: jnp.where(halt, rest, going),
-                         init_state()._replace(targets=state.targets, heading_error=heading_error), state)
+                         init_state()._replace(targets=state.targets), state)
     targets = rate_limited(state.targets, _leg_targets(params, state, gyro), dt)
     return state._replace(targets=targets), targets
 
