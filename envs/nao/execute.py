@@ -356,8 +356,7 @@ def _monitored(world, planner, monitor: Monitor, scenario: Scenario, plans: list
         # No re-plan once the time is out (the world's deadline also stops a primitive on the tick it comes).
         if len(plans) > monitor.max_replans or sim.time >= monitor.max_seconds:
             return finish("gave_up")
-        measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
-                            obstacles=scenario.obstacles)
+        measured = _measured(scenario, sim)
         world.replan_times.append(sim.time)
         try:
             if isinstance(planner, PhysicsPlanner):  # from the world as it is, gait and all
@@ -410,11 +409,16 @@ def replay(scenario: Scenario, plan: Plan, scene: mujoco.MjModel | None = None,
                   base=np.array(world.bases).reshape(-1, 3), ball=np.array(world.balls).reshape(-1, 2))
 
 
+def _measured(scenario: Scenario, sim: c_engine.Simulation) -> Scenario:
+    """`scenario` with the robot and the ball where they are in `sim` (what a re-plan starts from)."""
+    return Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
+                    obstacles=scenario.obstacles)
+
+
 def _blocked(model: Reference, scenario: Scenario, sim: c_engine.Simulation, done: str, action: str) -> str | None:
     """Why `action`, the plan's next, taken in `model` from the world as measured after the action `done`, would run
     into the ball or an obstacle, or None."""
-    measured = Scenario(robot=sim.torso(), ball=tuple(float(v) for v in sim.ball), target=scenario.target,
-                        obstacles=scenario.obstacles)
+    measured = _measured(scenario, sim)
     if model.path_is_clear(measured, model.root(measured, previous=done), model.effects.index(action)):
         return None
     return f"the next {action}, from the robot as measured, would come too near the ball or an obstacle"
