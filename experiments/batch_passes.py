@@ -4,7 +4,7 @@ planner's one-pass method, for repeated plans of the same random batch after `wa
 
     python experiments/batch_passes.py [--n 10000] [--chunk CHUNK] [--capacity 256] [--repeats 3] [--actions paper]
 
-Prints one line a repeat; the README's "Where a batch of 10 000 goes by pass" and the GPU paragraph quote it.
+Prints one line a repeat; `docs/measurements.md`'s "Where a batch of 10 000 goes by pass" and the GPU paragraph quote it.
 """
 
 from __future__ import annotations

@@ -80,14 +80,14 @@ class PlannerConfig:
     # `experiments/benchmark_pools.py`, 2026-12-22).  None: that room for all in one pass, as a single scenario
     # always has (it shares with nobody, and one pass keeps its latency predictable).  128: the paper set's random
     # scenarios all fit in one pass, 1.30x the batches of 32 on an H100 and 1.40x on an H200, within the noise of
-    # 32 on a 2-core CPU (2026-12-22; the README's "Planner on a GPU").
+    # 32 on a 2-core CPU (2026-12-22; `docs/measurements.md`, "Planner on a GPU").
     pool: int | None = 128
     # A scenario whose answer the capacity truncated is searched again with `WIDENING` times the capacity, and again
     # wider, up to this many nodes a layer, until its answer is proven (`planned` or `no_plan`); what is still
     # truncated at this capacity is returned so.  None, or a capacity at or above it: no widening, an answer of
     # `capacity` alone (a single plan's time then bounded by one search of that capacity).  16 384: 99.7 % of random
     # scenarios proven with the full set, from 59.9 % at 256; the paper set 100 %, from 95.5 % (the nao table,
-    # 2026-12-22, this project's CPU; `experiments/widening.py`, the README's "Proven answers").
+    # 2026-12-22, this project's CPU; `experiments/widening.py`, `docs/measurements.md`, "Proven answers").
     widen_to: int | None = 16384
     actions: str | tuple[str, ...] | None = "paper"  # an action set, primitive names, or None: the whole table
     # The actions' curves of these radii instead (m, each in `effects.CURVE_RADII`), and each walk held `quantum`
