@@ -248,16 +248,16 @@ class PlanBatch:
 
     def __getitem__(self, i: int) -> Plan:
         n = int(self.depth[i]) if self.found[i] else 0
-        acts = tuple(self.action_names[a] for a in self.actions[i, :n])
-        durations = tuple(float(self.elapsed[i, k + 1] - self.elapsed[i, k]) for k in range(n))
-        steps = tuple(
-            Step(acts[k], durations[k], tuple(float(v) for v in self.poses[i, k + 1]),
-                 tuple(float(v) for v in self.ball[i, k + 1]),
-                 {p: bool(self.props[i, k + 1, j]) for j, p in enumerate(PROPOSITIONS)},
-                 self.FOOT_NAMES[self.feet[i, k]])
-            for k in range(n))
+        # Each row read as Python numbers in one call (`tolist`), not element by element: a third of the host's part
+        # of one plan's time.  The durations are the float32 differences, as the arrays hold them.
+        acts = tuple(self.action_names[a] for a in self.actions[i, :n].tolist())
+        durations = tuple(np.diff(self.elapsed[i, :n + 1]).tolist())
+        poses, balls = self.poses[i, 1:n + 1].tolist(), self.ball[i, 1:n + 1].tolist()
+        props, feet = self.props[i, 1:n + 1].tolist(), self.feet[i, :n].tolist()
+        steps = tuple(Step(acts[k], durations[k], tuple(poses[k]), tuple(balls[k]), dict(zip(PROPOSITIONS, props[k])),
+                           self.FOOT_NAMES[feet[k]]) for k in range(n))
         return Plan(status=self.STATUS_NAMES[self.status[i]], found=bool(self.found[i]), actions=acts,
-                    durations=durations, steps=steps, start=tuple(float(v) for v in self.start[i]),
+                    durations=durations, steps=steps, start=tuple(self.start[i].tolist()),
                     depth=int(self.depth[i]),
                     duration=float(self.duration[i]), success_probability=float(self.success_probability[i]),
                     nodes_expanded=int(self.nodes_expanded[i]), nodes_generated=int(self.nodes_generated[i]),
@@ -585,6 +585,8 @@ class Planner:
             # The pool's cuts with room for the capacity (where the pass before shared a pool); else what is still
             # truncated, each time wider.
             again = cut_rows if step.pool_cuts else np.flatnonzero(plans.status == PlanBatch.TRUNCATED)
+            if not again.size and not step.pool_cuts:  # nothing truncated: no wider pass has anything to search
+                break
             cut_rows = again[:0]
             if again.size:
                 if time_budget is not None and time.perf_counter() - began + last[2] * self._pass_work(
@@ -741,14 +743,16 @@ def _packed(tree) -> jax.Array:
 
 
 def _unpacked(buffer: np.ndarray, layout):
-    """The tree of numpy arrays `_packed` made `buffer` of; `layout`: the tree's ShapeDtypeStructs."""
+    """The tree of numpy arrays `_packed` made `buffer` of; `layout`: the tree's ShapeDtypeStructs.  The arrays are
+    views of one copy of `buffer` (a copy an array cost one plan 1-2 us each)."""
     leaves, treedef = jax.tree.flatten(layout)
+    buffer = np.array(buffer)
     arrays, at = [], 0
     for leaf in leaves:
         dtype = np.dtype(np.uint8 if leaf.dtype == bool else leaf.dtype)
         count = math.prod(leaf.shape)
         values = np.frombuffer(buffer, dtype, count, at).reshape(leaf.shape)
-        arrays.append(values.astype(bool) if leaf.dtype == bool else values.copy())
+        arrays.append(values.view(bool) if leaf.dtype == bool else values)  # a bool was packed as 0 or 1
         at += count * dtype.itemsize
     return jax.tree.unflatten(treedef, arrays)
 
