@@ -248,8 +248,8 @@ class PlanBatch:
 
     def __getitem__(self, i: int) -> Plan:
         n = int(self.depth[i]) if self.found[i] else 0
-        # Each row read as Python numbers in one call (`tolist`), not element by element: a third of the host's part
-        # of one plan's time.  The durations are the float32 differences, as the arrays hold them.
+        # Each row read as Python numbers in one call (`tolist`): element by element it was the largest part of the
+        # host's time for a single plan.  The durations are the float32 differences, as the arrays hold them.
         acts = tuple(self.action_names[a] for a in self.actions[i, :n].tolist())
         durations = tuple(np.diff(self.elapsed[i, :n + 1]).tolist())
         poses, balls = self.poses[i, 1:n + 1].tolist(), self.ball[i, 1:n + 1].tolist()
@@ -744,7 +744,7 @@ def _packed(tree) -> jax.Array:
 
 def _unpacked(buffer: np.ndarray, layout):
     """The tree of numpy arrays `_packed` made `buffer` of; `layout`: the tree's ShapeDtypeStructs.  The arrays are
-    views of one copy of `buffer` (a copy an array cost one plan 1-2 us each)."""
+    views of one copy of `buffer`, not a copy each (13 arrays a plan)."""
     leaves, treedef = jax.tree.flatten(layout)
     buffer = np.array(buffer)
     arrays, at = [], 0
