@@ -9,7 +9,7 @@ paper's search in C, what a developer would write instead) plans the same scenar
 this project's bounds, on one core and on every core, and is checked against the planner's proven answers.
 
     python experiments/benchmark_planner.py [--reference 12] [--batches 1,1000,10000] [--effects nao] [--actions paper]
-                                            [--peer-batch 10000] [--peer-simple 1000] [--pruning 1000]
+                                            [--peer-batch 10000] [--peer-simple 1000] [--pruning 1000] [--deep-calls N]
 """
 
 from __future__ import annotations
@@ -55,7 +55,10 @@ def main() -> None:
     ap.add_argument("--latency-calls", type=int, default=200)
     ap.add_argument("--peer-batch", type=int, default=10000, help="scenarios the peer plans with this project's bounds")
     ap.add_argument("--peer-simple", type=int, default=1000,
-                    help="scenarios the peer plans with the simple bound (the full set costs it seconds a scenario)")
+                    help="scenarios the peer plans with the simple bound; 0: none (with the full set one scenario can "
+                         "cost it minutes: 186 s the slowest of 20 random ones, 2026-12-24)")
+    ap.add_argument("--deep-calls", type=int, help="times each planner plans the deep scenario again (default "
+                                                     "--latency-calls; the peer's full-set searches of it take seconds)")
     ap.add_argument("--chunk", type=int, help="scenarios per device and call (default: the planner's, by platform)")
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
                     help="the effect table (default: the planner's)")
@@ -77,7 +80,8 @@ def main() -> None:
         probe.depth[probe.found & (probe.status == probe.PLANNED)])])
     one = scenarios[deep]
     planner.warm_up(1)
-    latency = timed(lambda: planner.plan(one), args.latency_calls)
+    deep_calls = args.latency_calls if args.deep_calls is None else args.deep_calls
+    latency = timed(lambda: planner.plan(one), deep_calls)
     results["one_plan"] = {"scenario": one.__dict__, "depth": planner.plan(one).depth,
                            "p50_ms": 1e3 * float(np.median(latency)), "p95_ms": 1e3 * float(np.percentile(latency, 95))}
     print(f"one plan (depth {results['one_plan']['depth']}): p50 {results['one_plan']['p50_ms']:.2f} ms, "
@@ -106,7 +110,7 @@ def main() -> None:
         print(f"batch {key}: {b / seconds:.0f} scenarios/s ({seconds:.3f} s, {used} device(s))")
     results["throughput"] = throughput
     results["peer"] = peer(planner, scenarios, singles, one, throughput, max(batches),
-                           {"project": args.peer_batch, "simple": args.peer_simple})
+                           {"project": args.peer_batch, "simple": args.peer_simple}, deep_calls)
 
     # The recursive reference (the paper's Fig. 2) on the first scenarios of the same batch.
     reference = nao_plan.Reference(planner.effects, planner.schema, planner.config.tolerances,
@@ -174,21 +178,22 @@ def main() -> None:
     print(f"wrote {OUT}/{name}.md and .json")
 
 
-def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, limits: dict) -> dict:
-    """The compiled peer with each bound: one plan (each of `singles`, and the deep one again and again), the first
-    scenarios of the batch (at most `limits[bound]`) on one core and on every core, its nodes, and its agreement
-    with the planner where the planner proves its answer; with the planner's figures of this run beside it."""
+def peer(planner, scenarios, singles, deep, throughput: dict, batch: int, limits: dict, deep_calls: int) -> dict:
+    """The compiled peer with each bound of `limits` but those of 0 scenarios: one plan (each of `singles`, and the
+    deep one `deep_calls` times), the first scenarios of the batch (at most `limits[bound]`) on one core and on every
+    core, its nodes, and its agreement with the planner where the planner proves its answer; with the planner's
+    figures of this run beside it."""
     cores = os.cpu_count() or 1
     planner_rate = throughput[str(batch)]["scenarios_per_s"]
     planner_per_core = planner_rate / throughput[str(batch)]["devices"]  # per device: a core, or a GPU
     out = {}
-    for bound in ("simple", "project"):
+    for bound in (b for b in ("simple", "project") if limits[b] > 0):
         peer_search = nao_plan.CompiledIDDFS.of_planner(planner, bound)
         n = min(batch, limits[bound])
         part = scenarios.slice(0, n)
         depth = planner.config.depth
         each = np.array([timed(functools.partial(peer_search.plan, s, depth), 1)[0] for s in singles[:n]])
-        deep_times = timed(functools.partial(peer_search.plan, deep, depth), len(singles))
+        deep_times = timed(functools.partial(peer_search.plan, deep, depth), deep_calls)
         one_core = float(np.min(timed(functools.partial(peer_search.plan, part, depth), 3)))
         every_core = float(np.min(timed(functools.partial(peer_search.plan, part, depth, threads=cores), 3)))
         answers = peer_search.plan(part, depth)
