@@ -57,8 +57,9 @@ def main() -> None:
     ap.add_argument("--peer-simple", type=int, default=1000,
                     help="scenarios the peer plans with the simple bound; 0: none (with the full set one scenario can "
                          "cost it minutes: 186 s the slowest of 20 random ones, 2026-12-24)")
-    ap.add_argument("--deep-calls", type=int, help="times each planner plans the deep scenario again (default "
-                                                     "--latency-calls; the peer's full-set searches of it take seconds)")
+    ap.add_argument("--deep-calls", type=int, help="times the planner and the peer plan the deep scenario again "
+                                                     "(default --latency-calls; the peer's full-set searches of it "
+                                                     "take tens of ms to seconds)")
     ap.add_argument("--chunk", type=int, help="scenarios per device and call (default: the planner's, by platform)")
     ap.add_argument("--effects", default=DEFAULT_TABLE, choices=TABLES,
                     help="the effect table (default: the planner's)")
