@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from nao_plan.envs import cem
-from nao_plan.envs.nao import kick
+from nao_plan.envs.nao import calibrate, kick, rollouts
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 
@@ -57,3 +57,44 @@ def test_tune_kick_writes_loadable_parameters_with_provenance(engine, tmp_path, 
             assert low - 1e-5 <= value <= high + 1e-5, name
         else:
             assert value == pytest.approx(base[name], abs=1e-5), name
+
+
+def test_tune_kick_after_walks_scores_the_kick_primitive_as_plans_run_it(tmp_path, monkeypatch):
+    tune_kick = _script("tune_kick", monkeypatch)
+    out = tmp_path / "kick_params.json"
+    tune_kick.main(["--starts", "walks", "--engine", "c", "--population", "2", "--generations", "1", "--kicks", "2",
+                    "--out", str(out)])
+    provenance = json.loads(out.read_text())["provenance"]
+    assert provenance["starts"] == "walks" and provenance["kicks"] == 2
+    assert provenance["kick_zone"]["kick_near"] == tune_kick.kick_zone().kick_near
+    assert np.isfinite(provenance["score"]) and provenance["measured"]["distance"] > 1.0
+    kick.load_params(out)
+    with pytest.raises(SystemExit):
+        tune_kick.main(["--starts", "walks", "--engine", "mjx", "--out", str(out)])
+
+
+def test_a_kick_for_each_robot_is_the_engines_one_kick_robot_by_robot(monkeypatch):
+    """The C engine with a kick per robot (a tuner's population in one batch) runs each robot as an engine with that
+    robot's kick for all would."""
+    tune_kick = _script("tune_kick", monkeypatch)
+    jobs = tune_kick.walk_in_jobs(1, seed=3)
+    shipped = kick.default_params()
+    weak = shipped._replace(reach=0.06, swing_time=0.15)
+    both = kick.KickParams(*(np.array([a, b], np.float32) for a, b in zip(shipped, weak)))
+    each = tune_kick.walk_in_kicks(both, jobs)
+    engine = rollouts.CEngine(kick_params=shipped)
+    try:
+        alone = calibrate.run(jobs, engine)[0]
+    finally:
+        engine.close()
+    assert not alone["fell"] and not alone["missed"]
+    assert each["roll"][0, 0] == pytest.approx(alone["kick"][0], abs=1e-6)
+    assert each["duration"][0, 0] == pytest.approx(alone["duration"])
+    assert each["roll"][1, 0] != pytest.approx(each["roll"][0, 0], abs=0.05)  # the weaker kick is its own
+    engine = rollouts.CEngine(kick_params=both)
+    try:
+        three = engine.standing(np.zeros((3, 3)), np.full((3, 2), 5.0))
+        with pytest.raises(ValueError, match="one per robot needs 3"):
+            engine.tick(three, np.zeros((3, 4)))
+    finally:
+        engine.close()

@@ -32,8 +32,9 @@ _MIN_PAD_CPU, _MIN_PAD_ACCELERATOR = 16, 1024
 # Robots per call of the C engine's compiled motion controller: one shape, one compile (about 5 s on a 2-core CPU),
 # and a layer of the physics search is a few calls a tick.
 CONTROL_BLOCK = 64
-# The motion controller of a block of robots, one tick.
+# The motion controller of a block of robots, one tick: with one kick for all, or a kick each (a tuner's candidates).
 _control = jax.jit(jax.vmap(motion.control, in_axes=(None, None, 0, 0, 0, 0, 0)))
+_control_each_kick = jax.jit(jax.vmap(motion.control, in_axes=(None, 0, 0, 0, 0, 0, 0)))
 _init = jax.jit(motion.init)  # one compile, where its operations one by one compile dozens
 
 
@@ -153,7 +154,10 @@ class _Engine:
 
 
 class CEngine(_Engine):
-    """MuJoCo's C engine, the batch's substeps spread over `threads` cores by `mujoco.rollout`."""
+    """MuJoCo's C engine, the batch's substeps spread over `threads` cores by `mujoco.rollout`.
+
+    `kick_params`: one kick for every robot, or one per robot of every call (`KickParams` of [R] leaves, in the
+    call's robot order: `experiments/tune_kick.py` scores a population of kicks in one batch)."""
 
     def __init__(self, model: mujoco.MjModel | None = None, threads: int | None = None,
                  walk_params: walk.WalkParams | None = None, kick_params: kick.KickParams | None = None):
@@ -191,12 +195,19 @@ class CEngine(_Engine):
 
 def _controlled(walk_params, kick_params, states: motion.MotionState, actions, seen, aims, gyros):
     """One tick of R robots' motion controllers, `CONTROL_BLOCK` robots a call (the last block padded): their new
-    states [R] and leg targets [R, 12] (numpy)."""
+    states [R] and leg targets [R, 12] (numpy).  `kick_params`: one kick, or [R] leaves (one each)."""
     count, parts = len(actions), []
+    each = np.ndim(kick_params.shift) == 1
+    if each and len(kick_params.shift) != count:
+        raise ValueError(f"kick_params: one per robot needs {count} (got {len(kick_params.shift)})")
     for start in range(0, count, CONTROL_BLOCK):
         rows = slice(start, min(start + CONTROL_BLOCK, count))
-        block = _pad(take((states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
-        state, targets = jax.device_get(_control(walk_params, kick_params, *block))
+        if each:
+            block = _pad(take((kick_params, states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
+            state, targets = jax.device_get(_control_each_kick(walk_params, *block))
+        else:
+            block = _pad(take((states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
+            state, targets = jax.device_get(_control(walk_params, kick_params, *block))
         parts.append(take((state, targets), slice(0, rows.stop - rows.start)))
     return concatenate(parts)
 
