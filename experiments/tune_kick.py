@@ -180,14 +180,18 @@ def main(argv=None) -> None:
                     help="standing: kicks from standing, balls offset; walks: the kick primitive after walks, as "
                          "plans run it (the C engine)")
     ap.add_argument("--kicks", type=int, default=40, help="walks: the kick rollouts every candidate runs")
-    ap.add_argument("--engine", choices=("mjx", "c"), default="mjx",
-                    help="mjx: one vmapped batch per generation (for a GPU); c: MuJoCo's C engine, one process per core")
+    ap.add_argument("--engine", choices=("mjx", "c"), default=None,
+                    help="mjx: one vmapped batch per generation (for a GPU; the default from standing); c: MuJoCo's C "
+                         "engine, one process per core from standing, one batch across the cores after walks (the "
+                         "default and the only engine there)")
     ap.add_argument("--start", type=Path, default=None,
                     help="a kick_params.json to start the search from (default: the built-in KickParams)")
     ap.add_argument("--std", type=float, default=0.25, help="initial spread, as a fraction of each range")
     ap.add_argument("--out", type=Path, default=kick.PARAMS_FILE)
     args = ap.parse_args(argv)
 
+    if args.engine is None:
+        args.engine = "c" if args.starts == "walks" else "mjx"
     if args.starts == "walks" and args.engine != "c":
         ap.error("--starts walks: runs in the C engine only (--engine c)")
     if args.kicks < 2:

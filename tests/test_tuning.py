@@ -62,10 +62,10 @@ def test_tune_kick_writes_loadable_parameters_with_provenance(engine, tmp_path, 
 def test_tune_kick_after_walks_scores_the_kick_primitive_as_plans_run_it(tmp_path, monkeypatch):
     tune_kick = _script("tune_kick", monkeypatch)
     out = tmp_path / "kick_params.json"
-    tune_kick.main(["--starts", "walks", "--engine", "c", "--population", "2", "--generations", "1", "--kicks", "2",
+    tune_kick.main(["--starts", "walks", "--population", "2", "--generations", "1", "--kicks", "2",
                     "--out", str(out)])
     provenance = json.loads(out.read_text())["provenance"]
-    assert provenance["starts"] == "walks" and provenance["kicks"] == 2
+    assert provenance["starts"] == "walks" and provenance["kicks"] == 2 and provenance["engine"] == "c"
     assert provenance["kick_zone"]["kick_near"] == tune_kick.kick_zone().kick_near
     assert np.isfinite(provenance["score"]) and provenance["measured"]["distance"] > 1.0
     kick.load_params(out)
