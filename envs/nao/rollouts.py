@@ -202,12 +202,9 @@ def _controlled(walk_params, kick_params, states: motion.MotionState, actions, s
         raise ValueError(f"kick_params: one per robot needs {count} (got {len(kick_params.shift)})")
     for start in range(0, count, CONTROL_BLOCK):
         rows = slice(start, min(start + CONTROL_BLOCK, count))
-        if each:
-            block = _pad(take((kick_params, states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
-            state, targets = jax.device_get(_control_each_kick(walk_params, *block))
-        else:
-            block = _pad(take((states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
-            state, targets = jax.device_get(_control(walk_params, kick_params, *block))
+        block = _pad(take((states, actions, seen, aims, gyros), rows), CONTROL_BLOCK)
+        kicks = _pad(take(kick_params, rows), CONTROL_BLOCK) if each else kick_params
+        state, targets = jax.device_get((_control_each_kick if each else _control)(walk_params, kicks, *block))
         parts.append(take((state, targets), slice(0, rows.stop - rows.start)))
     return concatenate(parts)
 
