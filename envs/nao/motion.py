@@ -45,7 +45,8 @@ APPROACH_STEPS = 2.0  # steps over which the approach means to close the distanc
 # rad: a kick with the left foot sends the ball this much right of the heading it began with (the right foot: left),
 # so the approach turns the heading this much past the aim.  Measured in the C engine, 40 aimed kicks from across
 # the kick zone, aims within 0.3 rad of the heading, the ball's direction over its first metre: -0.056 +- 0.031 rad
-# (left), +0.058 +- 0.032 (right).
+# (left), +0.058 +- 0.032 (right).  With the kick tuned after walks (2026-12-25) the calibrated kicks still leave within
+# -0.01 and +0.01 rad of the line to the target after every predecessor (`experiments/results/calibrate_effects/`).
 KICK_DEFLECTION = 0.056
 NO_AIM = float("nan")  # `control`'s aim where the kick is for no particular point
 # How the kick primitive is run as a plan's step (the calibration, the execution and the physics-built search):
