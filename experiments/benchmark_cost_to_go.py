@@ -73,7 +73,8 @@ def main() -> None:
              + (f" --name {args.name}" if args.name else "") + "`: the `nao` "
              f"table's tables, seconds a build, compile included, the builders alternating; `this` is commit {this}.",
              "",
-             "| action set | " + " | ".join(builders) + " | the same words |", "|---" * (len(builders) + 2) + "|"]
+             "| action set | " + " | ".join(builders) + " | the same words | cells whose steps differ / whose seconds "
+             "differ (largest difference, in the table's seconds units) |", "|---" * (len(builders) + 3) + "|"]
     for actions in args.actions:
         inputs = build_inputs(actions)
         seconds, words = {name: [] for name in builders}, {}
@@ -83,8 +84,12 @@ def main() -> None:
                 words[name] = np.asarray(build(*inputs).words)
                 seconds[name].append(time.perf_counter() - start)
         same = all(np.array_equal(words["this"], w) for w in words.values())
+        # Builds whose float32 sums round apart differ in the low half's seconds codes (each a lower bound).
+        differ = ["; ".join(f"{int(((w >> 16) != (words['this'] >> 16)).sum())} / {int(((w & 0xFFFF) != (words['this'] & 0xFFFF)).sum())}"
+                            f" ({int(np.abs((w & 0xFFFF).astype(np.int64) - (words['this'] & 0xFFFF)).max())})"
+                            f" of {w.size}" for name, w in words.items() if name != "this")]
         lines.append(f"| {actions} | " + " | ".join(", ".join(f"{s:.1f}" for s in seconds[n]) for n in builders)
-                     + f" | {'yes' if same else 'no'} |")
+                     + f" | {'yes' if same else 'no'} | {differ[0] if differ else ''} |")
         print(lines[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / f"{args.name or device.platform}.md"

@@ -51,11 +51,16 @@ _EPS = 1e-4  # m, rad and s of slack for float32 arithmetic (the search's lookup
 
 @dataclasses.dataclass(frozen=True)
 class Grid:
-    """The poses tabulated: a square of half-width `extent` around the ball, `cells` to a side, `headings` bins."""
+    """The poses tabulated: a square of half-width `extent` around the ball, `cells` to a side, `headings` bins.
+
+    Each walk's successors of a cell spread over the next heading bins, so the bins' width is slack that adds up along
+    a plan: 2.5 degree bins (144) left the full set's searches half the nodes of 5 degree ones (1.9x the batch's
+    scenarios/s on this project's CPU), the paper set's 14 % fewer (1.16x), for tables twice the size (the full
+    set's 141 MB; `experiments/bound_resolution.py`, 2026-12-25)."""
 
     extent: float = 3.0  # m
     cells: int = 120
-    headings: int = 72
+    headings: int = 144
 
     @property
     def cell(self) -> float:
@@ -113,7 +118,7 @@ def pack(steps: np.ndarray, seconds: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _widen(values, window: int, width: int):
-    """[H * X * X] -> the least value over `window` cells either side in u and v (the grid's cells only) and over
+    """[H, X, X] -> the least value over `window` cells either side in u and v (the grid's cells only) and over
     the `width` heading bins from each bin on (periodic)."""
     # The square's minimum as a minimum along u, then along v, each over shifted slices of the grid padded with inf:
     # the same values as one reduce_window over the square (a minimum is exact), 2 (2 w + 1) reads a cell instead of
@@ -122,14 +127,14 @@ def _widen(values, window: int, width: int):
     padded = jnp.pad(values, ((0, 0), (window, window), (window, window)), constant_values=jnp.inf)
     along_u = functools.reduce(jnp.minimum, [padded[:, t:t + n, :] for t in range(2 * window + 1)])
     out = functools.reduce(jnp.minimum, [along_u[:, :, t:t + n] for t in range(2 * window + 1)])
-    return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)]).reshape(-1)
+    return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)])
 
 
 def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: int):
     """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
     lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
     `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R];
-    `allowed` [W, M]: where each walk may start; `kick_extra` [R]: the seconds a kick from a node of each row takes
+    `allowed` [W, H, X, X]: where each walk may start; `goal` [R, H, X, X]; `kick_extra` [R]: the seconds a kick from a node of each row takes
     beyond the shortest kick (a goal cell's seconds: that kick, or walking on to a quicker one)."""
     nh, n, _ = shape
     u, v, c, s, kick_centre, kick_disc, longest, top_speed, margin = grid_arrays
@@ -141,22 +146,24 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
         take the nearest edge's), whether the window of `window` cells around it stays on the grid, and the off-grid
         bounds."""
         # A shifted [X, X] block per heading bin: slices of contiguous rows, where a gather per cell cost the
-        # iteration twice its time (2026-12-24, this project's CPU: the full set's tables 86 s against 36 s).
+        # iteration twice its time (2026-12-24, this project's CPU: the full set's tables 86 s against 36 s).  Every
+        # array of the iteration keeps its [H, X, X] shape: XLA's CPU code for these slices fused with a flattening
+        # reshape ran ten times slower than the slices alone (a throwaway benchmark, 2026-12-25).
         at = [jax.vmap(lambda k, a, b: jax.lax.dynamic_slice(values, ((k + lo) % nh, margin + a, margin + b),
-                                                             (1, n, n))[0])(jnp.arange(nh), di, dj).reshape(-1)
+                                                             (1, n, n))[0])(jnp.arange(nh), di, dj)
               for values in wide]
         i, j = cells[None, :, None] + di[:, None, None], cells[None, None, :] + dj[:, None, None]
-        inside = ((i >= window) & (i < n - window) & (j >= window) & (j < n - window)).reshape(-1)
+        inside = (i >= window) & (i < n - window) & (j >= window) & (j < n - window)
         su, sv = u + c * dx - s * dy, v + s * dx + c * dy  # [H, X, X]
-        gap = jnp.maximum(jnp.hypot(su + kick_centre, sv) - kick_disc - reach, 0.0).reshape(-1)
+        gap = jnp.maximum(jnp.hypot(su + kick_centre, sv) - kick_disc - reach, 0.0)
         return at, inside, jnp.ceil(gap / longest - 1e-6), gap / top_speed
 
     def bellman(values):
-        steps, seconds = values  # [R, M]
+        steps, seconds = values  # [R, H, X, X]
         best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
         pad = ((0, 0), (margin, margin), (margin, margin))
         for w, ((window, width, to_row, duration), pairs) in enumerate(walks):
-            wide = [jnp.pad(_widen(table[to_row].reshape(shape), window, width).reshape(shape), pad, mode="edge")
+            wide = [jnp.pad(_widen(table[to_row], window, width), pad, mode="edge")
                     for table in (steps, seconds)]
 
             def one(best, pair):
@@ -171,7 +178,7 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
 
             (best_steps, best_seconds), _ = jax.lax.scan(one, (best_steps, best_seconds), pairs)
         return (jnp.where(goal, 0.0, jnp.minimum(best_steps, cap)),
-                jnp.where(goal, jnp.minimum(kick_extra[:, None], best_seconds), best_seconds))
+                jnp.where(goal, jnp.minimum(kick_extra[:, None, None, None], best_seconds), best_seconds))
 
     def body(carry):
         values, _, rounds = carry
@@ -256,9 +263,9 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(tol.kick_centre), float(tol.kick_disc), longest, top_speed,
                    margin)
     sides = np.zeros(len(walks), int) if turn_sides is None else np.asarray(turn_sides, int)
-    allowed = np.stack([np.broadcast_to(True if side == 0 else may_turn[0 if side > 0 else 1], goal.shape).ravel()
+    allowed = np.stack([np.broadcast_to(True if side == 0 else may_turn[0 if side > 0 else 1], goal.shape)
                         for side in sides])
-    goal = jnp.asarray(np.broadcast_to(goal.ravel(), (rows, goal.size)))
+    goal = jnp.asarray(np.broadcast_to(goal, (rows,) + goal.shape))
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
     statics, pairs = tuple(w for w, _ in per_walk), tuple(p for _, p in per_walk)
