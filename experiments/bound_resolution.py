@@ -5,7 +5,8 @@ The planner builds its table with `cost_to_go.of_table`'s default grid; this scr
 planner is made (one planner per grid, the same table, action set and `PlannerConfig` defaults otherwise), then
 plans the same random scenarios with each in turn, alternating their order from batch to batch so that a drift of
 the machine's speed falls on both.  It checks that every planner gives the same status, and the same duration
-(to the millisecond) wherever a plan is found: a tighter bound prunes more, never another answer.
+(to the millisecond) wherever a plan is found, among the answers every grid proves: a tighter bound prunes more,
+never another answer, and may prove what a looser one leaves truncated at the widest capacity (counted).
 
     python experiments/bound_resolution.py [--actions full] [--grids 3:120:72,3:120:144] [--n 1000] [--batches 4]
 
@@ -57,6 +58,7 @@ def main() -> None:
         planners[grid].plan_batch(nao_plan.random_scenarios(jax.random.key(5), n))  # compiles
     rates = {g: [] for g in grids}
     nodes = {g: [] for g in grids}
+    truncated = {g: 0 for g in grids}
     for b in range(args.batches):
         scenarios = nao_plan.random_scenarios(jax.random.key(11 + b), n)
         answers = {}
@@ -67,9 +69,13 @@ def main() -> None:
             nodes[grid].append(float(answers[grid].nodes_generated.mean()))
         first = answers[grids[0]]
         for grid, other in answers.items():
-            if not np.array_equal(other.status, first.status):
+            truncated[grid] += int((other.status == nao_plan.PlanBatch.TRUNCATED).sum())
+            # A tighter bound may prove what a looser one left truncated at the widest capacity; what both prove
+            # must agree.
+            proven = (first.status != nao_plan.PlanBatch.TRUNCATED) & (other.status != nao_plan.PlanBatch.TRUNCATED)
+            if not np.array_equal(other.status[proven], first.status[proven]):
                 raise SystemExit(f"grid {grid}: statuses differ from {grids[0]}'s (batch {b})")
-            found = first.found
+            found = proven & first.found
             if not np.allclose(other.duration[found], first.duration[found], atol=1e-3, rtol=0):
                 raise SystemExit(f"grid {grid}: durations differ from {grids[0]}'s (batch {b})")
         print(b, {f"{g.headings}h/{g.cells}c": f"{rates[g][-1]:.0f}/s, {nodes[g][-1]:.0f} nodes" for g in grids},
@@ -81,13 +87,13 @@ def main() -> None:
              f"{len(jax.devices())} {device.platform} devices, jax {jax.__version__})", "",
              f"`python experiments/bound_resolution.py --actions {args.actions} --grids {args.grids} --n {n} "
              f"--batches {args.batches}`: the `nao` table, `PlannerConfig` defaults but the action set; batches of "
-             f"{n} random scenarios (seeds 11-{10 + args.batches}), the planners alternating. Every status and "
-             "every plan's duration the same for all grids.", "",
+             f"{n} random scenarios (seeds 11-{10 + args.batches}), the planners alternating. Where every grid's "
+             "answer is proven, the same status and plan duration for all.", "",
              "| grid (extent m, cells, headings) | table MB | built or loaded, s | nodes a scenario, mean | "
-             "scenarios/s, median | against the first |", "|---|---|---|---|---|---|"]
+             "truncated, all batches | scenarios/s, median | against the first |", "|---|---|---|---|---|---|---|"]
     for grid in grids:
         lines.append(f"| {grid.extent:g}, {grid.cells}, {grid.headings} | {table_megabytes(planners[grid]):.0f} | "
-                     f"{built[grid]:.1f} | {np.mean(nodes[grid]):.0f} | {np.median(rates[grid]):.0f} | "
+                     f"{built[grid]:.1f} | {np.mean(nodes[grid]):.0f} | {truncated[grid]} | {np.median(rates[grid]):.0f} | "
                      f"{np.median(rates[grid]) / np.median(rates[base]):.2f}x |")
     out = Path(__file__).parent / "results" / "bound_resolution" / f"{name}_{args.actions}.md"
     out.parent.mkdir(parents=True, exist_ok=True)
