@@ -41,6 +41,14 @@ def build_inputs(actions: str) -> tuple:
     return (means, effects.duration[walking], kicks, config.tolerances, cost_to_go.Grid(), rows[walking], sides)
 
 
+def differences(words: np.ndarray, reference: np.ndarray) -> str:
+    """The cells whose steps differ / whose seconds differ (the largest difference, in seconds units) of all: builds
+    whose float32 sums round apart differ in the seconds' codes (`cost_to_go.pack`), each a lower bound."""
+    steps = int(((words >> cost_to_go._HALF) != (reference >> cost_to_go._HALF)).sum())
+    codes = (words & cost_to_go._LOW).astype(np.int64) - (reference & cost_to_go._LOW)
+    return f"{steps} / {int((codes != 0).sum())} ({int(np.abs(codes).max())}) of {words.size}"
+
+
 def module_at(rev: str):
     """`nao_plan/layered/cost_to_go.py` as it was at commit `rev`, imported as a module of its own."""
     source = subprocess.run(["git", "show", f"{rev}:nao_plan/layered/cost_to_go.py"], capture_output=True, text=True,
@@ -84,12 +92,9 @@ def main() -> None:
                 words[name] = np.asarray(build(*inputs).words)
                 seconds[name].append(time.perf_counter() - start)
         same = all(np.array_equal(words["this"], w) for w in words.values())
-        # Builds whose float32 sums round apart differ in the low half's seconds codes (each a lower bound).
-        differ = ["; ".join(f"{int(((w >> 16) != (words['this'] >> 16)).sum())} / {int(((w & 0xFFFF) != (words['this'] & 0xFFFF)).sum())}"
-                            f" ({int(np.abs((w & 0xFFFF).astype(np.int64) - (words['this'] & 0xFFFF)).max())})"
-                            f" of {w.size}" for name, w in words.items() if name != "this")]
+        differ = "; ".join(differences(w, words["this"]) for name, w in words.items() if name != "this")
         lines.append(f"| {actions} | " + " | ".join(", ".join(f"{s:.1f}" for s in seconds[n]) for n in builders)
-                     + f" | {'yes' if same else 'no'} | {differ[0] if differ else ''} |")
+                     + f" | {'yes' if same else 'no'} | {differ} |")
         print(lines[-1], flush=True)
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / f"{args.name or device.platform}.md"

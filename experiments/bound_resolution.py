@@ -93,7 +93,8 @@ def main() -> None:
              "truncated, all batches | scenarios/s, median | against the first |", "|---|---|---|---|---|---|---|"]
     for grid in grids:
         lines.append(f"| {grid.extent:g}, {grid.cells}, {grid.headings} | {table_megabytes(planners[grid]):.0f} | "
-                     f"{built[grid]:.1f} | {np.mean(nodes[grid]):.0f} | {truncated[grid]} | {np.median(rates[grid]):.0f} | "
+                     f"{built[grid]:.1f} | {np.mean(nodes[grid]):.0f} | {truncated[grid]} | "
+                     f"{np.median(rates[grid]):.0f} | "
                      f"{np.median(rates[grid]) / np.median(rates[base]):.2f}x |")
     out = Path(__file__).parent / "results" / "bound_resolution" / f"{name}_{args.actions}.md"
     out.parent.mkdir(parents=True, exist_ok=True)

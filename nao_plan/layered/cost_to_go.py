@@ -54,9 +54,9 @@ class Grid:
     """The poses tabulated: a square of half-width `extent` around the ball, `cells` to a side, `headings` bins.
 
     Each walk's successors of a cell spread over the next heading bins, so the bins' width is slack that adds up along
-    a plan: 2.5 degree bins (144) left the full set's searches half the nodes of 5 degree ones (1.9x the batch's
-    scenarios/s on this project's CPU), the paper set's 14 % fewer (1.16x), for tables twice the size (the full
-    set's 141 MB; `experiments/bound_resolution.py`, 2026-12-25)."""
+    a plan: 2.5 degree bins (144) left the full set's searches half the nodes of 5 degree ones (2.06x the batch's
+    scenarios/s on this project's CPU, 2.09x on an H200), the paper set's 14 % fewer (1.09x, 1.51x), for tables twice
+    the size (the full set's 141 MB; `experiments/bound_resolution.py`, 2026-12-25)."""
 
     extent: float = 3.0  # m
     cells: int = 120
@@ -134,8 +134,9 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
     """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
     lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
     `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R];
-    `allowed` [W, H, X, X]: where each walk may start; `goal` [R, H, X, X]; `kick_extra` [R]: the seconds a kick from a node of each row takes
-    beyond the shortest kick (a goal cell's seconds: that kick, or walking on to a quicker one)."""
+    `goal` [R, H, X, X]: the kick poses' cells; `allowed` [W, H, X, X]: where each walk may start; `kick_extra` [R]:
+    the seconds a kick from a node of each row takes beyond the shortest kick (a goal cell's seconds: that kick, or
+    walking on to a quicker one)."""
     nh, n, _ = shape
     u, v, c, s, kick_centre, kick_disc, longest, top_speed, margin = grid_arrays
     cells = jnp.arange(n, dtype=jnp.int32)
@@ -148,7 +149,7 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
         # A shifted [X, X] block per heading bin: slices of contiguous rows, where a gather per cell cost the
         # iteration twice its time (2026-12-24, this project's CPU: the full set's tables 86 s against 36 s).  Every
         # array of the iteration keeps its [H, X, X] shape: XLA's CPU code for these slices fused with a flattening
-        # reshape ran ten times slower than the slices alone (a throwaway benchmark, 2026-12-25).
+        # reshape ran about ten times slower than the slices alone (a throwaway benchmark, 2026-12-25).
         at = [jax.vmap(lambda k, a, b: jax.lax.dynamic_slice(values, ((k + lo) % nh, margin + a, margin + b),
                                                              (1, n, n))[0])(jnp.arange(nh), di, dj)
               for values in wide]
