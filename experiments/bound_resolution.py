@@ -29,7 +29,9 @@ from nao_plan.layered import cost_to_go
 
 def planner_with_grid(grid: cost_to_go.Grid, config: nao_plan.PlannerConfig) -> nao_plan.Planner:
     defaults = cost_to_go.of_table.__defaults__
-    cost_to_go.of_table.__defaults__ = (grid,) + defaults[1:]  # (grid, turn_towards)
+    if not isinstance(defaults[0], cost_to_go.Grid):  # of_table(effects, tolerances, grid=Grid(), turn_towards=False)
+        raise SystemExit("cost_to_go.of_table's first default is no longer its grid: update this script")
+    cost_to_go.of_table.__defaults__ = (grid,) + defaults[1:]
     try:
         return nao_plan.Planner("nao", config)
     finally:
@@ -104,9 +106,8 @@ def main() -> None:
 
 
 def table_megabytes(planner: nao_plan.Planner) -> float:
-    """The cost-to-go tables' size in the planner's model (every uint32 array of it is one)."""
-    leaves = jax.tree.leaves(planner.model)
-    return sum(np.asarray(a).nbytes for a in leaves if getattr(a, "dtype", None) == np.uint32) / 1e6
+    """The size of the cost-to-go tables in the planner's bound."""
+    return np.asarray(planner.model.rules.bound.cost.words).nbytes / 1e6
 
 
 if __name__ == "__main__":
