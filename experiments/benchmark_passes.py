@@ -21,7 +21,7 @@ from nao_plan.planner import NO_PREVIOUS
 
 def main() -> None:
     n, chunk = int(sys.argv[1]), int(sys.argv[2])
-    pool = int(sys.argv[3]) if len(sys.argv) > 3 else PlannerConfig.pool
+    pool = int(sys.argv[3]) if len(sys.argv) > 3 else None  # None: the platform's default
     planner = nao_plan.Planner("nao", PlannerConfig(chunk=chunk, pool=pool))
     batch = planner.check(nao_plan.random_scenarios(jax.random.key(0), n))
     planner.warm_up(n)

@@ -70,8 +70,10 @@ def main() -> None:
     batches = [int(b) for b in args.batches.split(",")]
     results: dict = {"machine": machine(), "config": {"depth": 10, "actions": args.actions, "schema": "relaxed",
                                                       "capacity": PlannerConfig.capacity,
-                                                      "pool": PlannerConfig.pool, "effects": args.effects}}
+                                                      "effects": args.effects}}
     planner = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions))
+    # The platform's defaults, as the planner resolved them.
+    results["config"] |= {"pool": planner.pools[0], "probe": planner.probe}
     results["config"]["chunk"] = args.chunk if args.chunk is not None else planner.chunk
     scenarios = nao_plan.random_scenarios(jax.random.key(0), max(batches + [1000]))
 
@@ -142,7 +144,7 @@ def main() -> None:
                 "none": {"time_bound": False, "graphplan_bound": False, "table_bound": False}}
     for name, change in variants.items() if args.pruning else ():
         # One pass with room for every scenario's capacity, so that the counts show the pruning alone.
-        p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=None,
+        p = nao_plan.Planner(args.effects, PlannerConfig(actions=args.actions, pool=0, probe=0,
                                                          pruning=nao_plan.Pruning(**change))).plan(part)
         pruning[name] = {"nodes_generated_mean": float(p.nodes_generated.mean()),
                          "nodes_expanded_mean": float(p.nodes_expanded.mean()),

@@ -45,7 +45,7 @@ def main() -> None:
     args = ap.parse_args()
     pools = [int(p) for p in args.pools.split(",")]
     planners = {pool: nao_plan.Planner("nao", PlannerConfig(actions=args.actions, pool=pool)) for pool in pools}
-    alone = nao_plan.Planner("nao", PlannerConfig(actions=args.actions, pool=None))
+    alone = nao_plan.Planner("nao", PlannerConfig(actions=args.actions, pool=0))
     for planner in planners.values():
         planner.warm_up(args.n)
     rows = []

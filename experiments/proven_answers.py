@@ -77,7 +77,7 @@ def main() -> None:
     meta = {"machine": f"{platform.machine()}, {os.cpu_count()} CPUs", "devices": [str(d) for d in jax.devices()],
             "date": time.strftime("%Y-%m-%d"), "n": args.n, "seed": args.seed,
             "distribution": "nao_plan.random_scenarios defaults", "config": f"PlannerConfig defaults (depth "
-            f"{PlannerConfig.depth}, pool {PlannerConfig.pool}) but actions, table_bound and capacity {args.capacity}"}
+            f"{PlannerConfig.depth}, the platform's pool and probe) but actions, table_bound and capacity {args.capacity}"}
     OUT.mkdir(parents=True, exist_ok=True)
     name = jax.devices()[0].device_kind.replace(" ", "_").lower()
     if (tuple(args.actions), tuple(args.tables)) != (("paper", "full"), ("analytic", "nao")):

@@ -16,7 +16,8 @@ import numpy as np
 
 from nao_plan import ACTION_SETS
 from nao_plan.effects import CURVE_RADII, DEFAULT_TABLE, EffectModel, table_or_file
-from nao_plan.planner import ACCELERATOR_CHUNK, CPU_CHUNK, WIDENING, Plan, Planner, PlannerConfig, use_cpu_cores
+from nao_plan.planner import (ACCELERATOR_CHUNK, ACCELERATOR_POOL, CPU_CHUNK, CPU_POOL, CPU_PROBE, WIDENING, Plan,
+                              Planner, PlannerConfig, use_cpu_cores)
 from nao_plan.scenario import Scenario, random_scenarios
 from nao_plan.schema import SCHEMAS
 
@@ -93,11 +94,11 @@ def _common(p: argparse.ArgumentParser, actions: bool = True, model: bool = True
     p.add_argument("--capacity", type=int, help="nodes kept per layer and scenario, in [1, 65536] (default: " + (
         "1024 with the table model, as execute plans" if executes else f"{PlannerConfig.capacity} with the table model")
         + ", 16 with the physics model)")
-    p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares (table model; "
-                   f"default {PlannerConfig.pool})")
+    p.add_argument("--pool", type=int, help=f"node slots per layer and scenario that a batch shares, 0: none (table "
+                   f"model; default {CPU_POOL} on a CPU, {ACCELERATOR_POOL} on an accelerator)")
     p.add_argument("--probe", type=int, help="search every scenario of a batch first keeping this many nodes a "
-                   "layer, its plans' lengths bounding the searches after it (table model; default 0: none; 16 for "
-                   "repeated large batches on a CPU)")
+                   "layer, its plans' lengths bounding the searches after it, 0: none (table model; default "
+                   f"{CPU_PROBE} on a CPU, none on an accelerator)")
     p.add_argument("--widen-to", type=_widen_to, help=f"search a truncated answer again with {WIDENING}x the capacity, "
                    f"up to this many nodes a layer, until it is proven; 'none': never (table model; default "
                    f"{PlannerConfig.widen_to})")

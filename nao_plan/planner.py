@@ -46,6 +46,17 @@ ROOM_SHARE = 1 / 4
 # devices); elsewhere 65 536, where an H100 planned a sweep 12x faster than in calls of 1 024 (17 400 against
 # 211 000 scenarios/s, 2026-12-21/22, the README's "Sweeps").
 CPU_CHUNK, ACCELERATOR_CHUNK = 1024, 1 << 16
+# `PlannerConfig.probe`'s and `.pool`'s defaults by platform, measured against each other in one process on the
+# same random scenarios (paper set, the `nao` table; `experiments/probe.py`, `results/probe/`, 2026-12-25).  On a
+# CPU a probe of 16 and 64 slots: the probe's limits leave the pass after it fewer and smaller trees, so that more
+# of its layers fit the quarter of the pool that `layered.search` expands alone; 2.31x and 2.45x the scenarios/s of
+# no probe and 128 slots at 100 000 and 10 000 on this project's 2-core CPU, 1.84x at 1 000, 1.23x at 100, the full
+# set 1.22x at 10 000 and 1.37x at 1 000 (64 slots without the probe 1.21x; the probe with 128 1.43-1.71x).  On a
+# GPU no probe and 128 slots: a layer's time there follows its slots and launches, not its nodes, and the probe's
+# pass and the smaller pool's cuts cost more than they save (one H200: the probe with 64 slots 0.65-0.84x, with
+# 128 0.72-0.78x, at 10 000 to 1 000 000).  128 slots hold every random scenario of the paper set in one pass (1.30x
+# the batches of 32 on an H100, 1.40x on an H200, 2026-12-22; `docs/measurements.md`, "Planner on a GPU").
+CPU_PROBE, CPU_POOL, ACCELERATOR_POOL = 16, 64, 128
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
 # of the tree.  Fitted to `Compiled.memory_analysis()` of the batch search on this project's CPU (jax 0.10.2; 6-16
@@ -63,25 +74,23 @@ MAPS_PER_SEARCH = 1_500
 class PlannerConfig:
     depth: int = 10  # most actions in a plan (the paper: 10 actions of 1 s)
     capacity: int = 256  # nodes kept per layer and scenario; see `nao_plan.layered`
-    # Every scenario of a batch of more than one call is first searched keeping this many nodes a layer (those of the
-    # smallest bounds: a beam), and only what that leaves truncated is searched with `capacity`, no plan longer than
-    # the one the beam found: its proven answers are final (half of the paper set's random scenarios, most of them
-    # `no_plan`), and the length of its plan keeps every node whose bound admits only longer plans out of the
-    # searches after it (a third of the paper set's nodes).  0, or a probe at or above the capacity: none, the
-    # default.  16 makes a CPU's batch of 10 000 1.22x faster, for one more program to compile (a one-off sweep of
-    # 100 000 on this CPU then took 89 s against 75), and an H100's batches 0.83-0.94x (2026-12-22,
-    # `experiments/probe.py`): for repeated large batches on a CPU.
-    probe: int = 0
+    # Every scenario of a batch is first searched keeping this many nodes a layer (those of the smallest bounds: a
+    # beam), and only what that leaves truncated is searched with `capacity`, no plan longer than the one the beam
+    # found: its proven answers are final (half of the paper set's random scenarios, most of them `no_plan`), and
+    # the length of its plan keeps every node whose bound admits only longer plans out of the searches after it.
+    # 0, or a probe at or above the capacity: none.  None: by the devices' platform, `CPU_PROBE` (16) on a CPU and
+    # none on an accelerator (where it made batches 0.72-0.84x as fast).  Its program is one more to compile (a CPU's
+    # warm-up for four batch sizes 70 s against 45, 2026-12-25).  A single plan never probes.
+    probe: int | None = None
     # Node slots per layer and scenario in the pool that the scenarios of a batch share: each uses what it needs,
     # up to `capacity`.  A scenario whose answer the shared pool may have cut is searched again with room for its
     # whole capacity, so a proven answer's length and time are those of `capacity` alone; where the capacity alone
     # truncates, the pool's dropping of nodes that cannot lead to a shorter or faster plan can leave a later layer
     # room for a better answer (then proven: 1-4 of 10 000 random scenarios with 64 slots, none with 32 or 128,
-    # `experiments/benchmark_pools.py`, 2026-12-22).  None: that room for all in one pass, as a single scenario
-    # always has (it shares with nobody, and one pass keeps its latency predictable).  128: the paper set's random
-    # scenarios all fit in one pass, 1.30x the batches of 32 on an H100 and 1.40x on an H200, within the noise of
-    # 32 on a 2-core CPU (2026-12-22; `docs/measurements.md`, "Planner on a GPU").
-    pool: int | None = 128
+    # `experiments/benchmark_pools.py`, 2026-12-22).  0, or a pool at or above the capacity: none shared, that room
+    # for all in one pass, as a single scenario always has (it shares with nobody, and one pass keeps its latency
+    # predictable).  None: by the devices' platform, `CPU_POOL` (64) on a CPU, `ACCELERATOR_POOL` (128) elsewhere.
+    pool: int | None = None
     # A scenario whose answer the capacity truncated is searched again with `WIDENING` times the capacity, and again
     # wider, up to this many nodes a layer, until its answer is proven (`planned` or `no_plan`); what is still
     # truncated at this capacity is returned so.  None, or a capacity at or above it: no widening, an answer of
@@ -99,8 +108,8 @@ class PlannerConfig:
     field: Field = Field()
     pruning: layered.Pruning = layered.Pruning()  # the search's bounds and duplicate pruning (`nao_plan.Pruning`)
     # Scenarios per device and compiled call when planning a batch; a batch of fewer runs on one device.  None:
-    # `CPU_CHUNK` or `ACCELERATOR_CHUNK` by the devices' platform (a GPU's call costs its launches whatever its size, a CPU's grows with it),
-    # halved until a call fits the device's memory.
+    # `CPU_CHUNK` or `ACCELERATOR_CHUNK` by the devices' platform (a GPU's call costs its launches whatever its size,
+    # a CPU's grows with it), halved until a call fits the device's memory.
     chunk: int | None = None
 
     def __post_init__(self):
@@ -114,11 +123,12 @@ class PlannerConfig:
                 raise ValueError(f"{name}: must be a {cls.__name__} (got {type(getattr(self, name)).__name__})")
         integer("depth", 1, layered.MAX_DEPTH)
         integer("capacity", 1, MAX_CAPACITY)
-        integer("probe", 0, MAX_CAPACITY)
+        if self.probe is not None:
+            integer("probe", 0, MAX_CAPACITY)
         if self.chunk is not None:
             integer("chunk", 1, 1 << 20)
         if self.pool is not None:
-            integer("pool", 1, MAX_CAPACITY)
+            integer("pool", 0, MAX_CAPACITY)
         if self.widen_to is not None:
             integer("widen_to", 1, MAX_CAPACITY)
         if self.actions is not None:
@@ -325,17 +335,18 @@ class Planner:
         tabulated = config.tolerances if config.pruning.table_bound else None  # None: no cost-to-go table
         self.model = layered.make_model(self.effects, self.schema, tabulated, turn_towards=self.options.turn_towards)
         log_survival = log_survival_rates(self.effects)
-        shared = config.pool
-        # Slots per scenario of the first pass (the shared pool, else room for the capacity) and, last, room for the
-        # capacity (the least the passes after it give a scenario).
-        self.pools = (shared, config.capacity) if shared is not None and shared < config.capacity else (
-            config.capacity,)
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
-        probe = config.probe if 0 < config.probe < config.capacity else None
+        cpu = self.devices[0].platform == "cpu"
+        shared = config.pool if config.pool is not None else CPU_POOL if cpu else ACCELERATOR_POOL
+        # Slots per scenario of the first pass (the shared pool, else room for the capacity) and, last, room for the
+        # capacity (the least the passes after it give a scenario).
+        self.pools = (shared, config.capacity) if 0 < shared < config.capacity else (config.capacity,)
+        probe = config.probe if config.probe is not None else CPU_PROBE if cpu else 0
+        self.probe = probe if probe < config.capacity else 0  # the probe's nodes a layer, 0: none
         # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
-        self.capacities = (probe,) * (probe is not None) + widening(config.capacity, config.widen_to)
+        self.capacities = (self.probe,) * (self.probe > 0) + widening(config.capacity, config.widen_to)
         # A batch's call runs one chunk on each device (the searches of different chunks share nothing, so each
         # device searches its own in its own pool): a single compiled program for all of them.
         mesh = Mesh(np.array(self.devices), ("chunk",))
@@ -352,7 +363,7 @@ class Planner:
         static = (config.depth, self.options)
         self._batched = {slots: _compiled("batch", self.devices, slots, *static)
                          for slots in (self.pools[0], self._room_slots)}
-        self._probing = None if probe is None else _compiled("probe", self.devices, probe, *static)
+        self._probing = _compiled("probe", self.devices, self.probe, *static) if self.probe else None
         # A single scenario runs on the first device alone, a program for each capacity (its pool).
         self._singles = {c: _compiled("single", self.devices[:1], c, *static) for c in self.capacities
                          if c >= config.capacity}
@@ -418,11 +429,9 @@ class Planner:
         size = self.chunk_size(batch_size)
         room, slots = self.chunk_size(batch_size, second=True), self._room_slots
         # The probe's pool holds its whole capacity: it cuts nothing.  Its calls take the first pass's scenarios
-        # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).  What it
-        # saves is the first pass's calls: none where the batch takes one call (0.92-0.96x at 1 000 and 2 000 on
-        # this CPU, 1.22x at 10 000).
-        calls = -(-batch_size // (size * len(self.devices)))
-        probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity and calls > 1)
+        # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).  A batch
+        # of one call probes too (1.84x at 1 000 on this CPU, `CPU_PROBE`).
+        probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity)
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
         again = [Pass(False, slots, room, min(room, room * slots // c), c, pool_cuts=c == capacity)
                  for c in self.capacities if c >= capacity]
@@ -488,7 +497,7 @@ class Planner:
                 f"capacity: a search of {step.scenarios * devices} scenarios at a time with {step.slots} node slots "
                 f"each needs about {total / 2 ** 30:.1f} GiB; {'this host' if cpu else 'the device'} has "
                 f"{have / 2 ** 30:.1f} GiB (a search may take {MEMORY_SHARE:.0%}): lower capacity "
-                f"({self.config.capacity}), widen_to ({self.config.widen_to}), pool ({self.config.pool}), chunk "
+                f"({self.config.capacity}), widen_to ({self.config.widen_to}), pool ({self.pools[0]}), chunk "
                 f"({self.chunk}) or depth ({self.config.depth})")
 
     def _arguments(self, batch: ScenarioBatch, previous: int, step: Pass, limit: np.ndarray | None = None,

@@ -153,6 +153,8 @@ def test_bad_input_is_refused_before_anything_runs():
         PhysicsPlanner(dataclasses.replace(SMALL, pool=2))
     with pytest.raises(ValueError, match=r"widen_to: must be None or <= capacity \(8\) for the physics planner"):
         PhysicsPlanner(dataclasses.replace(SMALL, widen_to=32))
+    with pytest.raises(ValueError, match=r"probe: must be 0 \(none\), or at or above the capacity \(8\), for the physics"):
+        PhysicsPlanner(dataclasses.replace(SMALL, probe=4))
     with pytest.raises(ValueError, match="engine: must be"):
         PhysicsPlanner(SMALL, engine="warp")
     moonwalk = dataclasses.replace(analytic_effects(("straight", "kick")), names=("moonwalk", "kick"))

@@ -37,7 +37,8 @@ def test_a_search_too_big_for_the_memory_is_refused_before_it_runs(monkeypatch):
             call()
     assert not traced
     small = nao_plan.Planner("analytic", nao_plan.PlannerConfig(actions="paper"))
-    small._check_memory(small.passes(10)[0])  # the defaults' first pass fits
+    for step in small.passes(10):  # the defaults' passes fit, the probe's first
+        small._check_memory(step)
 
 
 def test_a_compile_past_the_memory_maps_linux_allows_is_refused_before_it_runs(monkeypatch):

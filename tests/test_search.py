@@ -220,7 +220,7 @@ def test_a_truncated_answer_is_searched_again_wider_until_proven():
         assert (one.status, one.actions, one.duration) == (plans[i].status, plans[i].actions, plans[i].duration), i
     with pytest.raises(ValueError, match=r"widen_to: must be an integer in \[1, 65536\] \(got 0\)"):
         PlannerConfig(widen_to=0)
-    assert exact_planner(capacity=64, widen_to=32).capacities == (64,)  # a capacity at or above it: not widened
+    assert exact_planner(capacity=64, widen_to=32, probe=0).capacities == (64,)  # at or above it: not widened
 
 
 def test_a_time_budget_skips_the_passes_it_leaves_no_time_for():
@@ -251,11 +251,12 @@ def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
     searches after it.  The answers are those of the planner without it (the tie-break
     too), with fewer nodes."""
     scenarios = near_ball_scenarios(57, BATCH)
-    with_probe, without = exact_planner(capacity=256, chunk=16, probe=16), exact_planner(capacity=256, chunk=16)
+    with_probe, without = exact_planner(capacity=256, chunk=16, probe=16), exact_planner(capacity=256, chunk=16,
+                                                                                            probe=0)
     assert with_probe.capacities[0] == 16 and without.capacities[0] == 256
     assert [p.probe for p in with_probe.passes(BATCH)][:2] == [True, False]
-    # One plan, or a batch of one call: the probe would only add a call.
-    assert not any(p.probe for p in with_probe.passes(1)) and not any(p.probe for p in with_probe.passes(16))
+    # A batch of one call probes too; one plan never (a second call would cost one plan more than its nodes).
+    assert with_probe.passes(16)[0].probe and not any(p.probe for p in with_probe.passes(1))
     a, b = with_probe.plan(scenarios), without.plan(scenarios)
     assert (a.status == a.PLANNED).sum() >= 10 and (a.status == a.NO_PLAN).sum() >= 10
     for field in ("status", "found", "depth", "duration", "actions"):

@@ -20,9 +20,9 @@ from conftest import BATCH, ORACLE_DEPTH, exact_planner, near_ball_scenarios, pl
 def test_pruning_keeps_the_optimum(actions, changes):
     """Each pruning switched off alone (and duplicate pruning on) gives the same answers; the bounds prune."""
     scenarios = near_ball_scenarios(21, BATCH)
-    default = exact_planner(pool=None, actions=actions).plan(scenarios)  # one pass each: one compile per configuration
+    default = exact_planner(pool=0, actions=actions).plan(scenarios)  # one pass each: one compile per configuration
     for change in changes:
-        other = exact_planner(pool=None, actions=actions, pruning=nao_plan.Pruning(**change)).plan(scenarios)
+        other = exact_planner(pool=0, actions=actions, pruning=nao_plan.Pruning(**change)).plan(scenarios)
         np.testing.assert_array_equal(other.found, default.found, err_msg=str(change))
         np.testing.assert_array_equal(np.where(default.found, other.depth, 0), np.where(default.found, default.depth, 0))
         np.testing.assert_allclose(np.where(default.found, other.duration, 0),
@@ -79,7 +79,7 @@ def test_a_small_shared_pool_changes_no_answer():
     """Two slots per scenario shared by the batch, then room for the capacity where that cut: the statuses, depths,
     durations and plans of the capacity alone."""
     scenarios = nao_plan.random_scenarios(jax.random.key(61), BATCH)
-    alone = planner(**dict(TIGHT, pool=None)).plan(scenarios)
+    alone = planner(**dict(TIGHT, pool=0)).plan(scenarios)
     first = _tight_search(scenarios)
     assert not bool(first.pool_exact.all())  # the small pool alone cannot prove everything
     again = planner(**TIGHT).plan(scenarios)

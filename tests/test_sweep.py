@@ -82,8 +82,9 @@ def test_the_configuration_file_and_its_grid(tmp_path):
         Pruning(time_bound=False), Pruning(time_bound=False, dedup_cell=(1e-3, 1e-3))]
     assert SweepConfig.from_dict(pruned.to_dict()) == pruned
     # TOML has no null: the word says None where the field may be None, and stays a word where it may not.
-    nulls = SweepConfig.from_dict({"planner": {"pool": "none"}, "grid": {"widen_to": [1024, "None"]}})
-    assert [(c.pool, c.widen_to) for c in map(nulls.planner_config, nulls.variants())] == [(None, 1024), (None, None)]
+    nulls = SweepConfig.from_dict({"planner": {"pool": 8, "chunk": "none"}, "grid": {"widen_to": [1024, "None"]}})
+    assert [(c.pool, c.chunk, c.widen_to) for c in map(nulls.planner_config, nulls.variants())] == [
+        (8, None, 1024), (8, None, None)]
     assert SweepConfig.from_dict(nulls.to_dict()) == nulls
     with pytest.raises(ValueError, match=r"depth: must be an integer"):
         SweepConfig.from_dict({"planner": {"depth": "none"}})

@@ -28,7 +28,7 @@ from nao_plan.scenario import Scenario, ScenarioBatch, as_batch, validate
 # 16 nodes per layer and scenario (each costs a rollout of every action: on a 2-core CPU a layer of 16 x 16 one-second
 # rollouts takes about 3 s), the kick zone from 0.15 m (a nearer ball touches the feet on the approach, see
 # `execute.EXECUTION_CONFIG`), depth 10, one scenario per batch call.
-PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=None, widen_to=None,
+PHYSICS_CONFIG = PlannerConfig(actions="full", capacity=16, pool=0, probe=0, widen_to=None,
                                tolerances=Tolerances(kick_near=0.15), chunk=64)
 _plan_arrays = jax.jit(plan_arrays)  # one compile, where its operations one by one compile dozens
 
@@ -41,9 +41,13 @@ class PhysicsPlanner:
                  = "c", effects: EffectModel | None = None):
         """`engine`: 'c' (MuJoCo's C engine on every core), 'mjx', or an engine of `rollouts`; `effects`: the table
         whose walking primitives' spread bounds what a primitive can do (default: the shipped calibration)."""
-        if config.pool is not None and config.pool < config.capacity:
-            raise ValueError(f"pool: must be None or >= capacity ({config.capacity}) for the physics planner, which "
-                             f"gives every scenario room for its capacity (got {config.pool})")
+        # None: the default, which for this planner is none shared and no probe.
+        if config.pool is not None and 0 < config.pool < config.capacity:
+            raise ValueError(f"pool: must be 0 (none shared), None or >= capacity ({config.capacity}) for the physics "
+                             f"planner, which gives every scenario room for its capacity (got {config.pool})")
+        if config.probe is not None and 0 < config.probe < config.capacity:
+            raise ValueError(f"probe: must be 0 (none), or at or above the capacity ({config.capacity}), for the "
+                             f"physics planner, whose one beam search has no probe before it (got {config.probe})")
         if config.widen_to is not None and config.widen_to > config.capacity:
             raise ValueError(f"widen_to: must be None or <= capacity ({config.capacity}) for the physics planner, "
                              f"whose beam truncates every answer (widening would roll out each layer again "
