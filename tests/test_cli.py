@@ -165,7 +165,7 @@ def test_plan_in_physics(capsys):
     assert [s["action"] for s in out["steps"]] == ["straight", "kick"] and out["steps"][-1]["propositions"]["BallTarg"]
     assert 0.25 < out["steps"][0]["pose"][0] + 0.75 < 0.5  # a second's walk from standing in physics
     assert cli.main(args + ["--pool", "4"]) == 2
-    assert "pool: must be None or >= capacity" in capsys.readouterr().err
+    assert "pool: must be 0 (none shared), None or >= capacity (8)" in capsys.readouterr().err
     assert cli.main(args + ["--widen-to", "32"]) == 2
     assert "widen_to: must be None or <= capacity (8) for the physics planner" in capsys.readouterr().err
 

@@ -149,7 +149,7 @@ def test_a_walk_that_pushes_the_ball_gives_no_successor(planner):
 
 
 def test_bad_input_is_refused_before_anything_runs():
-    with pytest.raises(ValueError, match="pool: must be None or >= capacity"):
+    with pytest.raises(ValueError, match=r"pool: must be 0 \(none shared\), None or >= capacity \(8\)"):
         PhysicsPlanner(dataclasses.replace(SMALL, pool=2))
     with pytest.raises(ValueError, match=r"widen_to: must be None or <= capacity \(8\) for the physics planner"):
         PhysicsPlanner(dataclasses.replace(SMALL, widen_to=32))
