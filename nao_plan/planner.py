@@ -49,13 +49,15 @@ CPU_CHUNK, ACCELERATOR_CHUNK = 1024, 1 << 16
 # `PlannerConfig.probe`'s and `.pool`'s defaults by platform, measured against each other in one process on the
 # same random scenarios (paper set, the `nao` table; `experiments/probe.py`, `results/probe/`, 2026-12-25).  On a
 # CPU a probe of 16 and 64 slots: the probe's limits leave the pass after it fewer and smaller trees, so that more
-# of its layers fit the quarter of the pool that `layered.search` expands alone; 2.31x and 2.45x the scenarios/s of
-# no probe and 128 slots at 100 000 and 10 000 on this project's 2-core CPU, 1.84x at 1 000, 1.23x at 100, the full
-# set 1.22x at 10 000 and 1.37x at 1 000 (64 slots without the probe 1.21x; the probe with 128 1.43-1.71x).  On a
-# GPU no probe and 128 slots: a layer's time there follows its slots and launches, not its nodes, and the probe's
-# pass and the smaller pool's cuts cost more than they save (one H200: the probe with 64 slots 0.65-0.84x, with
-# 128 0.72-0.78x, at 10 000 to 1 000 000).  128 slots hold every random scenario of the paper set in one pass (1.30x
-# the batches of 32 on an H100, 1.40x on an H200, 2026-12-22; `docs/measurements.md`, "Planner on a GPU").
+# of its layers fit the quarter of the pool that `layered.search` expands alone; 2.31x the scenarios/s of no probe
+# and 128 slots at 100 000 on this project's 2-core CPU, 2.05-2.45x at 10 000, 1.59-1.84x at 1 000, 1.23-1.27x at
+# 100 (two runs), the full set 1.22-1.23x at 10 000 and 1.37-1.59x at 1 000 (64 slots without the probe
+# 0.88-1.41x; the probe with 128 1.14-1.75x).  A one-off sweep pays for the probe's compile: 100 000 end to end in
+# 50.5 s against 48.3.  On a GPU no probe and 128 slots: a layer's time there follows its slots and launches, not
+# its nodes, and the probe's pass and the smaller pool's cuts cost more than they save (one H200: the probe with 64
+# slots 0.65-0.84x, with 128 0.72-0.78x, at 10 000 to 1 000 000).  128 slots hold every random scenario of the
+# paper set in one pass (1.30x the batches of 32 on an H100, 1.40x on an H200, 2026-12-22; `docs/measurements.md`,
+# "Planner on a GPU").
 CPU_PROBE, CPU_POOL, ACCELERATOR_POOL = 16, 64, 128
 NO_PREVIOUS = layered.NO_ACTION  # `previous` of a robot that stands as its plan starts
 # Bytes of XLA's temporary buffers per node slot of a compiled search: a slot's own, each action's child, each layer
