@@ -340,13 +340,10 @@ class Planner:
         self.devices = tuple(devices) if devices is not None else tuple(jax.local_devices())
         if not self.devices:
             raise ValueError("devices: must hold at least one device (got none)")
-        cpu = self.devices[0].platform == "cpu"
-        shared = config.pool if config.pool is not None else CPU_POOL if cpu else ACCELERATOR_POOL
+        self.probe, shared = probe_and_pool(config, self.devices[0].platform)
         # Slots per scenario of the first pass (the shared pool, else room for the capacity) and, last, room for the
         # capacity (the least the passes after it give a scenario).
-        self.pools = (shared, config.capacity) if 0 < shared < config.capacity else (config.capacity,)
-        probe = config.probe if config.probe is not None else CPU_PROBE if cpu else 0
-        self.probe = probe if probe < config.capacity else 0  # the probe's nodes a layer, 0: none
+        self.pools = (shared, config.capacity) if shared else (config.capacity,)
         # Each capacity a scenario may be searched with, in order: the probe's, the configured, the widened ones.
         self.capacities = (self.probe,) * (self.probe > 0) + widening(config.capacity, config.widen_to)
         # A batch's call runs one chunk on each device (the searches of different chunks share nothing, so each
@@ -432,7 +429,7 @@ class Planner:
         room, slots = self.chunk_size(batch_size, second=True), self._room_slots
         # The probe's pool holds its whole capacity: it cuts nothing.  Its calls take the first pass's scenarios
         # (calls of as many slots as the first pass's were 8 % slower on this CPU and no faster on an H100).  A batch
-        # of one call probes too (1.84x at 1 000 on this CPU, `CPU_PROBE`).
+        # of one call probes too (1.59-1.84x at 1 000 on this CPU, `CPU_PROBE`).
         probe = tuple(Pass(False, c, size, size, c, probe=True) for c in self.capacities if c < capacity)
         # A wider capacity's scenarios a call: as many as the call's slots hold whole, the rest of it padding.
         again = [Pass(False, slots, room, min(room, room * slots // c), c, pool_cuts=c == capacity)
@@ -643,6 +640,16 @@ class Planner:
         # The tree is the pool of a batch of one; the answers lose their batch axis.
         answers = jax.tree.map(lambda x: x[0], dataclasses.replace(result, tree=None))
         return dataclasses.replace(answers, tree=result.tree)
+
+
+def probe_and_pool(config: PlannerConfig, platform: str) -> tuple[int, int]:
+    """The probe's nodes a layer and the shared pool's slots a scenario of `config` on `platform` ('cpu', 'gpu', ...),
+    a field left None by the platform's default (`CPU_PROBE`, `CPU_POOL`, `ACCELERATOR_POOL`); 0: no probe, no pool
+    shared (either at or above the capacity is none)."""
+    cpu = platform == "cpu"
+    probe = config.probe if config.probe is not None else CPU_PROBE if cpu else 0
+    pool = config.pool if config.pool is not None else CPU_POOL if cpu else ACCELERATOR_POOL
+    return (probe if probe < config.capacity else 0), (pool if pool < config.capacity else 0)
 
 
 def widening(capacity: int, widen_to: int | None) -> tuple[int, ...]:

@@ -13,6 +13,7 @@ import pytest
 
 import nao_plan
 from nao_plan import PlannerConfig, Reference, Scenario
+from nao_plan.planner import probe_and_pool
 from nao_plan.envs.nao.execute import EXECUTION_CONFIG
 from nao_plan.layered import Problem
 from conftest import BATCH, ORACLE_DEPTH, exact_planner, kick_ready, near_ball_scenarios, near_kick_scenarios
@@ -269,6 +270,17 @@ def test_the_probe_changes_no_answer_and_bounds_the_searches_after_it():
         assert (one.status, one.actions, one.duration) == (a[i].status, a[i].actions, a[i].duration), i
     with pytest.raises(ValueError, match=r"probe: must be an integer in \[0, 65536\] \(got -1\)"):
         PlannerConfig(probe=-1)
+
+
+def test_the_probe_and_the_pool_default_by_platform():
+    """None: a CPU probes with 16 nodes and shares 64 slots, an accelerator neither probes nor shares fewer than 128;
+    a value given is kept, and one at or above the capacity is none."""
+    resolved = lambda platform, **kw: probe_and_pool(PlannerConfig(**kw), platform)
+    assert resolved("cpu") == (16, 64) and resolved("gpu") == (0, 128) and resolved("tpu") == (0, 128)
+    assert resolved("gpu", probe=8, pool=32) == (8, 32) and resolved("cpu", probe=0, pool=0) == (0, 0)
+    assert resolved("cpu", capacity=64) == (16, 0) and resolved("gpu", capacity=128) == (0, 0)
+    planner = exact_planner(capacity=256, chunk=16)  # this process's devices are a CPU's
+    assert (planner.probe, planner.pools, planner.capacities[0]) == (16, (64, 256), 16)
 
 
 def test_obstacles_are_avoided_and_checked_against_the_reference():
