@@ -28,7 +28,7 @@ from nao_plan import layered
 from nao_plan.effects import EffectModel, primitive
 from nao_plan.envs.nao import constants, kick_watch, motion, rollouts
 from nao_plan.envs.nao.kick_watch import PUSH_SPEED
-from nao_plan.layered.rules import per_side, side_of, turns_allowed
+from nao_plan.layered.rules import side_of, turns_allowed
 from nao_plan.layered.table import PATH_SAMPLES
 from nao_plan.layered.types import Successors, pytree_dataclass
 from nao_plan.planner import PlanBatch
@@ -45,9 +45,6 @@ class PhysicsModel:
 
     def successors(self, nodes, inputs: Successors, kick: bool, options) -> Successors:
         return inputs
-
-    def pair_successors(self, nodes, left: Successors, right: Successors, on_left, options) -> Successors:
-        return jax.tree.map(lambda l, r: per_side(on_left, l, r), left, right)
 
 
 def physics_reach(effects: EffectModel, sigmas: float = REACH_SIGMAS) -> layered.Reach:

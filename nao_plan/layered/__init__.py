@@ -24,11 +24,10 @@ the fastest first), and `SearchResult.exact` says whether the answer is still pr
 The stages, one file each: `types` (problem, layer, successors, tree, result), `rules` (what judges a successor),
 `bound`, `cost_to_go` (the tabulated part of the bound), `table` (the effect-table successor model), `expand`,
 `select` (goals, capacity, compaction) and `loop`.
-A successor model gives `action_inputs()` (a pytree with a leading axis of actions, scanned over),
-`successors(nodes, inputs, kick, options)` (a `Successors` of one action for every node) and
-`pair_successors(nodes, left, right, on_left, options)` (a walking action and its mirror for every node, each
-taking the one of its side: `Rules.two_way_rows`), holds its `rules`, and says whether its walks may move the ball
-(`walks_move_ball`), as mctx's search takes a `recurrent_fn`.  `search` is a pure function: jit it (with `depth`, `pool` and `options` static, and `capacity`
+A successor model gives `action_inputs()` (a pytree with a leading axis of actions, scanned over) and
+`successors(layer, target, inputs, kick, options)` (a `Successors` of one action for every node), holds its
+`rules`, and says whether its walks may move the ball (`walks_move_ball`), as mctx's search takes a
+`recurrent_fn`.  `search` is a pure function: jit it (with `depth`, `pool` and `options` static, and `capacity`
 static or an array argument) where you call it.
 """
 

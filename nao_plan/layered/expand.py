@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from nao_plan import geometry, propositions
 from nao_plan.layered import heuristic
 from nao_plan.layered.bound import actions_to_go, has_table, seconds_to_go
-from nao_plan.layered.rules import Rules, per_side, side_of, turns_towards
+from nao_plan.layered.rules import Rules, side_of, turns_towards
 from nao_plan.layered.types import BIG, NO_ACTION, Layer, Nodes, Problem, SearchOptions, Successors
 from nao_plan.schema import FREE, KEEP, SET_TRUE
 
@@ -169,8 +169,13 @@ def expand(model, options: SearchOptions, problems: Problem, layer: Layer, expan
         single = lambda kick: judged(model.successors(nodes, model_inputs, kick, options), act, kick)
 
         def pair():  # a left-turning action and its mirror: each node's side picks one, a walk of either
-            succ = model.pair_successors(nodes, model_inputs, mirror_inputs, on_left, options)
-            return judged(succ, jax.tree.map(lambda l, r: per_side(on_left, l, r), act, mirror_act), False)
+            def pick(left, right):  # per node: [N] from scalars, [N, ...] from [N, ...]
+                trailing = max(jnp.ndim(left), jnp.ndim(right), 1) - 1
+                return jnp.where(on_left.reshape(on_left.shape + (1,) * trailing), left, right)
+
+            succ = jax.tree.map(pick, model.successors(nodes, model_inputs, False, options),
+                                model.successors(nodes, mirror_inputs, False, options))
+            return judged(succ, jax.tree.map(pick, act, mirror_act), False)
 
         # One branch runs per row: a walk's skips the kicked ball's arithmetic, a single action its mirror's.
         branches = [lambda: single(False), lambda: single(True)] + ([pair] if paired else [])

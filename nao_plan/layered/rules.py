@@ -82,12 +82,6 @@ def side_of(x, y, c, s, bx, by, tx, ty, tol):
     return towards_side(x, y, c, s, bx, by, ux, uy, tol)
 
 
-def per_side(on_left, left, right):
-    """Each node's value of its side: `left` where `on_left` [N], else `right` (each a scalar, [N] or [N, ...])."""
-    trailing = max(jnp.ndim(left), jnp.ndim(right), 1) - 1
-    return jnp.where(on_left.reshape(on_left.shape + (1,) * trailing), left, right)
-
-
 def turns_towards(turn_side, side):
     """What the two-way reading allows (broadcast): an action of `turn_side` (`Rules.turn_side`) at a node of `side`:
     every action that does not turn, and those that turn towards the side."""

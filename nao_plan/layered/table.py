@@ -62,24 +62,8 @@ class TableModel:
         """One action (`act`: its numbers from `action_inputs`) applied to every node; `kick`: the action is a kick
         (static)."""
         if act["dx"].ndim == 1:  # sequels: each node's row, by the action before it (none: standing, the last row)
-            row = _sequel_row(nodes, act)
+            row = jnp.where(nodes.last < 0, act["dx"].shape[0] - 1, nodes.last)
             act = {k: v[row] for k, v in act.items()}
-        return self._moved(nodes, act, kick, options)
-
-    def pair_successors(self, nodes: Nodes, left: dict, right: dict, on_left, options: SearchOptions) -> Successors:
-        """A walking action (`left`'s numbers) and its mirror (`right`'s) applied to every node, each node taking
-        the one of its side (`on_left` [N]): the numbers picked per node, then one successor each (computing both
-        and picking did the arithmetic twice: 0.93x the batch's scenarios/s on a CPU)."""
-        if left["dx"].ndim == 1:  # sequels: a gather from both sides' rows, the right's after the left's
-            row = _sequel_row(nodes, left) + jnp.where(on_left, 0, left["dx"].shape[0])
-            act = {k: jnp.concatenate([left[k], right[k]])[row] for k in left}
-        else:
-            act = {k: jnp.where(on_left.reshape(on_left.shape + (1,) * left[k].ndim), left[k], right[k])
-                   for k in left}  # [N, ...] from an action's [...]
-        return self._moved(nodes, act, False, options)
-
-    def _moved(self, nodes: Nodes, act: dict, kick: bool, options: SearchOptions) -> Successors:
-        """`successors` from each action's numbers for every node ([] or [N]; paths [S] or [N, S])."""
         x, y, c, s = nodes.x, nodes.y, nodes.cos, nodes.sin
         turn_c, turn_s = act["turn_c"], act["turn_s"]
         if kick and self.kick_aimed:
@@ -106,11 +90,6 @@ class TableModel:
         py = y[:, None] + s[:, None] * act["path_x"] + c[:, None] * act["path_y"]
         return Successors(x=nx, y=ny, theta=theta, turn_cos=turn_c, turn_sin=turn_s, ball_x=nbx, ball_y=nby,
                           done=jnp.ones_like(nodes.ha), duration=act["duration"], path_x=px, path_y=py)
-
-
-def _sequel_row(nodes: Nodes, act: dict):
-    """[N] each node's row of an action's sequels: the action before it (none: standing, the last row)."""
-    return jnp.where(nodes.last < 0, act["dx"].shape[0] - 1, nodes.last)
 
 
 def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | None = None,
