@@ -35,10 +35,10 @@ import jax
 import numpy as np
 
 import nao_plan
+from probe import PLAN, VALUE, same  # this folder's script: an answer's worth, its plan, and the share that agree
 
 OUT = Path(__file__).parent / "results" / "ab_versions"
 BASE = "nao_plan_base"  # the name the base version is imported under
-VALUE, PLAN = ("status", "depth", "duration"), ("actions",)
 
 
 def import_base(base: str):
@@ -70,13 +70,6 @@ def this_version() -> str:
     dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--", "."], capture_output=True,
                            text=True).stdout.strip()
     return head.stdout.strip() + ("+" if dirty else "")
-
-
-def same(plans, base, fields) -> float:
-    """The share of scenarios whose `fields` are those of `base`."""
-    n = len(base.status)
-    return float(np.mean(np.all([np.all((np.asarray(getattr(plans, f)) == np.asarray(getattr(base, f))).reshape(
-        n, -1), 1) for f in fields], 0)))
 
 
 def main() -> None:
