@@ -16,6 +16,7 @@ experiments/results/ab_versions/<device>_<actions>.md and .json.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import io
 import json
@@ -45,11 +46,15 @@ def import_base(base: str):
     """The `nao_plan` of `base` (a commit or a folder) imported as `BASE`: its files copied into a temporary folder,
     its imports of itself renamed (only those: its file formats' names stay, so that it reads the same tables)."""
     into = Path(tempfile.mkdtemp(prefix="ab_versions_"))
+    atexit.register(shutil.rmtree, into, True)
     if Path(base, "nao_plan").is_dir():
         shutil.copytree(Path(base, "nao_plan"), into / BASE)
     else:
         root = Path(__file__).resolve().parent.parent
-        archive = subprocess.run(["git", "-C", str(root), "archive", base, "nao_plan"], capture_output=True)
+        try:
+            archive = subprocess.run(["git", "-C", str(root), "archive", base, "nao_plan"], capture_output=True)
+        except FileNotFoundError:
+            raise SystemExit(f"--base: {base} is no folder holding nao_plan, and there is no git to read a commit")
         if archive.returncode:
             raise SystemExit(f"--base: neither a folder holding nao_plan nor a commit of {root} "
                              f"({archive.stderr.decode().strip()})")
@@ -64,7 +69,11 @@ def import_base(base: str):
 def this_version() -> str:
     """The imported `nao_plan`'s commit, '+' where its files differ from it ('?' without git)."""
     where = Path(nao_plan.__file__).resolve().parent
-    head = subprocess.run(["git", "-C", str(where), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    try:
+        head = subprocess.run(["git", "-C", str(where), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True)
+    except FileNotFoundError:
+        return "?"
     if head.returncode:
         return "?"
     dirty = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--", "."], capture_output=True,
