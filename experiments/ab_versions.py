@@ -2,8 +2,8 @@
 batch size timed `--reps` times per version, the two taking turns (AB, then BA), wall-clock and the process's CPU
 time; the warm-up of each (every pass of the sizes compiled); and whether the answers are the same (status, length
 and time; the actions too).  This VM's speed drifts by up to 2x within minutes, so that only the two versions
-timed side by side in one process compare (a ratio of CPU times is the steadier one: time stolen by the VM's host
-counts in neither).
+timed side by side in one process compare (the CPU time is reported too: time the VM's host takes from the guest
+does not count in it).
 
     python experiments/ab_versions.py --base COMMIT [--sizes 10000] [--actions paper] [--reps 6] [--seed 5]
 
