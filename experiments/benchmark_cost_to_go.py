@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import subprocess
 import sys
 import tempfile
@@ -22,14 +23,16 @@ import jax
 import numpy as np
 
 from nao_plan import PlannerConfig
+from nao_plan import schema as schema_lib
 from nao_plan.effects import table_for, turns_towards
 from nao_plan.layered import cost_to_go
 
 OUT = Path(__file__).parent / "results" / "benchmark_cost_to_go"
 
 
-def build_inputs(actions: str) -> tuple:
-    """`build`'s arguments for the `nao` table's `actions`, as `cost_to_go.of_table` makes them."""
+def build_inputs(actions: str) -> tuple[tuple, dict]:
+    """`build`'s arguments for the `nao` table's `actions`, as `cost_to_go.of_table` makes them: positional, and the
+    schema's rules by keyword (a builder of a commit before them takes the positional ones alone)."""
     config = PlannerConfig(actions=actions)
     effects = table_for("nao", config.action_names())
     walking = np.array([k != "kick" for k in effects.kinds])
@@ -38,7 +41,10 @@ def build_inputs(actions: str) -> tuple:
         effects.after.duration[:, ~walking].min(1)
     rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
     sides = effects.turn_sides()[walking] if turns_towards(actions) else np.zeros(int(walking.sum()), np.int32)
-    return (means, effects.duration[walking], kicks, config.tolerances, cost_to_go.Grid(), rows[walking], sides)
+    pre, guaranteed = (codes[walking] for codes in cost_to_go.schema_codes(schema_lib.get(config.schema).compile(
+        effects)))
+    return ((means, effects.duration[walking], kicks, config.tolerances, cost_to_go.Grid(), rows[walking], sides),
+            dict(preconditions=pre, guarantees=guaranteed))
 
 
 def differences(words: np.ndarray, reference: np.ndarray) -> str:
@@ -84,12 +90,13 @@ def main() -> None:
              "| action set | " + " | ".join(builders) + " | the same words | cells whose steps differ / whose seconds "
              "differ (largest difference, in the table's seconds units) |", "|---" * (len(builders) + 3) + "|"]
     for actions in args.actions:
-        inputs = build_inputs(actions)
+        inputs, rules = build_inputs(actions)
         seconds, words = {name: [] for name in builders}, {}
         for _ in range(args.repeats):
             for name, build in builders.items():
                 start = time.perf_counter()
-                words[name] = np.asarray(build(*inputs).words)
+                takes_rules = "preconditions" in inspect.signature(build).parameters
+                words[name] = np.asarray(build(*inputs, **(rules if takes_rules else {})).words)
                 seconds[name].append(time.perf_counter() - start)
         same = all(np.array_equal(words["this"], w) for w in words.values())
         differ = "; ".join(differences(w, words["this"]) for name, w in words.items() if name != "this")

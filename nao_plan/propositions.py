@@ -27,7 +27,7 @@ from nao_plan.checks import finite_number
 
 
 NAMES = ("HaBall", "BallDir", "BallTarg")  # index order of the proposition axis
-BALL_TARG = NAMES.index("BallTarg")
+HA_BALL, BALL_DIR, BALL_TARG = (NAMES.index(name) for name in ("HaBall", "BallDir", "BallTarg"))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -16,6 +16,7 @@ import nao_plan
 from nao_plan import Reference, Tolerances, propositions
 from nao_plan.layered import cost_to_go, seconds_to_go
 from nao_plan.layered.rules import side_of, turns_towards
+from nao_plan.schema import ANY, RELAXED, ActionSchema, Schema
 from nao_plan.envs.nao.execute import EXECUTION_CONFIG
 from conftest import near_kick_scenarios, planner
 
@@ -39,6 +40,19 @@ def _lookup_rows(table, row, robot, ball, target):
     return jax.vmap(one)(robot, ball, target)
 
 
+def _propositions(robot, ball, target, tolerances) -> np.ndarray:
+    """[N, P] the propositions of [N] states, in float32 as the search evaluates them."""
+    r, b, t = (jnp.asarray(a, jnp.float32) for a in (robot, ball, target))
+    values = propositions.evaluate(r[:, 0], r[:, 1], jnp.cos(r[:, 2]), jnp.sin(r[:, 2]), b[:, 0], b[:, 1], t[:, 0],
+                                   t[:, 1], tolerances)
+    return np.stack([np.asarray(v) for v in values], 1)
+
+
+def _meets(props, codes) -> np.ndarray:
+    """[N] whether each state's propositions [N, P] have the values `codes` [P] asks (-1: any)."""
+    return np.all((codes < 0) | (props == (codes == 1)), 1)
+
+
 @pytest.mark.parametrize("actions,table,tolerances", CASES, ids=[f"{a}-{t}" for a, t, _ in CASES])
 def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(actions, table, tolerances):
     """At random continuous poses (near the ball, where the table is finest) and their successors by every walking
@@ -60,6 +74,8 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
         robot[:, 0], robot[:, 1], np.cos(robot[:, 2]), np.sin(robot[:, 2]), ball[:, 0], ball[:, 1], target[:, 0],
         target[:, 1])), tolerances))
     sides = effects.turn_sides()
+    pre, guaranteed = cost_to_go.schema_codes(chosen.schema.compile(effects))
+    before = _propositions(robot, ball, target, tolerances)
     checked = 0
     for a, kind in enumerate(effects.kinds):
         if kind == "kick":
@@ -71,6 +87,8 @@ def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(action
             after = np.stack([robot[:, 0] + c * dx - s * dy, robot[:, 1] + s * dx + c * dy, robot[:, 2] + dth], 1)
             next_steps, next_seconds = _lookup(cost, after, ball, target, int(to_row[a]))
             on_grid = np.all(np.abs(after[:, :2]) < 2.9, 1)
+            # Where the schema lets the walk start and its successor keeps what the walk guarantees.
+            on_grid &= _meets(before, pre[a]) & _meets(_propositions(after, ball, target, tolerances), guaranteed[a])
             if chosen.options.turn_towards:
                 on_grid &= np.asarray(turns_towards(sides[a], side))
             assert np.all(steps[on_grid] <= next_steps[on_grid] + 1), (effects.names[a], row)
@@ -132,10 +150,26 @@ def test_the_two_way_reading_tightens_the_table_where_a_turn_would_turn_away():
     chosen = planner("analytic", actions="paper")
     assert chosen.options.turn_towards
     two_way = chosen.model.rules.bound.cost
-    anywhere = cost_to_go.of_table(chosen.effects, chosen.config.tolerances)
+    anywhere = cost_to_go.of_table(chosen.effects, chosen.config.tolerances, schema=chosen.schema)
     assert (np.asarray(two_way.steps) >= np.asarray(anywhere.steps)).all()
     assert (np.asarray(two_way.seconds) >= np.asarray(anywhere.seconds) - 1e-6).all()
     assert (np.asarray(two_way.steps) > np.asarray(anywhere.steps)).any()
+
+
+def test_the_schema_tightens_the_table_where_a_walk_may_not_start():
+    """The relaxed schema walks straight only aligned with the kick direction and curves only off it: its table is
+    nowhere below that of a schema whose walks may start anywhere, and above it somewhere (the kick's rules the
+    same)."""
+    chosen = planner("analytic", actions="paper")
+    ruled = chosen.model.rules.bound.cost
+    free = Schema("walks anywhere", tuple(
+        row if row.kind == "kick" else ActionSchema.of(row.kind, pre={}, eff={
+            p: ANY for p in propositions.NAMES}) for row in chosen.schema.rows))
+    anywhere = cost_to_go.of_table(chosen.effects, chosen.config.tolerances, turn_towards=chosen.options.turn_towards,
+                                   schema=free)
+    assert (np.asarray(ruled.steps) >= np.asarray(anywhere.steps)).all()
+    assert (np.asarray(ruled.seconds) >= np.asarray(anywhere.seconds) - 1e-6).all()
+    assert (np.asarray(ruled.steps) > np.asarray(anywhere.steps)).mean() > 0.1
 
 
 def test_packed_seconds_round_down_within_one_unit_and_keep_the_actions():
@@ -171,7 +205,7 @@ cost_to_go.build = slow_build
 while not (folder / "go").exists():
     time.sleep(0.01)
 table = cost_to_go.of_table(nao_plan.analytic_effects(nao_plan.ACTION_SETS["paper_left"]), nao_plan.Tolerances(),
-                            cost_to_go.Grid(cells=24, headings=12))
+                            cost_to_go.Grid(cells=24, headings=12), schema=nao_plan.schema.RELAXED)
 print(len(built), np.asarray(table.words).tobytes().hex()[:64], int(np.asarray(table.words).sum()))
 """
 
@@ -200,7 +234,8 @@ def test_a_saved_table_is_read_back_and_an_unreadable_one_built_again(tmp_path, 
     """The cache's file gives the words of the build; a file that cannot be read is built again and rewritten."""
     monkeypatch.setenv("NAO_PLAN_CACHE", str(tmp_path))
     effects = nao_plan.analytic_effects(nao_plan.ACTION_SETS["paper_left"])
-    table = lambda: cost_to_go.of_table(effects, Tolerances(), cost_to_go.Grid(cells=24, headings=12))
+    table = lambda: cost_to_go.of_table(effects, Tolerances(), cost_to_go.Grid(cells=24, headings=12),
+                                        schema=RELAXED)
     cost_to_go._cached.cache_clear()
     built = np.asarray(table().words)
     [saved] = tmp_path.glob("cost_to_go_*.npz")

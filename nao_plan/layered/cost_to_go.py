@@ -11,9 +11,12 @@ primitive's chord times the cell's half-width in heading (the chord turns with t
 `Sequels` gives a walk one displacement per predecessor: the iteration then runs over (row, cell), a row per
 predecessor (the action that led to the node; standing), a walk taking a cell of row r by its displacement after r
 to its own row, and the search looks a successor up in the row of the action that made it; a kick pose's seconds
-are then the kick's after that row (or walking on to a quicker kick), not the shortest kick's.  The value of a
-cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds the
-truth.
+are then the kick's after that row (or walking on to a quicker kick), not the shortest kick's.  The schema's rules
+hold in the iteration too: a walk starts only from cells where some pose may meet its preconditions (the relaxed
+schema walks straight only aligned with the kick direction and curves only off it, neither with the ball in the kick
+zone) and lands only in cells where some pose may meet what it guarantees (a straight walk stays aligned).  The value
+of a cell is then at most the fewest primitives (the least time) from any of its poses, so `lookup` never exceeds
+the truth.
 
 The geometric bound of `bound.actions_to_go` counts distance and turn apart; this table counts them together
 (facing the ball before walking up, walking round it, aligning at the end), which is what separates a proven
@@ -44,7 +47,8 @@ except ImportError:  # not POSIX: processes that need the same table at once eac
 from nao_plan import geometry
 from nao_plan.effects import EffectModel
 from nao_plan.layered.types import MAX_DEPTH
-from nao_plan.propositions import Tolerances
+from nao_plan.propositions import BALL_DIR, BALL_TARG, HA_BALL, NAMES, Tolerances
+from nao_plan.schema import SET_FALSE, SET_TRUE, CompiledSchema, Schema
 
 _EPS = 1e-4  # m, rad and s of slack for float32 arithmetic (the search's lookup, the tables' sums)
 
@@ -130,11 +134,12 @@ def _widen(values, window: int, width: int):
     return functools.reduce(jnp.minimum, [jnp.roll(out, -shift, 0) for shift in range(width)])
 
 
-def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: int):
+def _iterate(walks: tuple, goal, allowed, landing, kick_extra, grid_arrays, shape, cap: int):
     """Value iteration from below over (row, cell): each iterate of a monotone Bellman operator started at 0 is a
     lower bound, so the tables are admissible wherever the loop stops; it stops when nothing changes (or after 4
-    `cap` rounds).  `walks`: per walk (static window, width, successor row, duration) and its pairs' numbers [R];
-    `goal` [R, H, X, X]: the kick poses' cells; `allowed` [W, H, X, X]: where each walk may start; `kick_extra` [R]:
+    `cap` rounds).  `walks`: per walk (static window, width, successor row, duration, whether it guarantees a
+    proposition) and its pairs' numbers [R]; `goal` [R, H, X, X]: the kick poses' cells; `allowed` [W, H, X, X]:
+    where each walk may start; `landing` [W, H, X, X]: where its successors may meet its guarantees; `kick_extra` [R]:
     the seconds a kick from a node of each row takes beyond the shortest kick (a goal cell's seconds: that kick, or
     walking on to a quicker one)."""
     nh, n, _ = shape
@@ -163,8 +168,9 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
         steps, seconds = values  # [R, H, X, X]
         best_steps, best_seconds = jnp.full_like(steps, jnp.inf), jnp.full_like(seconds, jnp.inf)
         pad = ((0, 0), (margin, margin), (margin, margin))
-        for w, ((window, width, to_row, duration), pairs) in enumerate(walks):
-            wide = [jnp.pad(_widen(table[to_row], window, width), pad, mode="edge")
+        for w, ((window, width, to_row, duration, guarantees), pairs) in enumerate(walks):
+            landed = (lambda table: jnp.where(landing[w], table, jnp.inf)) if guarantees else (lambda table: table)
+            wide = [jnp.pad(_widen(landed(table[to_row]), window, width), pad, mode="edge")
                     for table in (steps, seconds)]
 
             def one(best, pair):
@@ -193,6 +199,20 @@ def _iterate(walks: tuple, goal, allowed, kick_extra, grid_arrays, shape, cap: i
     return steps, seconds
 
 
+def _propositions_possible(ahead, left, phi, spread, half_bin, tol: Tolerances) -> np.ndarray:
+    """[P, 2, H, X, X] (`propositions.NAMES`; [p, 0]: may be false, [p, 1]: may be true): whether some pose of each cell
+    may have each proposition false and true, the ball's coordinates in the robot frame (`ahead`, `left`) moving by at
+    most `spread` within a cell and the heading `phi` [H] by `half_bin`.  Before the kick: the ball lies where it is,
+    not in the target (a node whose ball is there needs no bound), so BallDir is the heading's alignment alone."""
+    in_zone = lambda slack: ((ahead >= tol.kick_near - slack) & (ahead <= tol.kick_far + slack)
+                             & (np.abs(left) <= tol.kick_half_width + slack))
+    off = np.broadcast_to(np.abs(phi)[:, None, None], ahead.shape)
+    may = {HA_BALL: (~in_zone(-spread), in_zone(spread)),
+           BALL_DIR: (off + half_bin > tol.heading, off - half_bin <= tol.heading),
+           BALL_TARG: (np.ones(ahead.shape, bool), np.zeros(ahead.shape, bool))}
+    return np.stack([np.stack(may[p]) for p in range(len(NAMES))])
+
+
 def _sides_possible(u, v, c, s, half_diagonal, half_bin, tol: Tolerances):
     """Whether some pose of each cell (centre (u, v), heading (c, s); [H, X, X]) may be asked to turn left, and
     whether right (`rules.towards_side` in the kick frame: the ball at the origin, the target along +u), with the
@@ -210,14 +230,18 @@ def _sides_possible(u, v, c, s, half_diagonal, half_bin, tol: Tolerances):
 
 
 def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolerances: Tolerances,
-          grid: Grid = Grid(), successor_rows=None, turn_sides=None) -> CostToGo:
+          grid: Grid = Grid(), successor_rows=None, turn_sides=None, preconditions=None,
+          guarantees=None) -> CostToGo:
     """The tables for walking primitives of these mean `displacements` [W, R, 3] (dx, dy, dtheta in the robot frame
     at the start; walk w after a node of row r, R rows: one per predecessor with sequels, else one) and `durations`
     [W] s, walk w leading to row `successor_rows[w]` (default all 0), and a kick of at least `kick_seconds` s from a
     node of each row ([R], or one for all: with sequels a kick's approach depends on the walk before it) that needs
     the ball in the zone of `tolerances` and the heading aligned: [R, H, X, X], a row's value the bound from a node
     of that row.  `turn_sides` [W] (`EffectModel.turn_sides`; None: every walk anywhere): the two-way reading,
-    a walk that turns to a side counted only from cells where some pose may be asked to turn that way."""
+    a walk that turns to a side counted only from cells where some pose may be asked to turn that way.
+    `preconditions` and `guarantees` [W, P] (`schema_codes`; None: none): the value each proposition must have
+    before each walk and the value its successor must have (-1: any), a walk counted only from cells where some
+    pose may meet its preconditions and only to cells where some pose may meet its guarantees."""
     tol, h, n, nh = tolerances, grid.cell, grid.cells, grid.headings
     dh = 2 * math.pi / nh
     cap = MAX_DEPTH + 1  # "more than the deepest search"
@@ -231,8 +255,10 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     spread = half_diagonal + (np.hypot(u, v) + half_diagonal) * half_bin
     ahead, left = -(c * u + s * v), s * u - c * v
     may_turn = _sides_possible(u, v, c, s, half_diagonal, half_bin, tol)
-    goal = ((ahead >= tol.kick_near - spread) & (ahead <= tol.kick_far + spread)
-            & (np.abs(left) <= tol.kick_half_width + spread) & (np.abs(phi)[:, None, None] <= tol.heading + half_bin))
+    may = _propositions_possible(ahead, left, phi, spread, half_bin, tol)
+    goal = may[HA_BALL, 1] & may[BALL_DIR, 1]  # the kick's preconditions
+    codes = lambda given: np.full((len(displacements), len(may)), -1) if given is None else np.asarray(given, int)
+    pre, guaranteed = codes(preconditions), codes(guarantees)
 
     # For each pair (row, walk): the successor of a cell's centre, the window around it that the successors of the
     # cell's poses may reach (one window per walk, the widest of its rows), and bounds for successors off the grid:
@@ -257,15 +283,19 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     margin = int(max(np.abs(di).max(), np.abs(dj).max()))
     f32 = lambda a: jnp.asarray(a, jnp.float32)
     per_walk = tuple(
-        ((int(window[w]), int(width[w]), int(successor_rows[w]), float(durations[w])),
+        ((int(window[w]), int(width[w]), int(successor_rows[w]), float(durations[w]), bool((guaranteed[w] >= 0).any())),
          (jnp.arange(rows, dtype=jnp.int32), f32(walks[w, :, 0]), f32(walks[w, :, 1]), jnp.asarray(lo[w]),
           jnp.asarray(di[w]), jnp.asarray(dj[w]), f32(reach[w])))
         for w in range(len(walks)))
     grid_arrays = (f32(u), f32(v), f32(c), f32(s), float(tol.kick_centre), float(tol.kick_disc), longest, top_speed,
                    margin)
     sides = np.zeros(len(walks), int) if turn_sides is None else np.asarray(turn_sides, int)
-    allowed = np.stack([np.broadcast_to(True if side == 0 else may_turn[0 if side > 0 else 1], goal.shape)
-                        for side in sides])
+    possible = lambda values: functools.reduce(np.logical_and, [may[p, value] for p, value in enumerate(values)
+                                                                if value >= 0], np.ones(goal.shape, bool))
+    allowed = np.stack([(True if side == 0 else may_turn[0 if side > 0 else 1]) & possible(pre[w])
+                        for w, side in enumerate(sides)])
+    # Where each walk's successors may land: cells that may meet its guarantees.
+    landing = np.stack([possible(values) for values in guaranteed])
     goal = jnp.asarray(np.broadcast_to(goal, (rows,) + goal.shape))
     # Compiled with XLA's optimisations whatever XLA_FLAGS say (the tests turn them off to compile faster): a
     # one-off numerical precomputation, four times slower without them.
@@ -273,11 +303,11 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
     # The table's seconds hold a kick's beyond the shortest, which the lookup adds (off the grid: the kick alone).
     kicks = np.broadcast_to(np.asarray(kick_seconds, np.float64), (rows,))
     kick_extra = f32(kicks - kicks.min())
-    run = lambda pairs, goal, allowed, kick_extra: _iterate(tuple(zip(statics, pairs)), goal, allowed, kick_extra,
-                                                            grid_arrays, (nh, n, n), cap)
-    allowed = jnp.asarray(allowed)
-    steps, seconds = jax.jit(run).lower(pairs, goal, allowed, kick_extra).compile(
-        {"xla_backend_optimization_level": 3})(pairs, goal, allowed, kick_extra)
+    run = lambda pairs, goal, allowed, landing, kick_extra: _iterate(
+        tuple(zip(statics, pairs)), goal, allowed, landing, kick_extra, grid_arrays, (nh, n, n), cap)
+    allowed, landing = jnp.asarray(allowed), jnp.asarray(landing)
+    steps, seconds = jax.jit(run).lower(pairs, goal, allowed, landing, kick_extra).compile(
+        {"xla_backend_optimization_level": 3})(pairs, goal, allowed, landing, kick_extra)
     steps, seconds = np.asarray(steps).reshape(rows, nh, n, n), np.asarray(seconds).reshape(rows, nh, n, n)
     # _EPS s less: the float32 sums of the iteration may round up by a few ulp.
     words, unit = pack(steps, np.maximum(seconds - _EPS, 0))
@@ -286,13 +316,14 @@ def build(displacements: np.ndarray, durations: np.ndarray, kick_seconds, tolera
                     extent=float(grid.extent), tolerances=tolerances)
 
 
-def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), turn_towards: bool = False
-             ) -> CostToGo | None:
+def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), turn_towards: bool = False, *,
+             schema: Schema) -> CostToGo | None:
     """`build` for an effect table's walking primitives (with sequels, after each predecessor: a row per
     predecessor) and its shortest kick after each (None if it has no walk), read two-way if `turn_towards`
-    (`SearchOptions.turn_towards`), cached in the process and in `cache_dir()`: planners of one table, tolerances
-    and reading share it (seconds to build: with sequels 10 s for the paper set read two-way and 36 s for the full set
-    on this project's 2-core CPU, 2026-12-24)."""
+    (`SearchOptions.turn_towards`), each walk under `schema`'s preconditions and guarantees, cached in the process
+    and in `cache_dir()`: planners of one table, schema, tolerances and reading share it (seconds to build: with
+    sequels 10 s for the paper set read two-way and 36 s for the full set on this project's 2-core CPU,
+    2026-12-24)."""
     walking = np.array([k != "kick" for k in effects.kinds])
     if not walking.any():
         return None
@@ -304,9 +335,19 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), 
     # A node's row: without sequels the one row; with them its action's (`EffectModel.row`: a kick's is standing's).
     rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
     sides = effects.turn_sides()[walking] if turn_towards else np.zeros(int(walking.sum()), np.int32)
+    pre, guaranteed = (np.ascontiguousarray(codes[walking], np.int32) for codes in schema_codes(schema.compile(effects)))
     table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), sides.tobytes(),
-                    np.asarray(kicks, np.float64).tobytes(), tolerances, grid)
+                    np.asarray(kicks, np.float64).tobytes(), pre.tobytes(), guaranteed.tobytes(), tolerances, grid)
     return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
+
+
+def schema_codes(compiled: CompiledSchema) -> tuple[np.ndarray, np.ndarray]:
+    """[A, P] each (-1: any, 0: false, 1: true): the value each action needs of each proposition before it, and the
+    value it guarantees after it (`build`'s `preconditions` and `guarantees`).  A kept value (the frame axiom) ties a
+    successor to its node's value, which a cell may hold either way: counted as any, the table stays a bound."""
+    pre = np.where(compiled.pre_mask, compiled.pre_value.astype(int), -1)
+    guaranteed = np.select([compiled.eff_code == SET_TRUE, compiled.eff_code == SET_FALSE], [1, 0], -1)
+    return pre, guaranteed
 
 
 def cache_dir() -> Path | None:
@@ -318,13 +359,14 @@ def cache_dir() -> Path | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_seconds: bytes,
-            tolerances: Tolerances, grid: Grid) -> CostToGo:
+def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_seconds: bytes, preconditions: bytes,
+            guarantees: bytes, tolerances: Tolerances, grid: Grid) -> CostToGo:
     walks = np.frombuffer(data, np.float64).reshape(shape)  # [W, R, 4]: displacements and durations
     rows, sides = np.frombuffer(successor_rows, np.int32), np.frombuffer(turn_sides, np.int32)
     kicks = np.frombuffer(kick_seconds, np.float64)  # [R] or [1]
+    pre, guaranteed = (np.frombuffer(codes, np.int32).reshape(shape[0], -1) for codes in (preconditions, guarantees))
     # The key holds this module's source: a table built by other code is never read back.
-    key = hashlib.sha256(b"".join([data, successor_rows, turn_sides, kick_seconds,
+    key = hashlib.sha256(b"".join([data, successor_rows, turn_sides, kick_seconds, preconditions, guarantees,
                                    repr((shape, tolerances, grid)).encode(),
                                    Path(__file__).read_bytes()])).hexdigest()[:32]
     folder = cache_dir()
@@ -342,7 +384,7 @@ def _cached(data: bytes, shape, successor_rows: bytes, turn_sides: bytes, kick_s
         saved = _load(path, tolerances, grid)
         if saved is not None:
             return saved
-        table = build(walks[..., :3], walks[:, 0, 3], kicks, tolerances, grid, rows, sides)
+        table = build(walks[..., :3], walks[:, 0, 3], kicks, tolerances, grid, rows, sides, pre, guaranteed)
         if path is not None:
             try:
                 # Written aside and renamed: a process that does not wait for the lock never reads half a file.

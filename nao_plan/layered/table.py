@@ -104,7 +104,8 @@ def make_model(effects: EffectModel, schema: Schema, tolerances: Tolerances | No
     mean, duration, kick, kick_cov = (np.asarray(getattr(source, f)) for f in ("mean", "duration", "kick", "kick_cov"))
     if effects.after is not None:
         mean, duration, kick, kick_cov = (np.swapaxes(v, 0, 1) for v in (mean, duration, kick, kick_cov))
-    cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances, turn_towards=turn_towards)
+    cost = None if tolerances is None else cost_to_go.of_table(effects, tolerances, turn_towards=turn_towards,
+                                                               schema=schema)
     return TableModel(rules=make_rules(effects, schema, Reach.of_table(effects), cost), delta=f32(mean),
                       turn_cs=cos_sin(mean[..., 2]), kick_cs=cos_sin(kick[..., 1]), duration=f32(duration),
                       kick_distance=f32(kick[..., 0]), kick_sd=f32(np.sqrt(kick_cov[..., 1, 1])),
