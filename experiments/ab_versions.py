@@ -139,7 +139,7 @@ def main() -> None:
              "Warm-up (every pass of every size compiled, the base first): "
              + ", ".join(f"{k} {s:.0f} s" for k, s in warm_up.items()) + ".", "",
              "| scenarios | planned / no_plan / truncated | base, scenarios/s | this, scenarios/s | ratio, wall | "
-             "ratio, CPU | same status, length and time | same actions too |",
+             "ratio, CPU | same status, and a plan's length and time | same actions too |",
              "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         lines.append(f"| {row['n']} | {' / '.join(map(str, row['status']))} | {row['median_per_s']['base']:.0f} | "

@@ -43,10 +43,12 @@ def probe_pool(text: str) -> tuple[int, int]:
 
 
 def same(plans, base, fields) -> float:
-    """The share of scenarios whose `fields` are those of `base`."""
+    """The share of scenarios whose `fields` are those of `base`; the depth only where both found a plan (that of an
+    answer without one is the deepest layer its search reached, which a tighter bound lowers)."""
     n = len(base.status)
-    return float(np.mean(np.all([np.all((getattr(plans, f) == getattr(base, f)).reshape(n, -1), 1)
-                                 for f in fields], 0)))
+    equal = lambda f: np.all((getattr(plans, f) == getattr(base, f)).reshape(n, -1), 1) | (
+        (f == "depth") & ~plans.found & ~base.found)
+    return float(np.mean(np.all([equal(f) for f in fields], 0)))
 
 
 def main() -> None:
@@ -107,7 +109,7 @@ def main() -> None:
              "of every size compiled, the planners in this order, so that a later one may find its programs' shapes "
              "compiled): " + ", ".join(f"{k} {s:.0f} s" for k, s in warm_up.items()) + ".", "",
              "| scenarios | planned / no_plan / truncated | PROBE:POOL | scenarios/s | ratio | "
-             "nodes generated per scenario | same status, length and time | same actions too |",
+             "nodes generated per scenario | same status, and a plan's length and time | same actions too |",
              "|---|---|---|---|---|---|---|---|"]
     for row in rows:
         for k in names:
