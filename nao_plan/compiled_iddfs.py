@@ -198,9 +198,8 @@ class CompiledIDDFS:
         for i, level in enumerate(np.asarray(made.goal_level)):
             model.goal_level[i] = int(level)
         kick_pre = dict(self.schema.row("kick").pre)
-        table = (of_table(self.effects, tolerances, turn_towards=bool(model.turn_towards),
-                          schema=self.schema) if pruning.table_bound
-                 else None)
+        table = (of_table(self.effects, tolerances, turn_towards=bool(model.turn_towards), schema=self.schema)
+                 if pruning.table_bound else None)
         # The table counts the walks up to a kick pose: a bound only if the kick needs the ball in the zone, aligned.
         if table is not None and kick_pre.get("HaBall") is True and kick_pre.get("BallDir") is True:
             steps = np.ascontiguousarray(table.steps, np.int8)

@@ -57,8 +57,9 @@ def _meets(props, codes) -> np.ndarray:
 def test_one_walk_lowers_the_table_by_at_most_one_action_and_its_duration(actions, table, tolerances):
     """At random continuous poses (near the ball, where the table is finest) and their successors by every walking
     primitive after every predecessor (each a row of the table) that the reading applies there (the paper set's
-    two-way reading: a turn only towards the pose's side): the consistency that value iteration over widened cells
-    guarantees, and admissibility rests on."""
+    two-way reading: a turn only towards the pose's side) and the schema lets start there, its successor keeping
+    what the walk guarantees: the consistency that value iteration over widened cells guarantees, and admissibility
+    rests on."""
     chosen = planner(table, actions=actions, tolerances=tolerances)
     cost = chosen.model.rules.bound.cost
     rng = np.random.default_rng(7)

@@ -335,7 +335,8 @@ def of_table(effects: EffectModel, tolerances: Tolerances, grid: Grid = Grid(), 
     # A node's row: without sequels the one row; with them its action's (`EffectModel.row`: a kick's is standing's).
     rows = np.array([0 if effects.after is None else effects.row(n) for n in effects.names], np.int32)
     sides = effects.turn_sides()[walking] if turn_towards else np.zeros(int(walking.sum()), np.int32)
-    pre, guaranteed = (np.ascontiguousarray(codes[walking], np.int32) for codes in schema_codes(schema.compile(effects)))
+    pre, guaranteed = (np.ascontiguousarray(codes[walking], np.int32)
+                       for codes in schema_codes(schema.compile(effects)))
     table = _cached(walks.tobytes(), walks.shape, rows[walking].tobytes(), sides.tobytes(),
                     np.asarray(kicks, np.float64).tobytes(), pre.tobytes(), guaranteed.tobytes(), tolerances, grid)
     return dataclasses.replace(table, row_of_action=jnp.asarray(rows))
